@@ -1,0 +1,65 @@
+#!/usr/bin/env python3
+"""Set up viscal in a local virtual environment and run a job; needs only Python 3.11+.
+
+    python3 dev.py demo [ARGS...]   set up, then run the simulated Robonaut demo
+    python3 dev.py test [ARGS...]   set up (with test extras), then run the test suite
+    python3 dev.py viscal ARGS...   set up, then run any viscal command
+
+The environment lives in .venv/ next to this file and is re-installed only when
+pyproject.toml changes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+import venv
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+VENV = ROOT / ".venv"
+BIN = VENV / ("Scripts" if os.name == "nt" else "bin")
+PY = BIN / ("python.exe" if os.name == "nt" else "python")
+
+
+def _setup(extras: str) -> None:
+    if sys.version_info < (3, 11):
+        sys.exit(f"viscal needs Python 3.11 or newer; this is {sys.version.split()[0]}")
+    if not PY.exists():
+        print("dev.py: creating .venv ...", flush=True)
+        venv.EnvBuilder(with_pip=True).create(VENV)
+    stamp = VENV / f".installed-{extras or 'base'}"
+    digest = hashlib.sha256((ROOT / "pyproject.toml").read_bytes()).hexdigest()
+    if stamp.exists() and stamp.read_text() == digest:
+        return
+    print(f"dev.py: installing viscal{'[' + extras + ']' if extras else ''} into .venv ...", flush=True)
+    target = f".[{extras}]" if extras else "."
+    subprocess.run([str(PY), "-m", "pip", "install", "--disable-pip-version-check", "-q",
+                    "-e", target], cwd=ROOT, check=True)
+    stamp.write_text(digest)
+
+
+def main(argv: list[str]) -> int:
+    if not argv or argv[0] in {"-h", "--help"}:
+        print(__doc__)
+        return 0
+    job, rest = argv[0], argv[1:]
+    if job == "demo":
+        _setup("")
+        cmd = [str(BIN / "viscal"), "demo", *rest]
+    elif job == "test":
+        _setup("test")
+        cmd = [str(PY), "-m", "pytest", *rest]
+    elif job == "viscal":
+        _setup("")
+        cmd = [str(BIN / "viscal"), *rest]
+    else:
+        print(f"dev.py: unknown job {job!r} (demo, test, viscal)", file=sys.stderr)
+        return 2
+    return subprocess.run(cmd, cwd=ROOT).returncode
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
