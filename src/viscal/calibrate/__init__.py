@@ -1,0 +1,1 @@
+"""Calibration engine: parameter selection, solvers, identifiability, uncertainty, evaluation."""

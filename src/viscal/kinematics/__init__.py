@@ -1,0 +1,1 @@
+"""Kinematic models: chains of DH joints and fixed transforms, batched forward kinematics and analytic Jacobians."""

@@ -1,0 +1,30 @@
+"""Robot models: the built-in Robonaut units and model files.
+
+``load_robot(spec)`` takes a built-in name (``robonaut-a``, ``robonaut-b``, optionally with
+design variants joined by ``+``, e.g. ``robonaut-a+shoulder32.94+neck27.31``) or the path of
+a model file (YAML).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from viscal.errors import ModelError
+from viscal.kinematics.model import RobotModel
+from viscal.robots.modelfile import load_model, save_model
+from viscal.robots.robonaut import VARIANTS, robonaut
+
+BUILTIN = ("robonaut-a", "robonaut-b")
+
+__all__ = ["BUILTIN", "load_robot", "load_model", "save_model"]
+
+
+def load_robot(spec: str) -> RobotModel:
+    """A built-in model by name, or a model file by path."""
+    base, *variants = spec.split("+")
+    if base.lower() in BUILTIN:
+        return robonaut(base[-1], tuple(variants))
+    if Path(spec).suffix.lower() in (".yaml", ".yml") or Path(spec).exists():
+        return load_model(spec)
+    raise ModelError(f"unknown robot {spec!r}: use one of {', '.join(BUILTIN)} "
+                     f"(variants: +{', +'.join(sorted(VARIANTS))}) or a model file (.yaml)")

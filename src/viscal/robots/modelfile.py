@@ -1,0 +1,217 @@
+"""Robot model files: YAML, SI units (m, rad), versioned schema (``viscal-model: 1``).
+
+A model file holds the chains element by element, the fixture, the parameter groups and
+the designed ties; see ``docs/model-file.md``. Reading reports the file, the line and the
+field of anything wrong; writing is atomic and round-trips exactly (floats are written
+with their shortest exact representation).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from viscal.errors import ModelError
+from viscal.fileio import atomic_write_text
+from viscal.kinematics.elements import ChainSpec, DHJoint, Fixture, FixedTransform, Tie
+from viscal.kinematics.model import RobotModel
+
+SCHEMA = 1
+
+
+def model_to_dict(model: RobotModel) -> dict[str, Any]:
+    """The model as plain data, in file layout."""
+    chains = {}
+    for cname, spec in model.chains.items():
+        items = []
+        for el in spec.elements:
+            if isinstance(el, DHJoint):
+                d = {"dh": el.name, "convention": el.convention, "theta": el.theta, "d": el.d,
+                     "a": el.a, "alpha": el.alpha}
+                if el.beta is not None:
+                    d["beta"] = el.beta
+                d["joint"] = el.joint
+                if el.joint is not None:
+                    d["type"] = el.kind
+                    d["limits"] = [float(el.limits[0]), float(el.limits[1])]
+            else:
+                d = {"fixed": el.name, "x": el.x, "y": el.y, "z": el.z,
+                     "rx": el.rx, "ry": el.ry, "rz": el.rz}
+            items.append(d)
+        chains[cname] = items
+    f = model.fixture
+    out: dict[str, Any] = {
+        "viscal-model": SCHEMA,
+        "name": model.name,
+        "description": model.description,
+        "units": "m, rad",
+        "arm": model.arm,
+        "head": model.head,
+        "fixture": {"name": f.name, "x": f.x, "y": f.y, "z": f.z, "radius": f.radius},
+        "base_transforms": list(model.base_names),
+        "camera_transforms": list(model.camera_names),
+        "chains": chains,
+        "ties": [{"follower": t.follower, "leader": t.leader, "factor": t.factor}
+                 for t in model.ties],
+    }
+    if model.camera is not None:
+        out["camera"] = model.camera
+    return out
+
+
+def save_model(model: RobotModel, path: str | Path) -> None:
+    """Write ``model`` to a YAML file atomically."""
+    text = yaml.safe_dump(model_to_dict(model), sort_keys=False, default_flow_style=None, width=100)
+    atomic_write_text(path, text)
+
+
+class _Located:
+    """Plain data from a YAML document with the line of every mapping key and sequence item."""
+
+    def __init__(self, text: str, path: str):
+        self.path = path
+        self.lines: dict[tuple, int] = {}
+        try:
+            node = yaml.compose(text, Loader=yaml.SafeLoader)
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            raise ModelError(f"not valid YAML: {getattr(exc, 'problem', exc)}", path=path,
+                             line=mark.line + 1 if mark else None) from None
+        if node is None:
+            raise ModelError("empty model file", path=path)
+        self.data = self._build(node, ())
+
+    def _build(self, node, where: tuple):
+        self.lines[where] = node.start_mark.line + 1
+        if isinstance(node, yaml.MappingNode):
+            out = {}
+            for k, v in node.value:
+                key = k.value
+                self.lines[where + (key,)] = k.start_mark.line + 1
+                out[key] = self._build(v, where + (key,))
+            return out
+        if isinstance(node, yaml.SequenceNode):
+            return [self._build(v, where + (i,)) for i, v in enumerate(node.value)]
+        return yaml.SafeLoader("").construct_object(node, deep=True)
+
+    def error(self, where: tuple, message: str) -> ModelError:
+        line = None
+        w = where
+        while line is None and w is not None:
+            line = self.lines.get(w)
+            w = w[:-1] if w else None
+        field = ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in where).replace(".[", "[")
+        return ModelError(message, path=self.path, line=line, column=field or None)
+
+    def get(self, where: tuple, key: str, kind: type | tuple, default=...):
+        obj = self.data
+        for p in where:
+            obj = obj[p]
+        if not isinstance(obj, dict):
+            raise self.error(where, "expected a mapping")
+        if key not in obj:
+            if default is ...:
+                raise self.error(where + (key,), f"missing field {key!r}")
+            return default
+        val = obj[key]
+        if kind is float:
+            if isinstance(val, bool) or not isinstance(val, (int, float)):
+                raise self.error(where + (key,), f"expected a number, got {val!r}")
+            val = float(val)
+            if not math.isfinite(val):
+                raise self.error(where + (key,), f"value {val} is not finite")
+            return val
+        if not isinstance(val, kind):
+            raise self.error(where + (key,), f"expected {getattr(kind, '__name__', kind)}, got {val!r}")
+        return val
+
+
+def _angle_check(doc: _Located, where: tuple, key: str, val: float) -> float:
+    if abs(val) > 2 * math.pi + 1e-6:
+        raise doc.error(where + (key,), f"angle {val} looks like degrees; model files are in radians")
+    return val
+
+
+def _length_check(doc: _Located, where: tuple, key: str, val: float) -> float:
+    if abs(val) > 20.0:
+        raise doc.error(where + (key,), f"length {val} looks like millimetres; model files are in metres")
+    return val
+
+
+def load_model(path: str | Path) -> RobotModel:
+    """Read a model file, validating every field (errors name the file, line and field)."""
+    path = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ModelError(f"cannot read model file: {exc.strerror or exc}", path=path) from None
+    doc = _Located(text, path)
+    if not isinstance(doc.data, dict):
+        raise doc.error((), "a model file is a YAML mapping")
+    version = doc.get((), "viscal-model", int)
+    if version != SCHEMA:
+        raise doc.error(("viscal-model",), f"unsupported model schema version {version} "
+                                           f"(this viscal reads {SCHEMA})")
+    name = doc.get((), "name", str)
+    chains_raw = doc.get((), "chains", dict)
+    chains = {}
+    for cname, items in chains_raw.items():
+        if not isinstance(items, list):
+            raise doc.error(("chains", cname), "a chain is a list of elements")
+        elements = []
+        for i, item in enumerate(items):
+            w = ("chains", cname, i)
+            if not isinstance(item, dict):
+                raise doc.error(w, "an element is a mapping with 'dh' or 'fixed'")
+            if "dh" in item:
+                ang = {k: _angle_check(doc, w, k, doc.get(w, k, float, 0.0)) for k in ("theta", "alpha")}
+                lens = {k: _length_check(doc, w, k, doc.get(w, k, float, 0.0)) for k in ("d", "a")}
+                beta = item.get("beta")
+                if beta is not None:
+                    beta = _angle_check(doc, w, "beta", doc.get(w, "beta", float))
+                joint = item.get("joint")
+                if joint is not None and not isinstance(joint, str):
+                    raise doc.error(w + ("joint",), f"joint must be a name or null, got {joint!r}")
+                limits = item.get("limits", [-math.pi, math.pi])
+                if (not isinstance(limits, list) or len(limits) != 2
+                        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in limits)):
+                    raise doc.error(w + ("limits",), f"limits must be [lower, upper], got {limits!r}")
+                try:
+                    elements.append(DHJoint(doc.get(w, "dh", str), beta=beta,
+                                            convention=doc.get(w, "convention", str, "standard"),
+                                            joint=joint, kind=doc.get(w, "type", str, "revolute"),
+                                            limits=(float(limits[0]), float(limits[1])), **ang, **lens))
+                except ModelError as exc:
+                    raise doc.error(w, exc.detail) from None
+            elif "fixed" in item:
+                vals = {k: doc.get(w, k, float, 0.0) for k in ("x", "y", "z", "rx", "ry", "rz")}
+                for k in ("x", "y", "z"):
+                    _length_check(doc, w, k, vals[k])
+                for k in ("rx", "ry", "rz"):
+                    _angle_check(doc, w, k, vals[k])
+                elements.append(FixedTransform(doc.get(w, "fixed", str), **vals))
+            else:
+                raise doc.error(w, "an element needs a 'dh' or a 'fixed' key")
+        chains[cname] = ChainSpec(cname, elements)
+    fw = ("fixture",)
+    doc.get((), "fixture", dict)
+    fixture = Fixture(doc.get(fw, "name", str, "fixture"),
+                      *(_length_check(doc, fw, k, doc.get(fw, k, float, 0.0)) for k in ("x", "y", "z")),
+                      radius=doc.get(fw, "radius", float, 0.035))
+    ties = []
+    for i, t in enumerate(doc.get((), "ties", list, [])):
+        w = ("ties", i)
+        ties.append(Tie(doc.get(w, "follower", str), doc.get(w, "leader", str),
+                        doc.get(w, "factor", float, 1.0)))
+    try:
+        return RobotModel(name=name, chains=chains, fixture=fixture,
+                          arm=doc.get((), "arm", str, "arm"), head=doc.get((), "head", str, "neck"),
+                          description=doc.get((), "description", str, ""), ties=ties,
+                          base_names=tuple(doc.get((), "base_transforms", list, [])),
+                          camera_names=tuple(doc.get((), "camera_transforms", list, [])),
+                          camera=doc.get((), "camera", dict, None))
+    except ModelError as exc:
+        raise ModelError(exc.detail, path=path) from None
