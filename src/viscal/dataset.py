@@ -1,0 +1,615 @@
+"""The calibration set: samples of joint angles and measured fixture centres, and its file.
+
+A *sample* is one robot pose: every joint angle (rad) and the centre of the spherical
+fixture as the head camera measured it, in the eye (camera) frame (m). Capture writes
+samples, calibration reads them; this module is the contract between the two.
+
+On disk a set is a UTF-8 CSV file: ``# key: value`` metadata lines, a header row of
+column names, one row per sample (see docs/calibration-set.md). Reading checks
+everything that would otherwise silently spoil a calibration (degrees for radians,
+millimetres for metres, NaN in a valid sample, a truncated last line) and reports it as
+a :class:`~viscal.errors.DataError` naming the file, line and column. Writing is atomic
+(:func:`write_set`) or append-and-fsync per sample (:class:`SetWriter`), so a capture
+killed at any moment leaves every sample it reported as written on disk.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import re
+import secrets
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from viscal.errors import DataError, ViscalError
+
+SCHEMA_KEY = "viscal-calibration-set"
+SCHEMA_VERSION = "1"
+UNITS = "m, rad"
+FIXED_COLUMNS = ("x", "y", "z", "valid", "reason", "stamp", "source")
+MAX_ANGLE = 2 * math.pi + 0.01  # rad; anything larger is taken to be degrees
+MAX_LENGTH = 20.0  # m; a fixture centre further from the eye is taken to be millimetres
+
+_WRITER_KEYS = (SCHEMA_KEY, "units", "quality")  # metadata that viscal derives itself
+_META_LINE = re.compile(r"#\s*([A-Za-z_][\w.\-]*)\s*:(.*)\Z")
+_META_KEY = re.compile(r"[A-Za-z_][\w.\-]*\Z")
+_BAD_NAME = re.compile(r'[,"\r\n\0]|\A#|\A\s|\s\Z')
+_LINE_BREAK = re.compile(r"[\r\n\0]")
+_BOOLS = {"1": True, "0": False, "true": True, "false": False}
+
+
+@dataclass
+class CalibrationSet:
+    """N samples of joint angles (rad) and measured fixture centres (m, eye frame).
+
+    Invalid samples (``valid`` False, with a ``reason``) are kept so a set records
+    everything that was captured, but calibration uses only the valid ones. Build one
+    with :meth:`from_arrays` (which validates) or :func:`read_set`.
+    """
+
+    joint_names: list[str]          # order of the columns of `joints`
+    joints: np.ndarray              # (N, J) float64, rad
+    measured: np.ndarray            # (N, 3) float64, m, eye frame
+    valid: np.ndarray               # (N,) bool
+    reason: list[str]               # (N,) why a sample is invalid; '' where valid
+    stamp: np.ndarray               # (N,) float64, s; NaN where missing
+    source: list[str]               # (N,) which capture, which frame
+    quality: dict[str, np.ndarray]  # name -> (N,) float64, e.g. n_points, rms
+    meta: dict[str, str]            # robot and free keys (day, noise, created, ...)
+    path: str | None = None         # where it was read from, for messages
+
+    def __len__(self) -> int:
+        return len(self.measured)
+
+    def subset(self, index) -> CalibrationSet:
+        """The samples selected by a boolean mask of length N or an integer index array."""
+        index = np.asarray(index)
+        rows = np.arange(len(self))[index.astype(int) if index.size == 0 else index]
+        return CalibrationSet(
+            joint_names=list(self.joint_names), joints=self.joints[rows],
+            measured=self.measured[rows], valid=self.valid[rows],
+            reason=[self.reason[i] for i in rows], stamp=self.stamp[rows],
+            source=[self.source[i] for i in rows],
+            quality={k: v[rows] for k, v in self.quality.items()},
+            meta=dict(self.meta), path=self.path)
+
+    def joint_matrix(self, names: list[str]) -> np.ndarray:
+        """Joint angles (N, len(names)) in rad, columns in the order of ``names``.
+
+        This is how a kinematic model takes its joints from a set, whatever the file's
+        column order; a name the set lacks is a DataError naming the file and column.
+        """
+        where = {name: k for k, name in enumerate(self.joint_names)}
+        for name in names:
+            if name not in where:
+                raise DataError(f"missing joint column {name!r}", path=self.path, column=name)
+        return self.joints[:, [where[name] for name in names]]
+
+    @classmethod
+    def concat(cls, sets) -> CalibrationSet:
+        """All samples of several sets (e.g. several capture days) in one set.
+
+        The sets must have the same joints (in any order; the first set's order is
+        kept). Quality columns are united, NaN where a set lacks one. Metadata keeps
+        the keys on which every set agrees.
+        """
+        sets = list(sets)
+        if not sets:
+            raise ViscalError("no calibration sets to concatenate")
+        names = sets[0].joint_names
+        for s in sets[1:]:
+            if set(s.joint_names) != set(names):
+                raise DataError(
+                    f"joint columns {sorted(s.joint_names)} differ from "
+                    f"{sorted(names)} of {sets[0].path or 'the first set'}", path=s.path)
+        quality_names = list(dict.fromkeys(q for s in sets for q in s.quality))
+        return cls(
+            joint_names=list(names),
+            joints=np.concatenate([s.joint_matrix(names) for s in sets]),
+            measured=np.concatenate([s.measured for s in sets]),
+            valid=np.concatenate([s.valid for s in sets]),
+            reason=[r for s in sets for r in s.reason],
+            stamp=np.concatenate([s.stamp for s in sets]),
+            source=[r for s in sets for r in s.source],
+            quality={q: np.concatenate([s.quality.get(q, np.full(len(s), np.nan))
+                                        for s in sets]) for q in quality_names},
+            meta={k: v for k, v in sets[0].meta.items()
+                  if all(s.meta.get(k) == v for s in sets)})
+
+    @classmethod
+    def from_arrays(cls, joint_names, joints, measured, valid=None, reason=None, stamp=None,
+                    source=None, quality=None, meta=None, path=None) -> CalibrationSet:
+        """A validated set from array-likes: joints (N, J) rad, measured (N, 3) m.
+
+        Defaults: every sample valid, empty reason and source, NaN stamp, no quality
+        columns, no metadata. Raises DataError for wrong shapes, non-finite values in a
+        valid sample, angles that look like degrees or lengths like millimetres.
+        """
+        cs = _assemble(joint_names, joints, measured, valid, reason, stamp, source, quality,
+                       meta, path)
+        _check_form(cs)
+        _check_values(cs)
+        return cs
+
+
+def read_set(path, joint_names: list[str] | None = None) -> CalibrationSet:
+    """Read and validate a calibration set file.
+
+    ``joint_names`` (the model's joints) selects and orders the joint columns; any
+    other extra column is then a quality column. Without it, every column that is
+    neither a fixed column nor declared in ``# quality:`` is a joint.
+    """
+    path = os.fspath(path)
+    text = _decode(_read_bytes(path), path)
+    tail = text.rsplit("\n", 1)[-1]
+    if tail.strip():
+        raise DataError("line has no line end: the file was cut off while being written "
+                        "(SetWriter(..., resume=True) drops such a line)",
+                        path=path, line=text.count("\n") + 1)
+    return _parse(text, path, joint_names)[0]
+
+
+def write_set(path, cs: CalibrationSet) -> None:
+    """Write a set atomically: a temporary file in the same directory, flushed and
+    fsynced, then renamed over ``path``; readers see the old file or the new, never
+    a part. ``cs.meta`` must name the ``robot``."""
+    _check_form(cs)
+    _check_values(cs)
+    _check_meta(cs.meta, cs.path)
+    text = _header_text(cs.joint_names, list(cs.quality), cs.meta) + _rows_text(cs)
+    _atomic_write(os.fspath(path), text.encode("utf-8"))
+
+
+class SetWriter:
+    """Append samples to a set file one at a time, as capture produces them.
+
+    Every sample is on disk (flushed and fsynced) when :meth:`append` returns, so a
+    capture killed at any time loses at most the sample being written. A new file gets
+    its header atomically. ``resume=True`` continues an existing file (or starts a
+    missing one): its header must have the same columns and robot, its rows are
+    validated, and a partial last line left by a killed writer is dropped (the file is
+    rewritten atomically without it). The file's own metadata is kept. ``len(writer)``
+    counts the samples in the file.
+    """
+
+    def __init__(self, path, joint_names, meta, quality_names=(), resume=False):
+        self.path = os.fspath(path)
+        self.joint_names = list(joint_names)
+        self.quality_names = list(quality_names)
+        empty = CalibrationSet.from_arrays(
+            self.joint_names, np.empty((0, len(self.joint_names))), np.empty((0, 3)),
+            quality={q: [] for q in self.quality_names}, meta=meta, path=self.path)
+        _check_meta(empty.meta, self.path)
+        self.meta = empty.meta
+        exists = os.path.lexists(self.path)
+        data = _read_bytes(self.path) if resume and exists else b""
+        if data.strip():
+            self._resume(data)
+        elif exists and not resume:
+            raise DataError("file exists; pass resume=True to continue it", path=self.path)
+        else:
+            write_set(self.path, empty)
+            self._n = 0
+        try:
+            self._file = open(self.path, "a", encoding="utf-8", newline="")
+        except OSError as exc:
+            raise DataError(f"cannot append: {exc.strerror or exc}", path=self.path) from exc
+
+    def _resume(self, data: bytes) -> None:
+        """Validate the existing file, then drop a partial last line (no line end)."""
+        end = data.rfind(b"\n") + 1
+        cs, columns, header_line = _parse(_decode(data[:end], self.path), self.path,
+                                          self.joint_names)
+        expected = _columns(self.joint_names, self.quality_names)
+        if columns != expected:
+            raise DataError(f"header {columns} does not match this capture's columns "
+                            f"{expected}", path=self.path, line=header_line)
+        if cs.meta.get("robot", self.meta["robot"]) != self.meta["robot"]:
+            raise DataError(f"file is for robot {cs.meta['robot']!r}, this capture for "
+                            f"{self.meta['robot']!r}", path=self.path)
+        if data[end:]:
+            _atomic_write(self.path, data[:end])
+        self.meta = cs.meta
+        self._n = len(cs)
+
+    def __len__(self) -> int:
+        return self._n
+
+    def append(self, joints, measured, valid=True, reason="", stamp=math.nan, source="",
+               quality: dict | None = None) -> None:
+        """Validate one sample and write it durably.
+
+        ``joints``: {name: angle} with exactly the writer's joints, or a sequence in
+        ``joint_names`` order (rad). ``measured``: (x, y, z) in the eye frame (m), or
+        None for a sample without a measurement (NaN). Quality values not given are NaN.
+        """
+        if isinstance(joints, Mapping):
+            unknown = sorted(set(joints) - set(self.joint_names))
+            missing = [n for n in self.joint_names if n not in joints]
+            if unknown or missing:
+                raise DataError(f"sample joints do not match the file: missing {missing}, "
+                                f"unknown {unknown}", path=self.path)
+            joints = [joints[n] for n in self.joint_names]
+        quality = dict(quality or {})
+        unknown = sorted(set(quality) - set(self.quality_names))
+        if unknown:
+            raise DataError(f"unknown quality fields {unknown}; the file has "
+                            f"{self.quality_names}", path=self.path)
+        cs = _assemble(self.joint_names, [joints], [(math.nan,) * 3 if measured is None
+                                                    else measured],
+                       [valid], [reason], [stamp], [source],
+                       {q: [quality.get(q, math.nan)] for q in self.quality_names},
+                       None, self.path)
+        _check_form(cs)
+        _check_values(cs, offset=self._n)
+        try:
+            self._file.write(_rows_text(cs))
+            self._file.flush()
+            os.fsync(self._file.fileno())
+        except OSError as exc:
+            raise DataError(f"cannot append: {exc.strerror or exc}", path=self.path) from exc
+        self._n += 1
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __enter__(self) -> SetWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def train_test_split(cs: CalibrationSet, test_fraction: float, seed: int = 0,
+                     ) -> tuple[CalibrationSet, CalibrationSet]:
+    """Split a set at random into (train, test), reproducibly for a given seed.
+
+    Valid and invalid samples are split separately, so each part gets
+    round(test_fraction * n) of each; both parts keep the file order.
+    """
+    if not 0 < test_fraction < 1:
+        raise ViscalError(f"test fraction {test_fraction} must be between 0 and 1")
+    rng = np.random.default_rng(seed)
+    test = np.zeros(len(cs), dtype=bool)
+    for group in (np.flatnonzero(cs.valid), np.flatnonzero(~cs.valid)):
+        test[rng.permutation(group)[:round(test_fraction * len(group))]] = True
+    return cs.subset(~test), cs.subset(test)
+
+
+# --- building and checking ---------------------------------------------------------
+
+def _floats(value, what: str, path) -> np.ndarray:
+    try:
+        return np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise DataError(f"{what} must be numbers", path=path) from None
+
+
+def _assemble(joint_names, joints, measured, valid, reason, stamp, source, quality, meta,
+              path) -> CalibrationSet:
+    """Coerce array-likes into a CalibrationSet (types only; shapes are _check_form's)."""
+    joint_names = list(joint_names)
+    joints = _floats(joints, "joints", path)
+    measured = _floats(measured, "measured", path)
+    n = len(measured)
+    if joints.size == 0:
+        joints = joints.reshape(0, len(joint_names))
+    if measured.size == 0:
+        measured = measured.reshape(0, 3)
+    if valid is None:
+        valid = np.ones(n, dtype=bool)
+    else:
+        valid = np.asarray(valid)
+        if valid.dtype != bool:
+            if not np.isin(valid, (0, 1)).all():
+                raise DataError("valid must be True/False or 1/0", path=path)
+            valid = valid.astype(bool)
+    return CalibrationSet(
+        joint_names=joint_names, joints=joints, measured=measured, valid=valid,
+        reason=[""] * n if reason is None else list(reason),
+        stamp=np.full(n, np.nan) if stamp is None else _floats(stamp, "stamp", path),
+        source=[""] * n if source is None else list(source),
+        quality={str(k): _floats(v, f"quality {k!r}", path)
+                 for k, v in (quality or {}).items()},
+        meta={str(k): str(v) for k, v in (meta or {}).items()},
+        path=None if path is None else os.fspath(path))
+
+
+def _check_names(joint_names, quality_names, path) -> None:
+    if not joint_names:
+        raise DataError("a calibration set needs at least one joint column", path=path)
+    seen = set(FIXED_COLUMNS)
+    for name in [*joint_names, *quality_names]:
+        if not isinstance(name, str) or not name or _BAD_NAME.search(name):
+            raise DataError(f"bad column name {name!r}: names must not be empty, start "
+                            f"with '#' or a space, end with a space, or contain a comma, "
+                            f"double quote or line break", path=path)
+        if name in seen:
+            raise DataError(f"column name {name!r} is used twice or is a fixed column "
+                            f"({', '.join(FIXED_COLUMNS)})", path=path)
+        seen.add(name)
+
+
+def _check_form(cs: CalibrationSet) -> None:
+    """Names, shapes, dtypes and text fields that a file can represent."""
+    _check_names(cs.joint_names, list(cs.quality), cs.path)
+    n = len(cs.measured)
+    shapes = {"joints": (cs.joints, (n, len(cs.joint_names))),
+              "measured": (cs.measured, (n, 3)), "valid": (cs.valid, (n,)),
+              "stamp": (cs.stamp, (n,)),
+              **{f"quality {k!r}": (v, (n,)) for k, v in cs.quality.items()}}
+    for what, (array, shape) in shapes.items():
+        if np.shape(array) != shape:
+            raise DataError(f"{what} has shape {np.shape(array)}, expected {shape}",
+                            path=cs.path)
+    for what, texts in (("reason", cs.reason), ("source", cs.source)):
+        if len(texts) != n:
+            raise DataError(f"{what} has {len(texts)} entries, expected {n}", path=cs.path)
+        for i, s in enumerate(texts):
+            if not isinstance(s, str) or _LINE_BREAK.search(s):
+                raise DataError(f"sample {i}: {what} must be text without line breaks, "
+                                f"not {s!r}", path=cs.path, column=what)
+
+
+def _check_values(cs: CalibrationSet, lines=None, offset: int = 0) -> None:
+    """Reject what would spoil a calibration: non-finite values in valid samples, angles
+    in degrees, lengths in millimetres. ``lines`` gives each sample's file line."""
+    def fail(i, column, message):
+        if lines is None:
+            raise DataError(f"sample {offset + i}: {message}", path=cs.path, column=column)
+        raise DataError(message, path=cs.path, line=int(lines[i]), column=column)
+
+    block = np.column_stack([cs.joints, cs.measured])
+    names = [*cs.joint_names, "x", "y", "z"]
+    bad = ~np.isfinite(block) & cs.valid[:, None]
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        fail(i, names[j], f"value {block[i, j]} in a valid sample; valid samples need finite "
+                          f"values")
+    bad = np.isfinite(cs.joints) & (np.abs(cs.joints) > MAX_ANGLE)
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        fail(i, names[j], f"angle {cs.joints[i, j]!r} looks like degrees; "
+                          f"viscal files are in radians")
+    bad = np.isfinite(cs.measured) & (np.abs(cs.measured) > MAX_LENGTH)
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        fail(i, "xyz"[j], f"{cs.measured[i, j]!r} looks like millimetres; "
+                          f"viscal files are in metres")
+
+
+def _check_meta(meta: dict[str, str], path) -> None:
+    """Metadata that write_set can write and read back unchanged."""
+    for key, value in meta.items():
+        if key in _WRITER_KEYS:
+            raise DataError(f"metadata key {key!r} is written by viscal itself; "
+                            f"remove it from meta", path=path)
+        if not _META_KEY.match(key):
+            raise DataError(f"bad metadata key {key!r}: use letters, digits, '_', '.', '-'",
+                            path=path)
+        if _LINE_BREAK.search(value) or value != value.strip():
+            raise DataError(f"metadata {key!r}: value {value!r} must be one line without "
+                            f"surrounding spaces", path=path)
+    if "robot" not in meta:
+        raise DataError("meta has no 'robot': name the robot model (name or path) whose "
+                        "joints these are", path=path)
+
+
+# --- files -------------------------------------------------------------------------
+
+def _columns(joint_names, quality_names) -> list[str]:
+    return [*joint_names, *FIXED_COLUMNS, *quality_names]
+
+
+def _header_text(joint_names, quality_names, meta) -> str:
+    lines = [f"# {SCHEMA_KEY}: {SCHEMA_VERSION}", f"# robot: {meta['robot']}",
+             f"# units: {UNITS}"]
+    if quality_names:
+        lines.append(f"# quality: {', '.join(quality_names)}")
+    lines += [f"# {k}: {v}" for k, v in meta.items() if k != "robot"]
+    return "\n".join(lines) + "\n" + ",".join(_columns(joint_names, quality_names)) + "\n"
+
+
+def _rows_text(cs: CalibrationSet) -> str:
+    """The sample rows as CSV; floats as repr, which reads back to the same float."""
+    def numbers(a):
+        return map(repr, a.tolist())
+
+    columns = [*(numbers(c) for c in cs.joints.T), *(numbers(c) for c in cs.measured.T),
+               ("1" if v else "0" for v in cs.valid), cs.reason, numbers(cs.stamp),
+               cs.source, *(numbers(q) for q in cs.quality.values())]
+    out = io.StringIO()
+    csv.writer(out, lineterminator="\n").writerows(zip(*columns))
+    return out.getvalue()
+
+
+def _atomic_write(path: str, data: bytes) -> None:
+    directory = os.path.dirname(os.path.abspath(path))
+    tmp = os.path.join(directory, f".{os.path.basename(path)}.{secrets.token_hex(6)}.tmp")
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        with open(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise DataError(f"cannot write: {exc.strerror or exc}", path=path) from exc
+    if os.name == "posix":  # make the rename itself durable
+        fd = os.open(directory, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _read_bytes(path: str) -> bytes:
+    try:
+        with open(path, "rb") as f:
+            return f.read()
+    except OSError as exc:
+        raise DataError(f"cannot read: {exc.strerror or exc}", path=path) from exc
+
+
+def _decode(data: bytes, path: str) -> str:
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise DataError("not UTF-8 text", path=path,
+                        line=data[:exc.start].count(b"\n") + 1) from None
+
+
+def _parse(text: str, path: str, joint_names) -> tuple[CalibrationSet, list[str], int]:
+    """Parse and validate a set file's text; also return its columns and header line."""
+    if not text.strip():
+        raise DataError("file is empty", path=path)
+    lines = text.replace("\r\n", "\n").split("\n")
+
+    meta, meta_line, header = {}, {}, None
+    for k, line in enumerate(lines):
+        stripped = line.strip()
+        if not stripped:
+            continue
+        if not stripped.startswith("#"):
+            header = k
+            break
+        m = _META_LINE.match(stripped)
+        if m:
+            key = m.group(1)
+            if key in meta:
+                raise DataError(f"metadata key {key!r} given twice", path=path, line=k + 1)
+            meta[key], meta_line[key] = m.group(2).strip(), k + 1
+    if header is None:
+        raise DataError("no header row (only comments and blank lines)", path=path)
+    version = meta.pop(SCHEMA_KEY, SCHEMA_VERSION)
+    if version != SCHEMA_VERSION:
+        raise DataError(f"unknown schema version {version!r} of {SCHEMA_KEY} (this viscal "
+                        f"reads version {SCHEMA_VERSION})", path=path,
+                        line=meta_line[SCHEMA_KEY])
+    units = meta.pop("units", UNITS)
+    if units.replace(" ", "").lower() != UNITS.replace(" ", ""):
+        raise DataError(f"units {units!r} are not supported; viscal files are in {UNITS}",
+                        path=path, line=meta_line["units"])
+    declared = [q.strip() for q in meta.pop("quality", "").split(",") if q.strip()]
+
+    header_line = header + 1
+    names, rows = _csv_rows(lines, header, path)
+    width = len(names)
+    names = [n.strip() for n in names]
+    trailing = width > 1 and names[-1] == ""
+    if trailing:
+        names.pop()
+    for k, name in enumerate(names):
+        if not name:
+            raise DataError(f"column {k + 1} has no name", path=path, line=header_line)
+        if name in names[:k]:
+            raise DataError("duplicate column", path=path, line=header_line, column=name)
+    row_lines = np.array([line for line, _ in rows], dtype=np.int64)
+    rows = [fields for _, fields in rows]
+    for i, fields in enumerate(rows):
+        if len(fields) != width:
+            raise DataError(f"{len(fields)} fields, the header has {width}", path=path,
+                            line=int(row_lines[i]))
+        if trailing and fields[-1]:
+            raise DataError(f"value {fields[-1]!r} in the unnamed last column", path=path,
+                            line=int(row_lines[i]))
+
+    for q in declared:
+        if q not in names:
+            raise DataError("quality column declared in the metadata is not in the header",
+                            path=path, line=meta_line["quality"], column=q)
+    for name in ("x", "y", "z"):
+        if name not in names:
+            raise DataError(f"missing column {name!r}", path=path, line=header_line,
+                            column=name)
+    extra = [n for n in names if n not in FIXED_COLUMNS]
+    if joint_names is None:
+        joint_names = [n for n in extra if n not in declared]
+        quality_names = [n for n in extra if n in declared]
+    else:
+        joint_names = list(joint_names)
+        _check_names(joint_names, [], path)
+        for name in joint_names:
+            if name not in names:
+                raise DataError(f"missing joint column {name!r}", path=path,
+                                line=header_line, column=name)
+        quality_names = [n for n in extra if n not in joint_names]
+    if not joint_names:
+        raise DataError("no joint columns", path=path, line=header_line)
+
+    cells = dict(zip(names, zip(*rows))) if rows else {name: () for name in names}
+    numeric = [n for n in names if n not in ("valid", "reason", "source")]
+    values, failures = {}, []
+    for name in numeric:
+        values[name], bad = _column_floats(cells[name])
+        if bad is not None:
+            failures.append((bad, names.index(name), name))
+    if failures:
+        i, _, name = min(failures)
+        raise DataError(f"{cells[name][i]!r} is not a number", path=path,
+                        line=int(row_lines[i]), column=name)
+    n = len(rows)
+    cs = CalibrationSet(
+        joint_names=joint_names,
+        joints=np.stack([values[j] for j in joint_names], axis=1),
+        measured=np.stack([values["x"], values["y"], values["z"]], axis=1),
+        valid=_column_bools(cells["valid"], path, row_lines) if "valid" in cells
+        else np.ones(n, dtype=bool),
+        reason=list(cells.get("reason", [""] * n)),
+        stamp=values.get("stamp", np.full(n, np.nan)),
+        source=list(cells.get("source", [""] * n)),
+        quality={q: values[q] for q in quality_names},
+        meta=meta, path=path)
+    _check_values(cs, row_lines)
+    return cs, names, header_line
+
+
+def _csv_rows(lines: list[str], header: int, path: str):
+    """Header fields and [(line number, fields)] of the non-blank lines after it.
+
+    Each record must be one physical line (viscal never writes line breaks in fields),
+    which keeps line numbers exact and makes a truncated file detectable.
+    """
+    numbers = [k + 1 for k in range(header, len(lines)) if lines[k].strip()]
+    reader = csv.reader((lines[k - 1] for k in numbers), strict=True)
+    records = []
+    try:
+        for fields in reader:
+            if reader.line_num != len(records) + 1:
+                raise csv.Error("quoted field runs past the end of the line")
+            records.append(fields)
+    except csv.Error as exc:
+        raise DataError(f"malformed CSV: {exc}", path=path,
+                        line=numbers[len(records)]) from None
+    return records[0], list(zip(numbers[1:], records[1:]))
+
+
+def _column_floats(cells) -> tuple[np.ndarray, int | None]:
+    """A column of text as float64 (blank -> NaN) and the index of the first cell that is
+    not a number, or None. Fast path: all cells are numbers."""
+    try:
+        return np.fromiter(map(float, cells), np.float64, len(cells)), None
+    except ValueError:
+        out = np.empty(len(cells))
+        for i, cell in enumerate(cells):
+            try:
+                out[i] = float(cell) if cell.strip() else math.nan
+            except ValueError:
+                return out, i
+        return out, None
+
+
+def _column_bools(cells, path: str, row_lines) -> np.ndarray:
+    try:
+        return np.fromiter((_BOOLS[c.strip().lower()] for c in cells), bool, len(cells))
+    except KeyError:
+        i = next(i for i, c in enumerate(cells) if c.strip().lower() not in _BOOLS)
+        raise DataError(f"valid must be 0, 1, true or false, not {cells[i]!r}", path=path,
+                        line=int(row_lines[i]), column="valid") from None
