@@ -16,6 +16,10 @@ from viscal.errors import ViscalError
 
 # Modules whose ``register(subparsers)`` adds sub-commands, in help order.
 _COMMAND_MODULES = [
+    "viscal.demo",
+    "viscal.sim.cli",
+    "viscal.calibrate.cli",
+    "viscal.robots.cli",
 ]
 
 

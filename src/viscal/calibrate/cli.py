@@ -1,0 +1,125 @@
+"""CLI: ``viscal calibrate`` and ``viscal evaluate``."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+
+from viscal.calibrate.engine import LOSSES, SOLVERS, Options, calibrate_set
+from viscal.calibrate.evaluate import distances, stats
+from viscal.calibrate.selection import MODES, select
+from viscal.dataset import read_set, train_test_split
+from viscal.errors import CalibrationError, ModelError
+from viscal.report.summary import result_dict, result_text
+from viscal.report.tables import error_line
+from viscal.robots import load_model, load_robot, save_model
+
+
+def _csv_list(text: str | None) -> list[str]:
+    return [t for t in (text or "").split(",") if t.strip()]
+
+
+def _model(args):
+    model = load_robot(args.robot)
+    if getattr(args, "initial", None):
+        init = load_model(args.initial)
+        if init.names != model.names:
+            raise ModelError(f"initial model {args.initial!r} does not have the parameters of "
+                             f"robot {args.robot!r}", path=args.initial)
+        model = init
+    return model
+
+
+def _test_stats(model, calibrated, cs):
+    idx = np.flatnonzero(cs.valid)
+    q = cs.joint_matrix(model.joint_names)[idx]
+    y = cs.measured[idx]
+    return stats(distances(model, q, y)), stats(distances(calibrated, q, y))
+
+
+def run_calibrate(args) -> int:
+    model = _model(args)
+    data = read_set(args.data, model.joint_names)
+    test = None
+    if args.test and args.holdout:
+        raise CalibrationError("give either --holdout or --test, not both")
+    if args.holdout:
+        if not 0 < args.holdout < 1:
+            raise CalibrationError(f"--holdout must be a fraction in (0, 1), got {args.holdout}")
+        data, test = train_test_split(data, args.holdout, seed=args.seed)
+    elif args.test:
+        test = read_set(args.test, model.joint_names)
+    sel = select(model, args.mode, free=_csv_list(args.free), fixed=_csv_list(args.fixed),
+                 ties=args.tie)
+    opts = Options(solver=args.solver, loss=args.loss, reject=not args.no_reject,
+                   reject_k=args.reject_k, seed=args.seed)
+    res = calibrate_set(model, data, args.mode, sel, opts)
+    tb = ta = None
+    if test is not None:
+        tb, ta = _test_stats(model, res.model, test)
+    if args.output:
+        save_model(res.model, args.output)
+    if args.json:
+        out = result_dict(res, tb, ta)
+        out["output"] = args.output
+        json.dump(out, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        title = {"daily": "D-H PARAMETERS AFTER DAILY CALIBRATION",
+                 "full": "D-H PARAMETERS AFTER FULL CALIBRATION"}.get(
+            args.mode, f"PARAMETERS AFTER {args.mode.upper()} CALIBRATION")
+        print(result_text(res, title, tb, ta))
+        if args.output:
+            print(f"\nCalibrated model written to {args.output}")
+    return 0
+
+
+def run_evaluate(args) -> int:
+    model = _model(args)
+    cs = read_set(args.data, model.joint_names)
+    idx = np.flatnonzero(cs.valid)
+    d = distances(model, cs.joint_matrix(model.joint_names)[idx], cs.measured[idx])
+    st = stats(d)
+    if args.json:
+        json.dump({"robot": model.name, "data": args.data, "errors": st,
+                   "n_invalid": int((~cs.valid).sum()),
+                   "per_sample": [{"index": int(i), "error": float(e)} for i, e in zip(idx, d)]},
+                  sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print(error_line(f"{model.name} on {args.data}", st))
+        if (~cs.valid).any():
+            print(f"({int((~cs.valid).sum())} invalid samples not evaluated)")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("calibrate", help="estimate kinematic parameters from a calibration set",
+                       description="Calibrate a robot model on a calibration set (SI units).")
+    p.add_argument("data", help="calibration set (CSV)")
+    p.add_argument("--robot", required=True, help="built-in robot name or model file")
+    p.add_argument("--mode", choices=MODES, default="full")
+    p.add_argument("--initial", help="model file to start from (e.g. a previous full calibration)")
+    p.add_argument("--free", help="custom mode: groups and glob patterns to free, comma-separated")
+    p.add_argument("--fixed", help="groups or patterns to hold fixed, comma-separated")
+    p.add_argument("--tie", action="append", help="custom tie 'follower = [factor*]leader' (repeatable)")
+    p.add_argument("--holdout", type=float, help="fraction of samples held out for testing")
+    p.add_argument("--test", help="separate test set (CSV)")
+    p.add_argument("--solver", choices=SOLVERS, default="lm")
+    p.add_argument("--loss", choices=LOSSES, default="linear")
+    p.add_argument("--no-reject", action="store_true", help="keep gross outliers")
+    p.add_argument("--reject-k", type=float, default=3.5,
+                   help="outlier threshold in robust standard deviations (default 3.5)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the holdout split and restarts")
+    p.add_argument("-o", "--output", help="write the calibrated model (YAML) here")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_calibrate)
+
+    e = sub.add_parser("evaluate", help="distance errors of a model on a calibration set")
+    e.add_argument("data")
+    e.add_argument("--robot", required=True, help="built-in robot name or model file")
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(func=run_evaluate)
+

@@ -1,0 +1,161 @@
+"""Which parameters a calibration estimates: free names, tied names, and the modes.
+
+One code path serves every calibration: a :class:`Selection` maps a vector ``x`` of free
+("leader") values to the model's full parameter vector, ``p = base + M x`` where ``M``
+(P, F) has a 1 at each leader and ``factor`` at each follower tied to it
+(``follower = factor * leader``, the paper's symmetric pairs).
+
+Modes:
+
+* ``daily``    -- the joint-angle offsets (group ``offsets``), the paper's II-B;
+* ``full``     -- offsets plus every DH length that is not zero and every DH angle that is
+  not 0 or +-90 deg, with the model's designed ties (the paper's II-C);
+* ``complete`` -- every parameter: DH, base transforms, camera mounting, fixture offset;
+  identifiability analysis then keeps those the data can determine;
+* ``custom``   -- names the user frees: group names (``offsets``, ``geometry``, ``base``,
+  ``camera``, ``target``) and glob patterns over names (``arm.*.theta``), minus ``fixed``
+  patterns, with the user's ties.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from viscal.errors import CalibrationError
+from viscal.kinematics.elements import ANGLE, Tie
+from viscal.kinematics.model import RobotModel
+
+MODES = ("daily", "full", "complete", "custom")
+GROUPS = ("offsets", "geometry", "base", "camera", "target")
+# When parameters are confounded, the one earlier in this order is kept (estimated).
+PRIORITY = {"offsets": 0, "target": 1, "camera": 2, "geometry": 3, "base": 4}
+
+
+@dataclass
+class Selection:
+    """Free (leader) parameter names and ties for one model."""
+
+    model: RobotModel
+    free: list[str]
+    ties: list[Tie] = field(default_factory=list)
+
+    def __post_init__(self):
+        idx = self.model.index
+        self.free_index = np.array([idx[n] for n in self.free], dtype=int)
+        m = np.zeros((self.model.n_params, len(self.free)))
+        m[self.free_index, np.arange(len(self.free))] = 1.0
+        col = {n: k for k, n in enumerate(self.free)}
+        for t in self.ties:
+            m[idx[t.follower], col[t.leader]] = t.factor
+        self.matrix = m
+        self._moving = m.any(axis=1)
+
+    def __len__(self) -> int:
+        return len(self.free)
+
+    def x_of(self, params: np.ndarray) -> np.ndarray:
+        """Free values of a full parameter vector."""
+        return params[self.free_index].copy()
+
+    def expand(self, x: np.ndarray, base: np.ndarray) -> np.ndarray:
+        """The full parameter vector with free values ``x``; tied followers follow."""
+        p = base.copy()
+        p[self._moving] = (self.matrix @ x)[self._moving]
+        return p
+
+    def restrict(self, keep: list[str]) -> "Selection":
+        """The same selection with only the ``keep`` leaders free (ties of dropped leaders
+        are dropped too: their followers stay at their current values)."""
+        ks = set(keep)
+        return Selection(self.model, [n for n in self.free if n in ks],
+                         [t for t in self.ties if t.leader in ks])
+
+    def followers_of(self, leader: str) -> list[Tie]:
+        return [t for t in self.ties if t.leader == leader]
+
+    def priority(self) -> list[int]:
+        """Rank of each free parameter when confounded ones compete (lower is kept)."""
+        info = {i.name: i for i in self.model.infos}
+        return [PRIORITY.get(info[n].group, 9) for n in self.free]
+
+
+def _is_right_angle_or_zero(v: float) -> bool:
+    return abs(np.remainder(v + np.pi / 4, np.pi / 2) - np.pi / 4) < 1e-9
+
+
+def parse_tie(text: str, model: RobotModel) -> Tie:
+    """``"arm.shoulder_pitch.a = -arm.shoulder_roll.a"`` or ``"b = 0.5*a"`` -> Tie."""
+    m = re.fullmatch(r"\s*([\w.\-]+)\s*=\s*([+-]?\s*[0-9.eE+-]*)\s*\*?\s*([\w.\-]+)\s*", text)
+    if not m:
+        raise CalibrationError(f"cannot read tie {text!r}: write 'follower = [factor*]leader'")
+    follower, factor_txt, leader = m.group(1), m.group(2).replace(" ", ""), m.group(3)
+    factor = {"": 1.0, "+": 1.0, "-": -1.0}.get(factor_txt)
+    if factor is None:
+        try:
+            factor = float(factor_txt)
+        except ValueError:
+            raise CalibrationError(f"cannot read the factor {factor_txt!r} of tie {text!r}") from None
+    for n in (follower, leader):
+        if n not in model.index:
+            raise CalibrationError(f"tie {text!r} names unknown parameter {n!r}")
+    return Tie(follower, leader, factor)
+
+
+def expand_patterns(model: RobotModel, patterns: list[str]) -> list[str]:
+    """Parameter names matching group names or glob patterns, in model order."""
+    chosen: set[str] = set()
+    for pat in patterns:
+        pat = pat.strip()
+        if not pat:
+            continue
+        if pat in GROUPS:
+            hits = [i.name for i in model.infos if i.group == pat]
+        else:
+            hits = fnmatch.filter(model.names, pat)
+        if not hits:
+            raise CalibrationError(f"{pat!r} matches no parameter of model {model.name!r} "
+                                   f"(groups: {', '.join(GROUPS)}; or a glob such as 'arm.*.theta')")
+        chosen.update(hits)
+    return [n for n in model.names if n in chosen]
+
+
+def select(model: RobotModel, mode: str, free: list[str] | None = None,
+           fixed: list[str] | None = None, ties: list[str] | None = None) -> Selection:
+    """The parameters a ``mode`` calibration estimates on ``model``."""
+    if mode not in MODES:
+        raise CalibrationError(f"unknown calibration mode {mode!r} ({', '.join(MODES)})")
+    tie_list: list[Tie] = []
+    if mode == "daily":
+        names = [i.name for i in model.infos if i.group == "offsets"]
+    elif mode == "full":
+        names = []
+        for i, v in zip(model.infos, model.values):
+            if i.group == "offsets":
+                names.append(i.name)
+            elif i.group == "geometry" and i.field in ("d", "a") and v != 0.0:
+                names.append(i.name)
+            elif i.group == "geometry" and i.field in ("alpha", "beta") and not _is_right_angle_or_zero(v):
+                names.append(i.name)
+        tie_list = list(model.ties)
+    elif mode == "complete":
+        names = list(model.names)
+        tie_list = []
+    else:
+        if not free:
+            raise CalibrationError("custom mode needs the parameters to free (--free GROUP,PATTERN,...)")
+        names = expand_patterns(model, free)
+        tie_list = [parse_tie(t, model) for t in (ties or [])]
+    if fixed:
+        drop = set(expand_patterns(model, fixed))
+        names = [n for n in names if n not in drop]
+    chosen = set(names)
+    tie_list = [t for t in tie_list if t.leader in chosen and t.follower in chosen]
+    followers = {t.follower for t in tie_list}
+    leaders = [n for n in names if n not in followers]
+    if not leaders:
+        raise CalibrationError(f"mode {mode!r} leaves no parameter of model {model.name!r} free")
+    return Selection(model, leaders, tie_list)

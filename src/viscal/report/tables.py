@@ -1,0 +1,100 @@
+"""Plain-text tables in the paper's layout (DH parameters in degrees and cm, labelled) and
+the other parameters and error summaries. Displays only: every API and file stays SI."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from viscal.kinematics.elements import ANGLE, DHJoint
+from viscal.kinematics.model import RobotModel
+
+DH_ROWS = (("theta", "θ_j", "deg"), ("d", "d_j", "cm"), ("alpha", "α_j", "deg"),
+           ("a", "a_j", "cm"), ("beta", "β_j", "deg"))
+
+
+def _title(name: str) -> str:
+    return name.replace("_", " ").title()
+
+
+def _display(kind: str, v: float) -> float:
+    return math.degrees(v) if kind == ANGLE else v * 100.0
+
+
+def dh_columns(model: RobotModel) -> list[tuple[str, str, DHJoint]]:
+    """(chain, column title, row) for every DH row, arm first then head (Table I order)."""
+    cols = []
+    for cname in (model.arm, model.head):
+        for el in model.chains[cname].elements:
+            if isinstance(el, DHJoint):
+                title = _title(el.name)
+                if cname == model.head and not title.lower().startswith(cname.lower()):
+                    title = f"{_title(cname)} {title}"
+                cols.append((cname, title, el))
+    return cols
+
+
+def dh_table(model: RobotModel, title: str, sigmas: dict[str, float] | None = None,
+             only: tuple[str, ...] | None = None, width: int = 9) -> str:
+    """The model's DH parameters like the paper's Tables I-IV. ``sigmas`` (SI, by
+    parameter name) adds a ± row under each parameter row; ``only`` limits the rows
+    (e.g. ``("theta",)`` for a daily calibration, as in Tables III and IV)."""
+    cols = dh_columns(model)
+    head_w = 12
+    lines = [title, ""]
+    names = [c[1] for c in cols]
+    wrapped = [n.split(" ", 1) if len(n) > width and " " in n else [n, ""] for n in names]
+    lines.append(" " * head_w + "".join(f"{w[0]:>{width + 1}}" for w in wrapped))
+    if any(w[1] for w in wrapped):
+        lines.append(" " * head_w + "".join(f"{w[1]:>{width + 1}}" for w in wrapped))
+    for field, label, unit in DH_ROWS:
+        if only is not None and field not in only:
+            continue
+        if field == "beta" and all(el.beta is None for _, _, el in cols):
+            continue
+        cells, scells = [], []
+        for cname, _, el in cols:
+            v = getattr(el, field)
+            pname = f"{cname}.{el.name}.{field}"
+            kind = ANGLE if field in ("theta", "alpha", "beta") else "length"
+            if v is None:
+                cells.append("-")
+                scells.append("")
+                continue
+            cells.append(f"{_display(kind, v):.3f}")
+            s = (sigmas or {}).get(pname, float("nan"))
+            scells.append(f"±{_display(kind, s):.3f}" if np.isfinite(s) else "")
+        lines.append(f"{label + ' (' + unit + ')':<{head_w}}" + "".join(f"{c:>{width + 1}}" for c in cells))
+        if sigmas is not None and any(scells):
+            lines.append(f"{'  σ':<{head_w}}" + "".join(f"{c:>{width + 1}}" for c in scells))
+    return "\n".join(lines)
+
+
+def other_parameters(model: RobotModel, names: list[str] | None = None,
+                     sigmas: dict[str, float] | None = None) -> str:
+    """Non-DH parameters (base transforms, camera mounting, fixture) in cm and degrees."""
+    rows = []
+    for info, v in zip(model.infos, model.values):
+        if info.chain is not None and info.field in ("theta", "d", "a", "alpha", "beta") and \
+                isinstance(_element(model, info.chain, info.element), DHJoint):
+            continue
+        if names is not None and info.name not in names:
+            continue
+        unit = "deg" if info.kind == ANGLE else "cm"
+        s = (sigmas or {}).get(info.name, float("nan"))
+        sig = f" ± {_display(info.kind, s):.3f}" if np.isfinite(s) else ""
+        rows.append(f"  {info.name:<22} {_display(info.kind, v):>10.3f}{sig} {unit}")
+    return "\n".join(rows)
+
+
+def _element(model: RobotModel, chain: str, name: str):
+    return next(e for e in model.chains[chain].elements if e.name == name)
+
+
+def error_line(label: str, st: dict) -> str:
+    """One line of distance-error statistics, in cm (the paper's unit)."""
+    if not st or st.get("n", 0) == 0:
+        return f"{label:<34} (no samples)"
+    return (f"{label:<34} mean {st['mean'] * 100:6.2f} cm   median {st['median'] * 100:6.2f}   "
+            f"rms {st['rms'] * 100:6.2f}   max {st['max'] * 100:6.2f}   (n = {st['n']})")

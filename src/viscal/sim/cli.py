@@ -1,0 +1,73 @@
+"""CLI: ``viscal simulate`` -- a calibration set from the simulated robot's kinematics."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from viscal.calibrate.evaluate import distances, stats
+from viscal.dataset import CalibrationSet, write_set
+from viscal.errors import CalibrationError
+from viscal.report.tables import error_line
+from viscal.robots import load_robot, save_model
+from viscal.sim.truth import as_built, drift_offsets, measure, sample_configurations
+
+
+def simulate_set(robot: str, n: int, noise: float, seed: int, day: int, sample_seed: int,
+                 outliers: float = 0.0):
+    """(nominal model, true model for that day, CalibrationSet) of ``n`` samples.
+
+    ``seed`` fixes the as-built errors, ``day`` the joint offsets (a power cycle),
+    ``sample_seed`` the configurations and noise. A fraction ``outliers`` of the samples
+    get a gross error of 10-40 cm in a random direction (a wrong detection)."""
+    if n < 1:
+        raise CalibrationError(f"-n must be at least 1, got {n}")
+    if noise < 0 or not np.isfinite(noise):
+        raise CalibrationError(f"--noise must be a non-negative length in m, got {noise}")
+    if not 0 <= outliers < 1:
+        raise CalibrationError(f"--outliers must be a fraction in [0, 1), got {outliers}")
+    nominal = load_robot(robot)
+    truth = drift_offsets(as_built(nominal, seed), seed, day)
+    rng = np.random.default_rng([sample_seed, 0xC0F])
+    q = sample_configurations(truth, n, rng)
+    y = measure(truth, q, noise, rng)
+    k = int(round(outliers * n))
+    if k:
+        bad = rng.choice(n, k, replace=False)
+        direction = rng.normal(size=(k, 3))
+        direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+        y[bad] += direction * rng.uniform(0.10, 0.40, size=(k, 1))
+    meta = {"robot": robot, "source": "viscal simulate (kinematic)", "seed": str(seed),
+            "day": str(day), "sample-seed": str(sample_seed), "noise": f"{noise:g} m per axis",
+            "outliers": f"{outliers:g}"}
+    cs = CalibrationSet.from_arrays(nominal.joint_names, q, y, meta=meta,
+                                    source=[f"sim:{seed}:{day}:{sample_seed}:{i}" for i in range(n)])
+    return nominal, truth, cs
+
+
+def run_simulate(args) -> int:
+    nominal, truth, cs = simulate_set(args.robot, args.n, args.noise, args.seed, args.day,
+                                      args.sample_seed, args.outliers)
+    write_set(args.output, cs)
+    if args.truth:
+        save_model(truth, args.truth)
+    q = cs.joints
+    print(f"{len(cs)} samples of simulated {args.robot} (seed {args.seed}, day {args.day}, "
+          f"sample seed {args.sample_seed}, noise {args.noise * 100:g} cm per axis) -> {args.output}")
+    print(error_line("  nominal model error", stats(distances(nominal, q, cs.measured))))
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("simulate", help="simulate a calibration set (kinematic simulator)",
+                       description="Simulate a robot whose kinematics differ from nominal and "
+                                   "write what its eyes would measure.")
+    p.add_argument("--robot", default="robonaut-a", help="built-in robot name or model file")
+    p.add_argument("-n", type=int, default=67, help="number of configurations")
+    p.add_argument("--noise", type=float, default=0.01, help="measurement noise, m per axis")
+    p.add_argument("--seed", type=int, default=0, help="the simulated robot's as-built errors")
+    p.add_argument("--day", type=int, default=0, help="power cycle: re-draws the joint offsets")
+    p.add_argument("--sample-seed", type=int, default=0, help="configurations and noise")
+    p.add_argument("--outliers", type=float, default=0.0, help="fraction of gross outliers")
+    p.add_argument("-o", "--output", required=True, help="calibration set to write (CSV)")
+    p.add_argument("--truth", help="also write the true model (YAML)")
+    p.set_defaults(func=run_simulate)
