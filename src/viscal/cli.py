@@ -47,6 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     except ViscalError as exc:
         print(f"viscal {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into e.g. `head`
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         print(f"viscal {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -5,9 +5,10 @@ Residuals are ``r_i = P_e,i(params) - P_v,i`` (m, eye frame, 3 per sample). The 
 solver is Levenberg-Marquardt (``scipy.optimize.least_squares``, method 'lm') with the
 analytic Jacobian and Jacobian-based parameter scaling; a robust loss (Huber, soft-L1,
 Cauchy) switches to the trust-region reflective method. Gross outliers are rejected
-automatically: after each fit, samples with a residual component beyond ``reject_k``
-robust standard deviations (1.4826 x MAD of the inliers' components) are set aside and the
-fit is repeated until the inlier set is stable; every rejected sample is listed with its
+automatically: after each fit, samples whose residual distance exceeds ``reject_k``
+robust per-axis standard deviations (1.4826 x MAD of the inliers' residual components;
+for Gaussian noise a distance beyond 4.5 sigma has probability 1.5e-4) are set aside and
+the fit is repeated until the inlier set is stable; every rejected sample is listed with its
 reason. The paper's method, Nelder-Mead on the sum of distances with restarts, is kept as
 a reference solver.
 
@@ -50,7 +51,7 @@ class Options:
     solver: str = "lm"
     loss: str = "linear"
     reject: bool = True
-    reject_k: float = 3.5
+    reject_k: float = 4.5
     max_reject_fraction: float = 0.3
     prior_sigma_angle: float = math.radians(10.0)
     prior_sigma_length: float = 0.05
@@ -255,7 +256,7 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
         for _ in range(10 if opts.reject else 0):
             r_all = prob.all_residuals(x)
             sig = _robust_sigma(r_all[mask])
-            worst = np.abs(r_all).max(axis=1)
+            worst = np.linalg.norm(r_all, axis=1)
             new_mask = worst <= opts.reject_k * sig
             if new_mask.sum() < (1 - opts.max_reject_fraction) * len(q):
                 message = (f"outlier rejection stopped: more than {opts.max_reject_fraction:.0%} "
@@ -267,7 +268,7 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
                 break
             mask = new_mask
             rejected = {int(i): f"residual {worst[i] * 100:.2f} cm > {opts.reject_k:g} x "
-                                f"robust sigma {sig * 100:.2f} cm" for i in np.flatnonzero(~mask)}
+                                f"robust sigma {sig * 100:.2f} cm per axis" for i in np.flatnonzero(~mask)}
             prob, x = run(cur, x, mask)
             nfev += prob.nfev
         # 3. weak observability: hold the worst parameter the data cannot pin down
