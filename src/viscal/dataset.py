@@ -369,17 +369,17 @@ def _check_values(cs: CalibrationSet, lines=None, offset: int = 0) -> None:
     bad = ~np.isfinite(block) & cs.valid[:, None]
     if bad.any():
         i, j = np.argwhere(bad)[0]
-        fail(i, names[j], f"value {block[i, j]} in a valid sample; valid samples need finite "
-                          f"values")
+        fail(i, names[j], f"value {float(block[i, j])!r} in a valid sample; valid samples "
+                          f"need finite values")
     bad = np.isfinite(cs.joints) & (np.abs(cs.joints) > MAX_ANGLE)
     if bad.any():
         i, j = np.argwhere(bad)[0]
-        fail(i, names[j], f"angle {cs.joints[i, j]!r} looks like degrees; "
+        fail(i, names[j], f"angle {float(cs.joints[i, j])!r} looks like degrees; "
                           f"viscal files are in radians")
     bad = np.isfinite(cs.measured) & (np.abs(cs.measured) > MAX_LENGTH)
     if bad.any():
         i, j = np.argwhere(bad)[0]
-        fail(i, "xyz"[j], f"{cs.measured[i, j]!r} looks like millimetres; "
+        fail(i, "xyz"[j], f"{float(cs.measured[i, j])!r} looks like millimetres; "
                           f"viscal files are in metres")
 
 
