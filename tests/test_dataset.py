@@ -146,6 +146,19 @@ def test_file_layout_is_as_documented(tmp_path):
     assert lines[-1] == "" and len(lines) == 10
 
 
+def test_example_in_the_docs_reads(tmp_path):
+    doc = open(os.path.join(os.path.dirname(__file__), "..", "docs", "calibration-set.md"),
+               encoding="utf-8").read()
+    example = doc.split("## Example\n\n```\n", 1)[1].split("```", 1)[0]
+    cs = read_set(put(tmp_path, example))
+    assert cs.joint_names == ["arm.shoulder_roll", "arm.elbow_pitch", "neck.yaw", "neck.pitch"]
+    assert list(cs.quality) == ["n_points", "rms"]
+    assert cs.meta == {"robot": "robonaut-a", "day": "2024-05-14",
+                       "created": "2024-05-14T09:12:03Z"}
+    assert cs.valid.tolist() == [True, False, True]
+    assert cs.source[0] == "cap1,frame 0" and cs.reason[1] == "fixture not found"
+
+
 def test_read_good_file(tmp_path):
     cs = read_set(put(tmp_path, GOOD))
     assert cs.joint_names == ["arm.j1", "neck.yaw"]

@@ -240,11 +240,12 @@ class SetWriter:
         if unknown:
             raise DataError(f"unknown quality fields {unknown}; the file has "
                             f"{self.quality_names}", path=self.path)
-        cs = _assemble(self.joint_names, [joints], [(math.nan,) * 3 if measured is None
-                                                    else measured],
-                       [valid], [reason], [stamp], [source],
-                       {q: [quality.get(q, math.nan)] for q in self.quality_names},
-                       None, self.path)
+        if measured is None:
+            measured = (math.nan,) * 3
+        cs = _assemble(self.joint_names, [joints], [measured], valid=[valid], reason=[reason],
+                       stamp=[stamp], source=[source],
+                       quality={q: [quality.get(q, math.nan)] for q in self.quality_names},
+                       meta=None, path=self.path)
         _check_form(cs)
         _check_values(cs, offset=self._n)
         try:
@@ -304,7 +305,7 @@ def _assemble(joint_names, joints, measured, valid, reason, stamp, source, quali
     if valid is None:
         valid = np.ones(n, dtype=bool)
     else:
-        valid = np.asarray(valid)
+        valid = np.array(valid)
         if valid.dtype != bool:
             if not np.isin(valid, (0, 1)).all():
                 raise DataError("valid must be True/False or 1/0", path=path)
