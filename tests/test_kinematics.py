@@ -108,6 +108,11 @@ def test_jacobians_match_finite_differences(rows_arm, rows_neck, base_a, base_n,
         num_q = np.stack([(m.predict(q + h * eye_q[k]).points - m.predict(q - h * eye_q[k]).points)
                           / (2 * h) for k in range(len(m.joint_names))], axis=-1)
         np.testing.assert_allclose(pred.d_joints, num_q, atol=1e-7)
+    # a Jacobian restricted to some parameters gives exactly those columns
+    wrt = rng.choice(m.n_params, size=min(5, m.n_params), replace=False)
+    part = m.predict(q, jacobian=True, wrt=wrt)
+    np.testing.assert_allclose(part.d_params, pred.d_params[:, :, wrt], atol=1e-13)
+    np.testing.assert_array_equal(part.points, pred.points)
 
 
 @settings(max_examples=50, deadline=None)

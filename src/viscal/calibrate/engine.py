@@ -134,9 +134,9 @@ class _Problem:
     def _eval(self, x: np.ndarray):
         if self._x is None or not np.array_equal(x, self._x):
             p = self.sel.expand(x, self.base)
-            pred = self.model.predict(self.q[self.mask], p, jacobian=True)
+            pred = self.model.predict(self.q[self.mask], p, jacobian=True, wrt=self.sel.moving)
             self._r = (pred.points - self.measured[self.mask]).ravel()
-            self._j = (pred.d_params @ self.sel.matrix).reshape(-1, len(self.sel))
+            self._j = (pred.d_params @ self.sel.matrix[self.sel.moving]).reshape(-1, len(self.sel))
             self._x = x.copy()
             self.nfev += 1
         return self._r, self._j

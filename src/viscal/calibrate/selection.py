@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from viscal.errors import CalibrationError
-from viscal.kinematics.elements import ANGLE, Tie
+from viscal.kinematics.elements import Tie
 from viscal.kinematics.model import RobotModel
 
 MODES = ("daily", "full", "complete", "custom")
@@ -53,6 +53,7 @@ class Selection:
             m[idx[t.follower], col[t.leader]] = t.factor
         self.matrix = m
         self._moving = m.any(axis=1)
+        self.moving = np.flatnonzero(self._moving)  # indices of the parameters x moves
 
     def __len__(self) -> int:
         return len(self.free)

@@ -56,59 +56,62 @@ class Frames:
     origin: np.ndarray
 
 
-def op_values(ops: list[Op], params: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Values of every operation for every configuration: (N, K)."""
-    n = q.shape[0]
-    vals = np.empty((n, len(ops)))
-    for k, op in enumerate(ops):
-        v = params[op.param] if op.param is not None else op.const
-        if op.joint is not None:
-            vals[:, k] = v + op.scale * q[:, op.joint]
-        else:
-            vals[:, k] = v
+def op_values(ops: list[Op], params: np.ndarray, q: np.ndarray) -> list:
+    """Value of every operation: a float where it does not depend on the configuration,
+    else an (N,) array."""
+    vals = []
+    for op in ops:
+        v = float(params[op.param]) if op.param is not None else op.const
+        vals.append(v + op.scale * q[:, op.joint] if op.joint is not None else v)
     return vals
 
 
 def forward(ops: list[Op], params: np.ndarray, q: np.ndarray,
             rot0: np.ndarray | None = None, pos0: np.ndarray | None = None,
-            keep: bool = True) -> Frames:
+            keep: bool | list[int] = True) -> Frames:
     """Forward kinematics of a chain for configurations ``q`` (N, J).
 
     Starts from the base frame (``rot0`` (3, 3) / ``pos0`` (3,), identity by default) and
     applies every operation in order. With ``keep`` the axis and origin of every operation
-    are recorded (needed for Jacobians)."""
+    are recorded (needed for Jacobians); ``keep`` may instead list the (increasing) indices
+    of the operations to record, in which case ``Frames.axis``/``origin`` hold only those.
+    The frame's rotation is kept as three (N, 3)
+    column arrays, so an operation whose value is the same for every sample costs two
+    scaled additions, and a zero translation nothing."""
     n = q.shape[0]
-    vals = op_values(ops, params, q)
-    rot = np.empty((n, 3, 3))
-    rot[:] = np.eye(3) if rot0 is None else rot0
-    pos = np.zeros((n, 3))
-    if pos0 is not None:
-        pos[:] = pos0
-    k_ops = len(ops)
-    axis = np.empty((n, k_ops, 3)) if keep else None
-    origin = np.empty((n, k_ops, 3)) if keep else None
-    for k, op in enumerate(ops):
-        v = vals[:, k]
+    r0 = np.eye(3) if rot0 is None else np.asarray(rot0, dtype=float)
+    cols = [np.repeat(r0[:, k][None, :], n, axis=0) for k in range(3)]
+    pos = np.zeros((n, 3)) if pos0 is None else np.repeat(np.asarray(pos0, float)[None, :], n, axis=0)
+    if keep is True:
+        keep = list(range(len(ops)))
+    slot = {k: r for r, k in enumerate(keep or [])}
+    axis = np.empty((n, len(slot), 3)) if slot else None
+    origin = np.empty((n, len(slot), 3)) if slot else None
+    for k, (op, v) in enumerate(zip(ops, op_values(ops, params, q))):
         a = op.axis
         if op.kind == "r":
             i, j = (a + 1) % 3, (a + 2) % 3
-            c = np.cos(v)[:, None]
-            s = np.sin(v)[:, None]
-            ci = rot[:, :, i].copy()
-            cj = rot[:, :, j]
-            rot[:, :, i] = c * ci + s * cj
-            rot[:, :, j] = c * cj - s * ci
-        else:
-            pos += v[:, None] * rot[:, :, a]
-        if keep:
-            axis[:, k] = rot[:, :, a]
-            origin[:, k] = pos
+            if isinstance(v, float):
+                c, s = np.cos(v), np.sin(v)
+            else:
+                c, s = np.cos(v)[:, None], np.sin(v)[:, None]
+            ci, cj = cols[i], cols[j]
+            cols[i] = c * ci + s * cj
+            cols[j] = c * cj - s * ci
+        elif not (isinstance(v, float) and v == 0.0):
+            pos = pos + (v if isinstance(v, float) else v[:, None]) * cols[a]
+        r = slot.get(k)
+        if r is not None:
+            axis[:, r] = cols[a]
+            origin[:, r] = pos
+    rot = np.stack(cols, axis=2)
     return Frames(rot=rot, pos=pos, axis=axis, origin=origin)
 
 
 def point_jacobian(frames: Frames, ops: list[Op], point: np.ndarray) -> np.ndarray:
     """Derivative of ``point`` (N, 3) (a point rigidly attached after the chain's end,
-    expressed in the base frame) with respect to every operation's value: (N, 3, K)."""
+    expressed in the base frame) with respect to the value of each of ``ops`` (the
+    operations whose frames were recorded, in order): (N, 3, K)."""
     jac = np.empty(frames.axis.shape)
     rot_mask = np.array([op.kind == "r" for op in ops])
     if rot_mask.any():

@@ -16,6 +16,7 @@ vector is a float array in :attr:`RobotModel.names` order (SI units).
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -159,17 +160,19 @@ class RobotModel:
         if values.shape != (self.n_params,):
             raise ModelError(f"model {self.name!r}: expected {self.n_params} parameter values, "
                              f"got shape {values.shape}")
-        new = copy.deepcopy(self)
+        new = copy.copy(self)
+        new.chains = {c: ChainSpec(spec.name, [dataclasses.replace(e) for e in spec.elements])
+                      for c, spec in self.chains.items()}
+        new.fixture = dataclasses.replace(self.fixture)
+        new.ties = list(self.ties)
         if name is not None:
             new.name = name
+        elements = {(c, e.name): e for c, spec in new.chains.items() for e in spec.elements}
         for info, v in zip(self.infos, values):
-            if info.chain is None and info.element == self.fixture.name:
+            if info.chain is None:
                 setattr(new.fixture, info.field, float(v))
-                continue
-            owner = next(c for c in (new.chains[new.arm], new.chains[new.head])
-                         if any(e.name == info.element for e in c.elements))
-            el = next(e for e in owner.elements if e.name == info.element)
-            setattr(el, info.field, float(v))
+            else:
+                setattr(elements[(info.chain, info.element)], info.field, float(v))
         new._compile()
         return new
 
@@ -198,28 +201,52 @@ class RobotModel:
         return arm.pos + arm.rot @ fx
 
     def predict(self, q: np.ndarray, params: np.ndarray | None = None,
-                jacobian: bool = False) -> Prediction:
+                jacobian: bool = False, wrt: np.ndarray | None = None) -> Prediction:
         """Fixture centres in the eye frame for configurations ``q`` (N, J) rad, and with
-        ``jacobian`` their derivatives with respect to every parameter and joint."""
+        ``jacobian`` their derivatives with respect to every parameter and joint -- or,
+        when ``wrt`` lists parameter indices, with respect to those only (in that order;
+        ``d_joints`` is then not computed). Restricting ``wrt`` to the parameters a
+        calibration moves is what makes a daily calibration cheap."""
         p = self.values if params is None else np.asarray(params, dtype=float)
         q = self.check_joints(q)
-        arm, head = self.chain_frames(q, p, keep=jacobian)
+        if not jacobian:
+            arm, head = self.chain_frames(q, p, keep=False)
+            return Prediction(points=self._eye_point(arm, head, p))
+        cols = np.arange(self.n_params) if wrt is None else np.asarray(wrt, dtype=int)
+        col_of = {int(c): k for k, c in enumerate(cols)}
+        plan = {}
+        for cname in (self.arm, self.head):
+            ops = self._ops[cname]
+            plan[cname] = [k for k, op in enumerate(ops)
+                           if op.param in col_of or (wrt is None and op.joint is not None)]
+        arm = forward(self._ops[self.arm], p, q, keep=plan[self.arm])
+        head = forward(self._ops[self.head], p, q, keep=plan[self.head])
+        y, p_base, rot_t = self._eye_point(arm, head, p, parts=True)
+        n = q.shape[0]
+        jp = np.zeros((n, 3, len(cols)))
+        jq = np.zeros((n, 3, len(self.joint_names))) if wrt is None else None
+        for frames, cname, sign in ((arm, self.arm, 1.0), (head, self.head, -1.0)):
+            ops = [self._ops[cname][k] for k in plan[cname]]
+            if not ops:
+                continue
+            j_ops = sign * (rot_t @ point_jacobian(frames, ops, p_base))
+            for k, op in enumerate(ops):
+                c = col_of.get(op.param)
+                if c is not None:
+                    jp[:, :, c] += j_ops[:, :, k]
+                if jq is not None and op.joint is not None:
+                    jq[:, :, op.joint] += op.scale * j_ops[:, :, k]
+        fx = [col_of.get(self._fixture_index + k) for k in range(3)]
+        if any(c is not None for c in fx):
+            d_fix = rot_t @ arm.rot  # (N, 3, 3): eye-frame motion per hand-frame fixture axis
+            for k, c in enumerate(fx):
+                if c is not None:
+                    jp[:, :, c] = d_fix[:, :, k]
+        return Prediction(points=y, d_params=jp, d_joints=jq)
+
+    def _eye_point(self, arm, head, p, parts: bool = False):
         fx = p[self._fixture_index:self._fixture_index + 3]
         p_base = arm.pos + arm.rot @ fx
         rot_t = np.swapaxes(head.rot, 1, 2)
         y = np.einsum("nij,nj->ni", rot_t, p_base - head.pos)
-        if not jacobian:
-            return Prediction(points=y)
-        n = q.shape[0]
-        jp = np.zeros((n, 3, self.n_params))
-        jq = np.zeros((n, 3, len(self.joint_names)))
-        for frames, cname, sign in ((arm, self.arm, 1.0), (head, self.head, -1.0)):
-            ops = self._ops[cname]
-            j_ops = sign * (rot_t @ point_jacobian(frames, ops, p_base))
-            pidx = [op.param for op in ops]
-            jp[:, :, pidx] += j_ops
-            for k, op in enumerate(ops):
-                if op.joint is not None:
-                    jq[:, :, op.joint] += op.scale * j_ops[:, :, k]
-        jp[:, :, self._fixture_index:self._fixture_index + 3] = rot_t @ arm.rot
-        return Prediction(points=y, d_params=jp, d_joints=jq)
+        return (y, p_base, rot_t) if parts else y
