@@ -308,7 +308,8 @@ def test_unreadable_files(tmp_path):
 
 def test_not_utf8_names_the_line(tmp_path):
     path = tmp_path / "latin.csv"
-    path.write_bytes((HEAD + COLUMNS).encode() + "0.1,0.2,0.3,0.4,0.5,1,caf\xe9,1,,0\n".encode("latin-1"))
+    row = "0.1,0.2,0.3,0.4,0.5,1,caf\xe9,1,,0\n".encode("latin-1")
+    path.write_bytes((HEAD + COLUMNS).encode() + row)
     with pytest.raises(DataError, match="not UTF-8") as info:
         read_set(path)
     assert info.value.line == 7
@@ -613,3 +614,22 @@ def test_sigkill_while_appending_loses_no_reported_sample(tmp_path):
         np.testing.assert_array_equal(cs.quality["rms"], k)
         assert cs.source == [f"frame {i}, run" for i in k]
         reported = len(cs) - 1
+
+
+def test_reading_10k_rows_is_fast(tmp_path):
+    rng = np.random.default_rng(0)
+    n = 10_000
+    names = [f"arm.j{i}" for i in range(7)] + ["neck.yaw", "neck.pitch"]
+    cs = CalibrationSet.from_arrays(
+        names, rng.uniform(-3, 3, (n, 9)), rng.uniform(-1, 1, (n, 3)),
+        valid=rng.random(n) > 0.1, stamp=np.arange(n) * 0.1,
+        source=[f"cap,frame {i}" for i in range(n)],
+        quality={"n_points": rng.integers(0, 900, n), "rms": rng.random(n)},
+        meta={"robot": "test-bot"})
+    path = tmp_path / "big.csv"
+    write_set(path, cs)
+    start = time.perf_counter()
+    back = read_set(path, names)
+    elapsed = time.perf_counter() - start
+    assert_same_set(back, cs)
+    assert elapsed < 1.0, f"reading {n} rows took {elapsed:.2f} s"
