@@ -616,7 +616,8 @@ def test_sigkill_while_appending_loses_no_reported_sample(tmp_path):
         reported = len(cs) - 1
 
 
-def test_reading_10k_rows_is_fast(tmp_path):
+def test_10k_rows_round_trip(tmp_path):
+    """A large file reads back exactly (its speed is measured in bench/dataset.py, not here)."""
     rng = np.random.default_rng(0)
     n = 10_000
     names = [f"arm.j{i}" for i in range(7)] + ["neck.yaw", "neck.pitch"]
@@ -628,8 +629,5 @@ def test_reading_10k_rows_is_fast(tmp_path):
         meta={"robot": "test-bot"})
     path = tmp_path / "big.csv"
     write_set(path, cs)
-    start = time.perf_counter()
     back = read_set(path, names)
-    elapsed = time.perf_counter() - start
     assert_same_set(back, cs)
-    assert elapsed < 1.0, f"reading {n} rows took {elapsed:.2f} s"

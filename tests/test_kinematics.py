@@ -159,3 +159,26 @@ def test_unit_b_has_active_neck_roll_and_variants():
     assert v.value("arm.shoulder_roll.d") == pytest.approx(0.3294)
     assert v.value("neck.yaw.d") == pytest.approx(0.2731)
     assert a.value("arm.shoulder_roll.d") == pytest.approx(0.3048)
+
+
+def test_table_i_read_as_printed_formula_is_degenerate():
+    """Evidence for docs/kinematics.md: the paper's printed A_j = Trans(x,a) Rot(x,alpha)
+    Trans(z,d) Rot(z,theta) (modified DH with each row's own alpha and a) makes the wrist
+    pitch and yaw axes parallel and the neck pitch and roll axes collinear."""
+    import dataclasses
+    std = load_robot("robonaut-a")
+    chains = {}
+    for cname, spec in std.chains.items():
+        chains[cname] = ChainSpec(cname, [dataclasses.replace(e, convention="modified")
+                                          if isinstance(e, DHJoint) else e for e in spec.elements])
+    printed = RobotModel("printed", chains, std.fixture)
+    q = np.random.default_rng(1).uniform(-1, 1, (1, len(printed.joint_names)))
+    arm, head = printed.chain_frames(q)
+    rz = [k for k, op in enumerate(printed.ops("arm")) if op.kind == "r" and op.axis == 2]
+    wrist_pitch, wrist_yaw = arm.axis[0, rz[-2]], arm.axis[0, rz[-1]]
+    assert abs(abs(wrist_pitch @ wrist_yaw) - 1) < 1e-12                  # parallel
+    nz = [k for k, op in enumerate(printed.ops("neck")) if op.kind == "r" and op.axis == 2][-3:]
+    pitch_axis, roll_axis = head.axis[0, nz[1]], head.axis[0, nz[2]]
+    assert abs(abs(pitch_axis @ roll_axis) - 1) < 1e-12
+    offset = head.origin[0, nz[2]] - head.origin[0, nz[1]]
+    assert np.linalg.norm(np.cross(offset, pitch_axis)) < 1e-12            # and collinear

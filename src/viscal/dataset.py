@@ -20,13 +20,13 @@ import io
 import math
 import os
 import re
-import secrets
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from viscal.errors import DataError, ViscalError
+from viscal.fileio import atomic_write_bytes
 
 SCHEMA_KEY = "viscal-calibration-set"
 SCHEMA_VERSION = "1"
@@ -162,7 +162,7 @@ def write_set(path, cs: CalibrationSet) -> None:
     _check_values(cs)
     _check_meta(cs.meta, cs.path)
     text = _header_text(cs.joint_names, list(cs.quality), cs.meta) + _rows_text(cs)
-    _atomic_write(os.fspath(path), text.encode("utf-8"))
+    atomic_write_bytes(os.fspath(path), text.encode("utf-8"), DataError)
 
 
 class SetWriter:
@@ -213,7 +213,7 @@ class SetWriter:
             raise DataError(f"file is for robot {cs.meta['robot']!r}, this capture for "
                             f"{self.meta['robot']!r}", path=self.path)
         if data[end:]:
-            _atomic_write(self.path, data[:end])
+            atomic_write_bytes(self.path, data[:end], DataError)
         self.meta = cs.meta
         self._n = len(cs)
 
@@ -427,28 +427,6 @@ def _rows_text(cs: CalibrationSet) -> str:
     out = io.StringIO()
     csv.writer(out, lineterminator="\n").writerows(zip(*columns))
     return out.getvalue()
-
-
-def _atomic_write(path: str, data: bytes) -> None:
-    directory = os.path.dirname(os.path.abspath(path))
-    tmp = os.path.join(directory, f".{os.path.basename(path)}.{secrets.token_hex(6)}.tmp")
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        with open(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise DataError(f"cannot write: {exc.strerror or exc}", path=path) from exc
-    if os.name == "posix":  # make the rename itself durable
-        fd = os.open(directory, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
 
 
 def _read_bytes(path: str) -> bytes:

@@ -1,6 +1,6 @@
 """Atomic file writing: results are never left half-written.
 
-The text goes to a temporary file in the destination's folder, is flushed and fsynced,
+The data go to a temporary file in the destination's folder, are flushed and fsynced,
 then renamed over the destination (atomic on POSIX), and the folder is fsynced so the
 rename survives a power cut.
 """
@@ -14,31 +14,32 @@ from pathlib import Path
 from viscal.errors import ViscalError
 
 
-def atomic_write_text(path: str | Path, text: str) -> None:
-    """Replace ``path`` with ``text`` (UTF-8) atomically."""
+def atomic_write_bytes(path: str | Path, data: bytes,
+                       error: type[ViscalError] = ViscalError) -> None:
+    """Replace ``path`` with ``data`` atomically; an OSError becomes ``error`` naming the file."""
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
+    tmp = None
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    except OSError as exc:
-        raise ViscalError(f"cannot write: {exc.strerror or exc}", path=str(path)) from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
-        try:
+    except OSError as exc:
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    try:
+        raise error(f"cannot write: {exc.strerror or exc}", path=str(path)) from None
+    if os.name == "posix":
         dfd = os.open(folder, os.O_RDONLY)
         try:
             os.fsync(dfd)
         finally:
             os.close(dfd)
-    except OSError:
-        pass
+
+
+def atomic_write_text(path: str | Path, text: str,
+                      error: type[ViscalError] = ViscalError) -> None:
+    """Replace ``path`` with ``text`` (UTF-8) atomically."""
+    atomic_write_bytes(path, text.encode("utf-8"), error)

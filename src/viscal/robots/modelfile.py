@@ -65,7 +65,7 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
 def save_model(model: RobotModel, path: str | Path) -> None:
     """Write ``model`` to a YAML file atomically."""
     text = yaml.safe_dump(model_to_dict(model), sort_keys=False, default_flow_style=None, width=100)
-    atomic_write_text(path, text)
+    atomic_write_text(path, text, ModelError)
 
 
 class _Located:

@@ -36,7 +36,7 @@ def simulate_set(robot: str, n: int, noise: float, seed: int, day: int, sample_s
         direction = rng.normal(size=(k, 3))
         direction /= np.linalg.norm(direction, axis=1, keepdims=True)
         y[bad] += direction * rng.uniform(0.10, 0.40, size=(k, 1))
-    meta = {"robot": robot, "source": "viscal simulate (kinematic)", "seed": str(seed),
+    meta = {"robot": robot, "generator": "viscal simulate (kinematic)", "seed": str(seed),
             "day": str(day), "sample-seed": str(sample_seed), "noise": f"{noise:g} m per axis",
             "outliers": f"{outliers:g}"}
     cs = CalibrationSet.from_arrays(nominal.joint_names, q, y, meta=meta,
