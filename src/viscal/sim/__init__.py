@@ -1,6 +1,6 @@
-"""Simulation: a "true" robot that differs from its nominal model, and what it would measure.
+"""Simulation: a "true" robot that differs from its nominal model, and what it would see.
 
-``viscal.sim.robot`` holds the kinematic truth (as-built errors, joint offsets re-drawn at
-every power cycle) and configuration sampling; the scene renderer (what the head camera
-sees) lives beside it.
+``truth`` holds the kinematic truth (as-built errors, joint offsets re-drawn at every power
+cycle) and configuration sampling; ``scene`` renders depth and stereo frames of the head
+camera's view with ground truth.
 """
