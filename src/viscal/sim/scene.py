@@ -1,0 +1,763 @@
+"""What the head camera sees: an analytic ray caster for the calibration scene, with truth.
+
+The scene is given in the **eye frame** (camera optical frame: x right, y down, z forward;
+metres): the spherical fixture, the hand and arm links as simple solids, a floor plane,
+clutter boxes and distractor spheres. :meth:`Scene.transformed` moves a scene given in any
+other frame (e.g. the robot's chest frame) into the eye frame with the camera pose from the
+neck chain, so a simulated robot can build the solids from its arm chain and render them.
+
+Rendering is exact and vectorised over pixels: every ray of the camera (``(x, y, 1)``, so the
+ray parameter is the depth ``z``) is intersected in closed form with every solid, restricted
+to the image window of the solid's bounding sphere. :func:`render_depth` adds a stereo noise
+model (:class:`StereoNoise`); :func:`render_stereo_pair` renders a textured rectified pair for
+the full stereo path. Every random draw comes from the ``numpy.random.Generator`` passed in.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from viscal.errors import VisionError
+from viscal.vision.camera import PinholeCamera, StereoRig
+
+__all__ = ["Sphere", "Capsule", "Cylinder", "Box", "Plane", "Scene", "StereoNoise",
+           "RenderTruth", "render_depth", "render_stereo_pair", "random_scene", "LABELS",
+           "NONE", "FIXTURE", "HAND", "FLOOR", "CLUTTER", "DISTRACTOR"]
+
+NONE, FIXTURE, HAND, FLOOR, CLUTTER, DISTRACTOR = 0, 1, 2, 3, 4, 5
+LABELS = {NONE: "none", FIXTURE: "fixture", HAND: "hand", FLOOR: "floor", CLUTTER: "clutter",
+          DISTRACTOR: "distractor"}
+_EPS = 1e-9
+
+
+def _vec(v: Sequence[float], name: str) -> np.ndarray:
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise VisionError(f"{name} must be 3 finite numbers (m), got {v!r}")
+    return a
+
+
+def _pos(x: float, name: str) -> float:
+    x = float(x)
+    if not math.isfinite(x) or x <= 0:
+        raise VisionError(f"{name} must be positive (m), got {x!r}")
+    return x
+
+
+# ---------------------------------------------------------------------- solids
+# Every solid intersects rays o + t*D (D: (N, 3)) and returns t (N,), inf where missed;
+# ``normal(points)`` gives the outward unit normals at hit points; ``bound()`` a bounding
+# sphere (centre, radius) or None (unbounded).
+
+@dataclass(frozen=True)
+class Sphere:
+    center: np.ndarray
+    radius: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _vec(self.center, "sphere centre"))
+        object.__setattr__(self, "radius", _pos(self.radius, "sphere radius"))
+
+    def bound(self):
+        return self.center, self.radius
+
+    def intersect(self, o: np.ndarray, D: np.ndarray) -> np.ndarray:
+        w = o - self.center
+        a = np.einsum("ij,ij->i", D, D)
+        b = D @ w
+        c = w @ w - self.radius ** 2
+        disc = b * b - a * c
+        with np.errstate(invalid="ignore"):
+            s = np.sqrt(disc)
+        t = (-b - s) / a
+        t2 = (-b + s) / a
+        t = np.where(t > _EPS, t, t2)
+        return np.where((disc >= 0) & (t > _EPS), t, np.inf)
+
+    def normal(self, p: np.ndarray) -> np.ndarray:
+        return (p - self.center) / self.radius
+
+    def transformed(self, R: np.ndarray, t: np.ndarray) -> "Sphere":
+        return Sphere(R @ self.center + t, self.radius)
+
+
+def _cylinder_body(o, D, p0, axis, length, radius):
+    """t of the first hit of rays with the lateral surface of a finite cylinder."""
+    w = o - p0
+    da = D @ axis
+    wa = w @ axis
+    Dp = D - da[:, None] * axis
+    wp = w - wa * axis
+    A = np.einsum("ij,ij->i", Dp, Dp)
+    B = Dp @ wp
+    C = wp @ wp - radius ** 2
+    disc = B * B - A * C
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.sqrt(disc)
+        t1 = (-B - s) / A
+        t2 = (-B + s) / A
+    out = np.full(D.shape[0], np.inf)
+    for t in (t2, t1):  # t1 last so it wins where both are valid
+        ax = wa + t * da
+        ok = (disc >= 0) & (A > 1e-15) & (t > _EPS) & (ax >= 0) & (ax <= length)
+        out = np.where(ok & (t < out), t, out)
+    return out
+
+
+@dataclass(frozen=True)
+class Capsule:
+    """A segment ``p0``–``p1`` swept by a sphere of ``radius`` (a link)."""
+
+    p0: np.ndarray
+    p1: np.ndarray
+    radius: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "p0", _vec(self.p0, "capsule p0"))
+        object.__setattr__(self, "p1", _vec(self.p1, "capsule p1"))
+        object.__setattr__(self, "radius", _pos(self.radius, "capsule radius"))
+
+    def bound(self):
+        c = 0.5 * (self.p0 + self.p1)
+        return c, 0.5 * float(np.linalg.norm(self.p1 - self.p0)) + self.radius
+
+    def intersect(self, o, D):
+        L = float(np.linalg.norm(self.p1 - self.p0))
+        t = np.minimum(Sphere(self.p0, self.radius).intersect(o, D),
+                       Sphere(self.p1, self.radius).intersect(o, D))
+        if L > 1e-12:
+            t = np.minimum(t, _cylinder_body(o, D, self.p0, (self.p1 - self.p0) / L, L,
+                                             self.radius))
+        return t
+
+    def normal(self, p):
+        d = self.p1 - self.p0
+        L2 = float(d @ d)
+        s = np.clip(((p - self.p0) @ d) / L2, 0.0, 1.0) if L2 > 0 else np.zeros(len(p))
+        q = self.p0 + s[:, None] * d
+        n = p - q
+        return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+
+    def transformed(self, R, t):
+        return Capsule(R @ self.p0 + t, R @ self.p1 + t, self.radius)
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """A closed cylinder between ``p0`` and ``p1`` (flat caps), e.g. a palm or a handle."""
+
+    p0: np.ndarray
+    p1: np.ndarray
+    radius: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "p0", _vec(self.p0, "cylinder p0"))
+        object.__setattr__(self, "p1", _vec(self.p1, "cylinder p1"))
+        object.__setattr__(self, "radius", _pos(self.radius, "cylinder radius"))
+        if np.linalg.norm(self.p1 - self.p0) < 1e-9:
+            raise VisionError("cylinder p0 and p1 coincide")
+
+    def bound(self):
+        c = 0.5 * (self.p0 + self.p1)
+        return c, math.hypot(0.5 * float(np.linalg.norm(self.p1 - self.p0)), self.radius)
+
+    def intersect(self, o, D):
+        L = float(np.linalg.norm(self.p1 - self.p0))
+        axis = (self.p1 - self.p0) / L
+        t = _cylinder_body(o, D, self.p0, axis, L, self.radius)
+        da = D @ axis
+        for p in (self.p0, self.p1):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                tc = ((p - o) @ axis) / da
+            hit = o + tc[:, None] * D
+            r2 = np.einsum("ij,ij->i", hit - p, hit - p)
+            ok = np.isfinite(tc) & (tc > _EPS) & (r2 <= self.radius ** 2)
+            t = np.where(ok & (tc < t), tc, t)
+        return t
+
+    def normal(self, p):
+        L = float(np.linalg.norm(self.p1 - self.p0))
+        axis = (self.p1 - self.p0) / L
+        s = (p - self.p0) @ axis
+        radial = (p - self.p0) - s[:, None] * axis
+        rn = np.linalg.norm(radial, axis=1)
+        n = radial / np.maximum(rn, 1e-12)[:, None]
+        cap0 = s < 1e-7
+        cap1 = s > L - 1e-7
+        n[cap0 & (rn < self.radius - 1e-7)] = -axis
+        n[cap1 & (rn < self.radius - 1e-7)] = axis
+        return n
+
+    def transformed(self, R, t):
+        return Cylinder(R @ self.p0 + t, R @ self.p1 + t, self.radius)
+
+
+@dataclass(frozen=True)
+class Box:
+    """An oriented box: centre, half extents (m) along its axes, ``rotation`` whose columns
+    are the box axes in the scene frame."""
+
+    center: np.ndarray
+    half_extents: np.ndarray
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _vec(self.center, "box centre"))
+        h = _vec(self.half_extents, "box half extents")
+        if np.any(h <= 0):
+            raise VisionError("box half extents must be positive (m)")
+        object.__setattr__(self, "half_extents", h)
+        R = np.asarray(self.rotation, dtype=float)
+        if R.shape != (3, 3) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6):
+            raise VisionError("box rotation must be a 3x3 rotation matrix")
+        object.__setattr__(self, "rotation", R)
+
+    def bound(self):
+        return self.center, float(np.linalg.norm(self.half_extents))
+
+    def intersect(self, o, D):
+        R = self.rotation
+        ob = R.T @ (o - self.center)
+        Db = D @ R
+        h = self.half_extents
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / Db
+            t1 = (-h - ob) * inv
+            t2 = (h - ob) * inv
+        lo = np.fmin(t1, t2)
+        hi = np.fmax(t1, t2)
+        # rays parallel to a slab: inside the slab -> (-inf, inf), outside -> miss
+        par = Db == 0
+        inside = np.abs(ob) <= h
+        lo = np.where(par, np.where(inside, -np.inf, np.inf), lo)
+        hi = np.where(par, np.where(inside, np.inf, -np.inf), hi)
+        tmin = lo.max(axis=1)
+        tmax = hi.min(axis=1)
+        t = np.where(tmin > _EPS, tmin, tmax)
+        return np.where((tmax >= tmin) & (t > _EPS), t, np.inf)
+
+    def normal(self, p):
+        R = self.rotation
+        q = (p - self.center) @ R / self.half_extents
+        k = np.argmax(np.abs(q), axis=1)
+        sign = np.sign(q[np.arange(len(q)), k])
+        return R[:, k].T * sign[:, None]
+
+    def transformed(self, R, t):
+        return Box(R @ self.center + t, self.half_extents, R @ self.rotation)
+
+
+@dataclass(frozen=True)
+class Plane:
+    """The plane ``normal . x = offset`` (normal unit, pointing to the visible side)."""
+
+    normal: np.ndarray
+    offset: float
+
+    def __post_init__(self) -> None:
+        n = _vec(self.normal, "plane normal")
+        nn = float(np.linalg.norm(n))
+        if nn < 1e-12:
+            raise VisionError("plane normal must be non-zero")
+        object.__setattr__(self, "normal", n / nn)
+        object.__setattr__(self, "offset", float(self.offset) / nn)
+
+    def bound(self):
+        return None
+
+    def intersect(self, o, D):
+        dn = D @ self.normal
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (self.offset - o @ self.normal) / dn
+        return np.where(np.isfinite(t) & (t > _EPS), t, np.inf)
+
+    def normal_at(self, p):
+        return np.broadcast_to(self.normal, p.shape)
+
+    def transformed(self, R, t):
+        n = R @ self.normal
+        return Plane(n, self.offset + float(n @ t))
+
+
+def _normal(solid, p: np.ndarray) -> np.ndarray:
+    if isinstance(solid, Plane):
+        return np.array(solid.normal_at(p))
+    return solid.normal(p)
+
+
+# ---------------------------------------------------------------------- scene
+
+@dataclass(frozen=True)
+class Scene:
+    """The calibration scene, in the eye frame unless stated otherwise (metres).
+
+    ``fixture_center``/``fixture_radius``: the spherical fixture (the radius is the robot
+    model's ``fixture.radius``; always given). ``links``: arm links (capsules or cylinders),
+    ``hand``: an optional box or cylinder, ``floor``: an optional plane, ``clutter``: boxes,
+    ``distractors``: spheres of other sizes, ``occluders``: any extra solids labelled hand.
+    """
+
+    fixture_center: np.ndarray
+    fixture_radius: float
+    links: tuple = ()
+    hand: object | None = None
+    floor: Plane | None = None
+    clutter: tuple = ()
+    distractors: tuple = ()
+    occluders: tuple = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "fixture_center", _vec(self.fixture_center, "fixture centre"))
+        object.__setattr__(self, "fixture_radius", _pos(self.fixture_radius, "fixture radius"))
+        for name in ("links", "clutter", "distractors", "occluders"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+
+    @property
+    def fixture(self) -> Sphere:
+        return Sphere(self.fixture_center, self.fixture_radius)
+
+    def solids(self) -> list[tuple[int, object]]:
+        """``(label, solid)`` of everything in the scene."""
+        out: list[tuple[int, object]] = [(FIXTURE, self.fixture)]
+        out += [(HAND, s) for s in self.links]
+        if self.hand is not None:
+            out.append((HAND, self.hand))
+        out += [(HAND, s) for s in self.occluders]
+        if self.floor is not None:
+            out.append((FLOOR, self.floor))
+        out += [(CLUTTER, s) for s in self.clutter]
+        out += [(DISTRACTOR, s) for s in self.distractors]
+        return out
+
+    def transformed(self, T: np.ndarray) -> "Scene":
+        """The scene moved by the rigid transform ``T`` (4×4, ``x_eye = R x + t``), e.g. from
+        the chest frame into the eye frame with ``T = inv(T_chest_eye)``."""
+        T = np.asarray(T, dtype=float)
+        if T.shape != (4, 4):
+            raise VisionError("T must be a 4x4 homogeneous transform")
+        R, t = T[:3, :3], T[:3, 3]
+        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6):
+            raise VisionError("T's rotation is not orthonormal")
+        mv = lambda s: s.transformed(R, t)  # noqa: E731
+        return Scene(R @ self.fixture_center + t, self.fixture_radius,
+                     tuple(map(mv, self.links)), None if self.hand is None else mv(self.hand),
+                     None if self.floor is None else mv(self.floor),
+                     tuple(map(mv, self.clutter)), tuple(map(mv, self.distractors)),
+                     tuple(map(mv, self.occluders)))
+
+
+def _cast(solids, camera: PinholeCamera, origin: np.ndarray, want_normals: bool = False):
+    """z-buffer of the scene seen from a camera with the given optical centre (eye frame).
+
+    Returns ``(z, label, index, normals)``: depth (m, inf = no hit), label per pixel, index of
+    the solid hit (-1 none) and, if asked, unit normals ``(H, W, 3)``.
+    """
+    H, W = camera.shape
+    rays = camera.pixel_rays()
+    zbuf = np.full((H, W), np.inf)
+    label = np.zeros((H, W), np.uint8)
+    index = np.full((H, W), -1, np.int32)
+    for i, (lab, solid) in enumerate(solids):
+        b = solid.bound()
+        if b is None:
+            win = (0, 0, W, H)
+        else:
+            win = camera.sphere_window(b[0] - origin, b[1], pad=2)
+            if win is None:
+                continue
+        u0, v0, u1, v1 = win
+        r = rays[v0:v1, u0:u1].reshape(-1, 2)
+        D = np.empty((r.shape[0], 3))
+        D[:, :2] = r
+        D[:, 2] = 1.0
+        t = solid.intersect(origin, D).reshape(v1 - v0, u1 - u0)
+        zb = zbuf[v0:v1, u0:u1]
+        closer = t < zb
+        zb[closer] = t[closer]
+        label[v0:v1, u0:u1][closer] = lab
+        index[v0:v1, u0:u1][closer] = i
+    normals = None
+    if want_normals:
+        normals = np.zeros((H, W, 3))
+        hit = np.isfinite(zbuf)
+        pts = np.concatenate([rays * zbuf[..., None], zbuf[..., None]], axis=-1) + origin
+        for i, (_lab, solid) in enumerate(solids):
+            m = index == i
+            if m.any():
+                normals[m] = _normal(solid, pts[m])
+        normals[~hit] = 0.0
+    return zbuf, label, index, normals
+
+
+# ---------------------------------------------------------------------- noise
+
+@dataclass(frozen=True)
+class StereoNoise:
+    """Depth noise of a stereo camera (or a structured-light RGB-D one, which behaves alike).
+
+    * disparity noise ``disparity_sigma`` (px), Gaussian, so ``sigma_z = z^2 sigma_d / (f B)``;
+      a share ``correlated_fraction`` of its variance is spatially correlated (white noise
+      blurred with a Gaussian of ``correlation_px``), as a matching window makes it;
+    * pixels the right camera cannot see (stereo occlusion shadows) have no data;
+    * within ``edge_px`` of a depth discontinuity (a disparity jump over ``jump_px``), a pixel
+      is lost with probability ``edge_dropout``, else with probability ``flying_pixels`` takes
+      a depth between the foreground and the background (mixed pixels);
+    * ``holes`` (Poisson mean) random round holes of radius ``hole_radius_px`` (px) and an
+      isolated-pixel dropout rate ``speckle``;
+    * depth outside ``[min_depth, max_depth]`` is lost; ``quantum_px`` quantises disparity
+      (SGBM's 1/16 px; 0 = off).
+    """
+
+    baseline: float = 0.07
+    disparity_sigma: float = 0.1
+    correlated_fraction: float = 0.0
+    correlation_px: float = 3.0
+    stereo_occlusion: bool = True
+    jump_px: float = 1.0
+    edge_px: int = 1
+    edge_dropout: float = 0.5
+    flying_pixels: float = 0.2
+    holes: float = 2.0
+    hole_radius_px: tuple[float, float] = (2.0, 10.0)
+    speckle: float = 0.002
+    min_depth: float = 0.2
+    max_depth: float = 8.0
+    quantum_px: float = 0.0
+
+    def sigma_z(self, z, fx: float):
+        """First-order depth noise (m) at depth ``z`` for focal length ``fx`` (px)."""
+        return np.asarray(z, dtype=float) ** 2 * self.disparity_sigma / (fx * self.baseline)
+
+    @classmethod
+    def ideal(cls, baseline: float = 0.07, disparity_sigma: float = 0.1) -> "StereoNoise":
+        """Only white disparity noise: no dropouts, holes, mixed pixels or occlusion shadows."""
+        return cls(baseline=baseline, disparity_sigma=disparity_sigma, stereo_occlusion=False,
+                   edge_dropout=0.0, flying_pixels=0.0, holes=0.0, speckle=0.0)
+
+
+@dataclass
+class RenderTruth:
+    """Ground truth of a rendered frame."""
+
+    depth: np.ndarray            # exact depth (m, float32, NaN = no surface)
+    labels: np.ndarray           # uint8 per pixel, see LABELS
+    fixture_center: np.ndarray   # (3,) m, eye frame
+    fixture_radius: float
+    fixture_pixels: int          # fixture pixels with data in the output depth
+    fixture_pixels_unoccluded: int  # pixels the fixture would cover alone
+    noise: StereoNoise | None = None
+
+    @property
+    def visible_fraction(self) -> float:
+        n = self.fixture_pixels_unoccluded
+        return self.fixture_pixels / n if n else 0.0
+
+
+def _apply_noise(z: np.ndarray, camera: PinholeCamera, noise: StereoNoise,
+                 rng: np.random.Generator) -> np.ndarray:
+    import cv2
+
+    H, W = z.shape
+    fB = camera.fx * noise.baseline
+    hit = np.isfinite(z)
+    with np.errstate(divide="ignore"):
+        d = np.where(hit, fB / z, 0.0)
+    out = np.full((H, W), np.nan)
+    lost = ~hit
+    if noise.stereo_occlusion:
+        u = np.arange(W, dtype=float)[None, :]
+        xr = np.where(hit, u - d, np.inf)
+        after = np.minimum.accumulate(xr[:, ::-1], axis=1)[:, ::-1]
+        after = np.concatenate([after[:, 1:], np.full((H, 1), np.inf)], axis=1)
+        lost |= xr > after + 0.5
+    # disparity discontinuities
+    dd = np.where(hit, d, 0.0)
+    jump = np.zeros((H, W), bool)
+    jx = np.abs(np.diff(dd, axis=1)) > noise.jump_px
+    jy = np.abs(np.diff(dd, axis=0)) > noise.jump_px
+    jump[:, 1:] |= jx
+    jump[:, :-1] |= jx
+    jump[1:, :] |= jy
+    jump[:-1, :] |= jy
+    if noise.edge_px > 1:
+        k = 2 * noise.edge_px - 1
+        jump = cv2.dilate(jump.astype(np.uint8), np.ones((k, k), np.uint8)).astype(bool)
+    # disparity noise
+    n = rng.standard_normal((H, W))
+    rho = float(np.clip(noise.correlated_fraction, 0.0, 1.0))
+    if rho > 0:
+        c = rng.standard_normal((H, W)).astype(np.float32)
+        c = cv2.GaussianBlur(c, (0, 0), noise.correlation_px, borderType=cv2.BORDER_REFLECT)
+        c = c / max(float(c.std()), 1e-12)
+        n = math.sqrt(1 - rho) * n + math.sqrt(rho) * c
+    dn = d + noise.disparity_sigma * n
+    if noise.quantum_px > 0:
+        dn = np.round(dn / noise.quantum_px) * noise.quantum_px
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zn = np.where(hit & (dn > 0), fB / dn, np.nan)
+    # edges: dropouts and mixed pixels
+    if noise.edge_dropout > 0 or noise.flying_pixels > 0:
+        r = rng.random((H, W))
+        drop = jump & (r < noise.edge_dropout)
+        lost |= drop
+        if noise.flying_pixels > 0:
+            fly = jump & ~drop & (rng.random((H, W)) < noise.flying_pixels) & hit
+            if fly.any():
+                zf = np.where(hit, z, 1e3).astype(np.float32)
+                lo = cv2.erode(zf, np.ones((3, 3), np.uint8))
+                hi = cv2.dilate(np.where(hit, z, 0).astype(np.float32), np.ones((3, 3), np.uint8))
+                a = rng.random((H, W))
+                mixed = lo + a * (hi - lo)
+                zn = np.where(fly, mixed, zn)
+    # holes and speckle
+    if noise.holes > 0:
+        k = rng.poisson(noise.holes)
+        if k:
+            mask = np.zeros((H, W), np.uint8)
+            cu = rng.uniform(0, W, k)
+            cv = rng.uniform(0, H, k)
+            rr = rng.uniform(*noise.hole_radius_px, k)
+            for i in range(k):  # a handful of holes per frame, not a pixel loop
+                cv2.circle(mask, (int(cu[i]), int(cv[i])), max(1, int(round(rr[i]))), 1, -1)
+            lost |= mask.astype(bool)
+    if noise.speckle > 0:
+        lost |= rng.random((H, W)) < noise.speckle
+    out = np.where(lost, np.nan, zn)
+    out[(out < noise.min_depth) | (out > noise.max_depth)] = np.nan
+    return out
+
+
+def _check_rng(rng) -> np.random.Generator:
+    if not isinstance(rng, np.random.Generator):
+        raise VisionError("rng must be a numpy.random.Generator (e.g. np.random.default_rng(0))")
+    return rng
+
+
+def render_depth(scene: Scene, camera: PinholeCamera, rng: np.random.Generator,
+                 noise: StereoNoise | None = StereoNoise()) -> tuple[np.ndarray, RenderTruth]:
+    """Render the depth map (m, float32, NaN = no data) the camera sees, with ground truth.
+
+    ``noise=None`` gives the exact depth. The same ``rng`` state gives the same frame.
+    """
+    _check_rng(rng)
+    solids = scene.solids()
+    origin = np.zeros(3)
+    z, label, _index, _ = _cast(solids, camera, origin)
+    exact = np.where(np.isfinite(z), z, np.nan)
+    alone, _, _, _ = _cast([(FIXTURE, scene.fixture)], camera, origin)
+    unocc = int(np.isfinite(alone).sum())
+    if noise is None:
+        depth = exact.copy()
+    else:
+        depth = _apply_noise(exact, camera, noise, rng)
+    depth = depth.astype(np.float32)
+    truth = RenderTruth(exact.astype(np.float32), label, scene.fixture_center.copy(),
+                        scene.fixture_radius,
+                        int(((label == FIXTURE) & np.isfinite(depth)).sum()), unocc, noise)
+    return depth, truth
+
+
+# ---------------------------------------------------------------------- stereo pair
+
+def _hash01(ix: np.ndarray, iy: np.ndarray, iz: np.ndarray, salt: int) -> np.ndarray:
+    """Deterministic pseudo-random values in [0, 1) on an integer lattice."""
+    with np.errstate(over="ignore"):
+        h = (ix.astype(np.uint64) * np.uint64(0x9E3779B185EBCA87)
+             ^ iy.astype(np.uint64) * np.uint64(0xC2B2AE3D27D4EB4F)
+             ^ iz.astype(np.uint64) * np.uint64(0x165667B19E3779F9)
+             ^ np.uint64(salt & 0xFFFFFFFF) * np.uint64(0x27D4EB2F165667C5))
+        h ^= h >> np.uint64(29)
+        h *= np.uint64(0xBF58476D1CE4E5B9)
+        h ^= h >> np.uint64(32)
+    return (h & np.uint64(0xFFFFFF)).astype(np.float64) / float(0x1000000)
+
+
+def solid_texture(points: np.ndarray, salt: int = 0,
+                  scales: Sequence[float] = (0.003, 0.006, 0.012, 0.024)) -> np.ndarray:
+    """Multi-octave value noise in 3-D (a 'solid texture'), in [0, 1], for ``(N, 3)`` points.
+
+    Both cameras of a pair see the same surface point with the same albedo, as real texture.
+    """
+    total = np.zeros(points.shape[0])
+    wsum = 0.0
+    for k, s in enumerate(scales):
+        q = points / s
+        i = np.floor(q)
+        f = q - i
+        f = f * f * (3 - 2 * f)
+        i = i.astype(np.int64)
+        acc = np.zeros(points.shape[0])
+        for dx in (0, 1):
+            wx = f[:, 0] if dx else 1 - f[:, 0]
+            for dy in (0, 1):
+                wy = f[:, 1] if dy else 1 - f[:, 1]
+                for dz in (0, 1):
+                    wz = f[:, 2] if dz else 1 - f[:, 2]
+                    acc += wx * wy * wz * _hash01(i[:, 0] + dx, i[:, 1] + dy, i[:, 2] + dz,
+                                                  salt + 7919 * k)
+        w = 1.0 / (k + 1)
+        total += w * acc
+        wsum += w
+    return total / wsum
+
+
+_ALBEDO = {NONE: 0.0, FIXTURE: 0.85, HAND: 0.6, FLOOR: 0.5, CLUTTER: 0.7, DISTRACTOR: 0.8}
+
+
+def _shade(camera, solids, origin, texture_salt, ambient):
+    z, label, index, normals = _cast(solids, camera, origin, want_normals=True)
+    H, W = z.shape
+    rays = camera.pixel_rays()
+    hit = np.isfinite(z)
+    D = np.concatenate([rays, np.ones((H, W, 1))], axis=-1)
+    Dn = D / np.linalg.norm(D, axis=-1, keepdims=True)
+    pts = D * np.where(hit, z, 0.0)[..., None] + origin
+    lam = np.clip(-(normals * Dn).sum(-1), 0.0, 1.0)  # a light at the camera
+    tex = np.zeros((H, W))
+    tex[hit] = solid_texture(pts[hit], texture_salt)
+    albedo = np.vectorize(_ALBEDO.get, otypes=[float])(np.arange(6))[label]
+    img = albedo * (0.35 + 0.65 * tex) * (ambient + (1 - ambient) * lam)
+    return img, z
+
+
+def render_stereo_pair(scene: Scene, rig: StereoRig, rng: np.random.Generator, *,
+                       image_noise: float = 2.0, ambient: float = 0.3,
+                       texture_salt: int = 0) -> tuple[np.ndarray, np.ndarray, RenderTruth]:
+    """A textured, rectified stereo pair ``(left, right)`` (``uint8``, H×W) and the truth of
+    the left view (its exact depth; ``fixture_pixels`` counts exact fixture pixels).
+
+    Surfaces carry a solid texture, Lambert shading with a light at the cameras, and Gaussian
+    sensor noise of ``image_noise`` grey levels drawn from ``rng`` independently per image.
+    """
+    _check_rng(rng)
+    cam = rig.left
+    solids = scene.solids()
+    left, zl = _shade(cam, solids, np.zeros(3), texture_salt, ambient)
+    right, _ = _shade(cam, solids, np.array([rig.baseline, 0.0, 0.0]), texture_salt, ambient)
+    out = []
+    for img in (left, right):
+        g = 255.0 * img + image_noise * rng.standard_normal(img.shape)
+        out.append(np.clip(np.rint(g), 0, 255).astype(np.uint8))
+    exact = np.where(np.isfinite(zl), zl, np.nan).astype(np.float32)
+    alone, _, _, _ = _cast([(FIXTURE, scene.fixture)], cam, np.zeros(3))
+    _, label, _, _ = _cast(solids, cam, np.zeros(3))
+    truth = RenderTruth(exact, label, scene.fixture_center.copy(), scene.fixture_radius,
+                        int((label == FIXTURE).sum()), int(np.isfinite(alone).sum()), None)
+    return out[0], out[1], truth
+
+
+# ---------------------------------------------------------------------- random scenes
+
+def _rot_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    a = a / np.linalg.norm(a)
+    b = b / np.linalg.norm(b)
+    v = np.cross(a, b)
+    c = float(a @ b)
+    if np.linalg.norm(v) < 1e-12:
+        return np.eye(3) if c > 0 else -np.eye(3) + 2 * np.outer(
+            np.array([1.0, 0, 0]) if abs(a[0]) < 0.9 else np.array([0, 1.0, 0]),
+            np.array([1.0, 0, 0]) if abs(a[0]) < 0.9 else np.array([0, 1.0, 0]))
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1 + c)
+
+
+def _unit(rng: np.random.Generator) -> np.ndarray:
+    v = rng.standard_normal(3)
+    return v / np.linalg.norm(v)
+
+
+def random_scene(rng: np.random.Generator, camera: PinholeCamera, *, fixture_radius: float,
+                 distance: tuple[float, float] = (0.5, 1.5), n_clutter: int = 4,
+                 n_distractors: int = 2, occlusion_probability: float = 0.3,
+                 hand: bool = True, floor: bool = True,
+                 distractor_radius_factors: tuple[tuple[float, float], ...] = ((0.45, 0.75),
+                                                                                (1.4, 2.5)),
+                 ) -> Scene:
+    """A random but plausible scene: the fixture in view at ``distance`` (m), held by a hand
+    on a handle with a forearm and upper arm behind it, a floor below the camera, clutter
+    boxes, distractor spheres of other sizes near the fixture, and sometimes an occluder (a
+    finger or another link) crossing in front of the fixture.
+    """
+    _check_rng(rng)
+    r = _pos(fixture_radius, "fixture_radius")
+    z = rng.uniform(*distance)
+    # fixture somewhere in the central part of the image
+    u = rng.uniform(0.2, 0.8) * camera.width
+    v = rng.uniform(0.2, 0.8) * camera.height
+    x, y = camera.normalized(u, v)
+    c = np.array([x * z, y * z, z])
+    links: list = []
+    hand_solid = None
+    occluders: list = []
+    if hand:
+        # the arm comes from below / the side and from behind the fixture
+        d = np.array([rng.uniform(-1, 1), rng.uniform(0.2, 1.0), rng.uniform(-0.2, 0.8)])
+        d /= np.linalg.norm(d)
+        handle_end = c + d * (r + 0.06)
+        links.append(Capsule(c + d * (0.8 * r), handle_end, 0.012))       # handle
+        Rh = _rot_between(np.array([0, 0, 1.0]), d)
+        hand_c = handle_end + d * 0.045
+        hand_solid = Box(hand_c, np.array([0.045, 0.035, 0.05]), Rh)
+        wrist = hand_c + d * 0.05
+        bend = d + 0.4 * _unit(rng)
+        elbow = wrist + bend / np.linalg.norm(bend) * 0.3
+        links.append(Capsule(wrist, elbow, rng.uniform(0.04, 0.055)))       # forearm
+        shoulder = elbow + np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.0),
+                                     rng.uniform(0.0, 0.3)])
+        links.append(Capsule(elbow, shoulder, rng.uniform(0.05, 0.065)))    # upper arm
+    if rng.random() < occlusion_probability:
+        # a finger/link crossing in front of the fixture, covering part of it
+        side = _unit(rng)
+        side[2] = 0
+        side /= max(np.linalg.norm(side), 1e-9)
+        off = rng.uniform(0.3, 1.3) * r
+        perp = np.cross(side, np.array([0, 0, 1.0]))
+        mid = c - np.array([0, 0, 1.0]) * rng.uniform(1.6, 3.0) * r + perp * off
+        occluders.append(Capsule(mid - side * 0.08, mid + side * 0.08, rng.uniform(0.008, 0.018)))
+    fl = None
+    if floor:
+        # camera looks down by a pitch angle; the floor 1.0-1.4 m below the camera
+        pitch = rng.uniform(0.2, 0.6)
+        h = rng.uniform(1.0, 1.4)
+        n = np.array([0.0, -math.cos(pitch), -math.sin(pitch)])   # normal up, towards camera
+        fl = Plane(n, -h)
+    clutter = []
+    for _ in range(n_clutter):
+        zc = rng.uniform(z - 0.4, z + 0.6)
+        uc = rng.uniform(0, camera.width)
+        vc = rng.uniform(0, camera.height)
+        xc, yc = camera.normalized(uc, vc)
+        pc = np.array([xc * zc, yc * zc, max(zc, 0.3)])
+        half = rng.uniform(0.03, 0.15, 3)
+        Rb = _rot_between(np.array([0, 0, 1.0]), _unit(rng) + np.array([0, 0, 2.0]))
+        box = Box(pc, half, Rb)
+        if np.linalg.norm(pc - c) - np.linalg.norm(half) > r + 0.01:
+            clutter.append(box)
+    distractors = []
+    for _ in range(n_distractors):
+        lo, hi = distractor_radius_factors[rng.integers(len(distractor_radius_factors))]
+        rd = r * rng.uniform(lo, hi)
+        for _try in range(20):
+            dirn = _unit(rng)
+            dirn[2] *= 0.5
+            dirn /= np.linalg.norm(dirn)
+            pd = c + dirn * rng.uniform(r + rd + 0.02, 0.35)
+            if pd[2] > rd + 0.25 and all(np.linalg.norm(pd - s.center) > s.radius + rd
+                                          for s in distractors):
+                distractors.append(Sphere(pd, rd))
+                break
+    return Scene(c, r, tuple(links), hand_solid, fl, tuple(clutter), tuple(distractors),
+                 tuple(occluders))
+
+
+def perturbed_seed(rng: np.random.Generator, center: np.ndarray,
+                   error: tuple[float, float] = (0.05, 0.15)) -> np.ndarray:
+    """A seed ``error`` (m, uniform range) away from ``center`` in a random direction."""
+    return np.asarray(center, dtype=float) + _unit(rng) * rng.uniform(*error)
+
+
+__all__ += ["solid_texture", "perturbed_seed"]

@@ -1,0 +1,707 @@
+"""BallFinder: locate the spherical calibration fixture in a depth map (paper, section III-A).
+
+Stages, exactly the paper's, then the refinement it lacked:
+
+1. **seed** — the kinematic prediction of the fixture centre in the eye frame (m);
+2. **prune** — keep only points inside a large sphere around the seed (``prune_radius``,
+   by default ``seed_error + 1.5 r``), working only on the image window of that sphere;
+3. **contiguous area** — from the seed's distance, the radius and the intrinsics, the
+   expected number of sphere pixels; keep connected image regions (split at depth jumps) of at
+   least ``min_region_fraction`` of it;
+4. **Sphere-Hough** — each surviving point votes for ``M`` centres on the half of the sphere
+   of the known radius around it that faces away from the camera, into a Cartesian
+   accumulator (cell ``cell_size``) around the seed; the best cell of the 3×3×3-smoothed
+   accumulator wins; the vote margin is measured against the best cell farther than
+   ``exclusion_radius`` from it;
+5. **refinement** — an iterated, weighted known-radius least-squares fit (Gauss-Newton) on the
+   points near the winner, with robust re-selection of inliers at each iteration; it reaches
+   the noise limit that the Hough cell cannot.
+
+Then the checks that make ``valid`` trustworthy (a wrong centre must never be valid): the
+sphere image inside the image, enough inliers, a free-radius fit agreeing with the known
+radius, residuals at the noise expected at that depth, the pixels of the fitted sphere's
+image agreeing with it (inlier ratio; no background seen *through* it), an unambiguous
+Hough peak, and the peak inside the search region. See ``docs/vision.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from viscal.errors import VisionError
+from viscal.vision.camera import PinholeCamera
+
+__all__ = ["DepthNoiseModel", "BallFinderParams", "BallResult", "HoughDebug", "BallFinder",
+           "find_ball", "REASONS"]
+
+REASONS = {
+    "no_points": "no depth points near the seed",
+    "region_too_small": "no contiguous region of the expected size near the seed",
+    "weak_peak": "too few Hough votes for any centre",
+    "outside_search_region": "the best centre lies on the edge of the search region",
+    "near_border": "the fixture's image touches the image border",
+    "radius_mismatch": "a free-radius fit disagrees with the known radius",
+    "poor_fit": "the points do not fit a sphere of the known radius at the expected noise",
+    "ambiguous_peak": "a second Hough peak is nearly as strong as the winner",
+}
+
+
+@dataclass(frozen=True)
+class DepthNoiseModel:
+    """Expected depth noise: ``sigma_z(z) = max(sigma_min, sigma_1m * z^2)`` (m)."""
+
+    sigma_1m: float = 0.0027
+    sigma_min: float = 0.0005
+
+    def sigma(self, z):
+        return np.maximum(self.sigma_min, self.sigma_1m * np.square(z))
+
+    @classmethod
+    def from_stereo(cls, fx: float, baseline: float, disparity_sigma: float = 0.1,
+                    sigma_min: float = 0.0005) -> "DepthNoiseModel":
+        """``sigma_1m = sigma_d / (fx B)``: disparity noise ``sigma_d`` px, baseline ``B`` m."""
+        return cls(disparity_sigma / (fx * baseline), sigma_min)
+
+
+@dataclass(frozen=True)
+class BallFinderParams:
+    """Parameters of :class:`BallFinder` (SI units; see the module docstring)."""
+
+    seed_error: float = 0.15              # m, largest expected error of the seed
+    prune_radius: float | None = None     # m, default seed_error + 1.5 r
+    min_region_fraction: float = 0.1      # of the expected sphere pixels
+    depth_jump: float = 0.02              # m, neighbour jump that splits regions (min)
+    cell_size: float = 0.005              # m, Hough accumulator cell
+    votes_per_point: int | None = None    # M; None = enough for target_cell_votes
+    min_votes_per_point: int = 8
+    max_votes_per_point: int = 48
+    target_cell_votes: float = 30.0       # expected votes in the true centre's cell
+    max_hough_points: int = 4000          # random subset of the region for voting
+    min_peak_votes: float = 15.0          # smoothed votes at the winner
+    exclusion_radius: float | None = None # m, runner-up must be this far; default r
+    min_margin: float = 0.25              # 1 - rival / chosen (votes)
+    max_peaks: int = 6                    # Hough peaks to refine and verify, strongest first
+    noise: DepthNoiseModel = DepthNoiseModel()
+    inlier_sigma: float = 3.0             # inlier band in robust sigmas
+    grazing_floor: float = 0.3            # floor of |cos(incidence)| in the weights
+    max_iterations: int = 15
+    max_fit_points: int = 600             # random subset for the first iterations
+    min_points: int = 30                  # inliers, absolute
+    min_coverage: float = 0.15            # inliers / expected pixels at the fitted centre
+    radius_tolerance: float = 0.1         # |r_free - r| <= max(this * r, 4 sigma_r)
+    max_noise_ratio: float = 1.6          # residual RMS / expected noise (normalised)
+    min_inlier_ratio: float = 0.8         # on-sphere / unoccluded pixels of the sphere image
+    max_see_through: float = 0.05         # pixels seen behind the fitted sphere
+    max_refine_shift: float | None = None # m, refinement vs Hough; default 3 cells
+    border_px: int = 2                    # sphere image must stay this far from the edge
+    rng_seed: int = 0                     # vote directions and subsets (deterministic)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class HoughDebug:
+    """The Hough accumulator of one run, for the debug view (paper's Fig. 5)."""
+
+    accumulator: np.ndarray      # (n, n, n) smoothed votes, axes x, y, z of the eye frame
+    origin: np.ndarray           # (3,) m, corner of cell (0, 0, 0)
+    cell_size: float
+    winner: tuple[int, int, int]
+    runner_up: tuple[int, int, int] | None
+    window: tuple[int, int, int, int]
+    region_mask: np.ndarray      # bool mask (window) of the points that voted
+
+
+@dataclass
+class BallResult:
+    """What :meth:`BallFinder.find` reports. ``center`` is NaN when nothing was fitted."""
+
+    valid: bool
+    center: np.ndarray
+    reason: str | None
+    detail: str
+    n_points: int = 0
+    inlier_ratio: float = float("nan")
+    rms: float = float("nan")
+    margin: float = float("nan")
+    margin_raw: float = float("nan")
+    rank: int = 0
+    peaks_checked: int = 0
+    radius: float = float("nan")
+    radius_fit: float = float("nan")
+    radius_sigma: float = float("nan")
+    center_cov: np.ndarray = field(default_factory=lambda: np.full((3, 3), np.nan))
+    noise_ratio: float = float("nan")
+    see_through: float = float("nan")
+    coverage: float = float("nan")
+    votes: float = 0.0
+    votes_runner_up: float = 0.0
+    n_region: int = 0
+    expected_points: float = 0.0
+    center_hough: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    seed: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    window: tuple[int, int, int, int] | None = None
+    iterations: int = 0
+    votes_per_point: int = 0
+    timings: dict = field(default_factory=dict)
+    debug: HoughDebug | None = field(default=None, repr=False)
+
+    def quality(self) -> dict[str, float]:
+        """The calibration set's quality columns: ``n_points, rms, inlier_ratio, margin``."""
+        return {"n_points": int(self.n_points), "rms": _num(self.rms),
+                "inlier_ratio": _num(self.inlier_ratio), "margin": _num(self.margin)}
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (NaN -> None; arrays -> lists); no debug data."""
+        out: dict[str, Any] = {"valid": bool(self.valid),
+                               "center": [_num(x) for x in np.asarray(self.center).tolist()],
+                               "reason": self.reason, "detail": self.detail}
+        for key in ("n_points", "inlier_ratio", "rms", "margin", "radius", "radius_fit",
+                    "radius_sigma", "noise_ratio", "see_through", "coverage", "votes",
+                    "votes_runner_up", "margin_raw", "rank", "peaks_checked", "n_region", "expected_points", "iterations",
+                    "votes_per_point"):
+            out[key] = _num(getattr(self, key))
+        sig = np.sqrt(np.clip(np.diag(np.asarray(self.center_cov, float)), 0, None))
+        out["center_sigma"] = [_num(x) for x in sig.tolist()]
+        out["center_hough"] = [_num(x) for x in np.asarray(self.center_hough).tolist()]
+        out["seed"] = [_num(x) for x in np.asarray(self.seed).tolist()]
+        out["window"] = list(self.window) if self.window is not None else None
+        out["timings_ms"] = {k: round(float(v), 3) for k, v in self.timings.items()}
+        return out
+
+
+_SHAPE_FAILURES = ("radius_mismatch", "poor_fit")
+
+
+def _num(x):
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _hemisphere(m: int) -> np.ndarray:
+    """``m`` near-uniform unit vectors on the hemisphere ``z > 0`` (Fibonacci lattice)."""
+    i = np.arange(m) + 0.5
+    z = 1.0 - i / m                       # uniform in (0, 1]: equal-area bands
+    phi = i * math.pi * (3.0 - math.sqrt(5.0))
+    s = np.sqrt(1.0 - z * z)
+    return np.stack([s * np.cos(phi), s * np.sin(phi), z], axis=1)
+
+
+class BallFinder:
+    """Find a sphere of known ``radius`` (m) in depth maps of ``camera``.
+
+    >>> finder = BallFinder(camera, radius=0.035)
+    >>> result = finder.find(depth, seed=np.array([0.1, 0.0, 1.0]))
+    """
+
+    def __init__(self, camera: PinholeCamera, radius: float,
+                 params: BallFinderParams | None = None, **overrides: Any):
+        if not isinstance(camera, PinholeCamera):
+            raise VisionError("camera must be a viscal.vision.PinholeCamera")
+        try:
+            radius = float(radius)
+        except (TypeError, ValueError):
+            raise VisionError(f"radius must be a number (m), got {radius!r}") from None
+        if not math.isfinite(radius) or radius <= 0:
+            raise VisionError(f"radius must be positive (m), got {radius!r}")
+        if radius > 1.0:
+            raise VisionError(f"radius {radius} m is implausible for a fixture (metres, not mm?)")
+        params = params or BallFinderParams()
+        if overrides:
+            bad = set(overrides) - set(BallFinderParams.__dataclass_fields__)
+            if bad:
+                raise VisionError(f"unknown BallFinder parameter(s): {', '.join(sorted(bad))}")
+            params = BallFinderParams(**{**params.as_dict(), **overrides,
+                                         "noise": overrides.get("noise", params.noise)})
+        if params.seed_error <= 0 or params.cell_size <= 0:
+            raise VisionError("seed_error and cell_size must be positive (m)")
+        self.camera = camera
+        self.radius = radius
+        self.params = params
+
+    # ------------------------------------------------------------------ API
+    def find(self, depth: np.ndarray, seed: Sequence[float], *, debug: bool = False,
+             path: str | None = None) -> BallResult:
+        """Locate the fixture in ``depth`` (m, NaN/0 = none) near ``seed`` (eye frame, m)."""
+        t_start = time.perf_counter()
+        cam, r, P = self.camera, self.radius, self.params
+        depth = np.asarray(depth)
+        if depth.ndim != 2:
+            raise VisionError(f"depth must be a 2-D image, got shape {depth.shape}", path=path)
+        cam.check_image(depth.shape, path=path, what="depth image")
+        if depth.dtype.kind != "f":
+            raise VisionError("depth must be float metres (use viscal.vision.read_depth for "
+                              "16UC1 millimetres)", path=path)
+        seed = np.asarray(seed, dtype=float).reshape(-1)
+        if seed.shape != (3,) or not np.all(np.isfinite(seed)):
+            raise VisionError(f"seed must be 3 finite numbers (m), got {seed.tolist()}")
+        if seed[2] <= 0:
+            raise VisionError(f"seed is behind the camera (z = {seed[2]:g} m <= 0; the eye frame "
+                              "has z forward)")
+        finite_any = np.isfinite(depth) & (depth > 0)
+        if not finite_any.any():
+            raise VisionError("depth image has no valid pixels (all NaN or 0)", path=path)
+
+        timings: dict[str, float] = {}
+        res = BallResult(False, np.full(3, np.nan), None, "", radius=r, seed=seed.copy())
+        res.timings = timings
+        prune = P.prune_radius if P.prune_radius is not None else P.seed_error + 1.5 * r
+        n_exp = cam.sphere_pixel_count(seed, r)
+        res.expected_points = n_exp
+
+        # ---- 2. prune: window of the pruning sphere, points inside it
+        t0 = time.perf_counter()
+        win = cam.sphere_window(seed, prune)
+        res.window = win
+        if win is None:
+            return self._fail(res, "no_points", "the search sphere around the seed is outside "
+                              "the image", t_start)
+        u0, v0, u1, v1 = win
+        Z = depth[v0:v1, u0:u1].astype(np.float64)
+        rays = cam.pixel_rays()[v0:v1, u0:u1]
+        X = rays[..., 0] * Z
+        Y = rays[..., 1] * Z
+        with np.errstate(invalid="ignore"):
+            d2 = (X - seed[0]) ** 2 + (Y - seed[1]) ** 2 + (Z - seed[2]) ** 2
+            near = (d2 < prune * prune) & (Z > 0)
+        n_near = int(near.sum())
+        timings["prune"] = (time.perf_counter() - t0) * 1e3
+        if n_near < P.min_points:
+            return self._fail(res, "no_points", f"{n_near} points within {prune:.3f} m of the "
+                              "seed", t_start)
+
+        # ---- 3. contiguous-area test (regions split at depth jumps)
+        t0 = time.perf_counter()
+        keep, n_region = self._regions(Z, near, seed, n_exp)
+        res.n_region = n_region
+        timings["regions"] = (time.perf_counter() - t0) * 1e3
+        if n_region == 0:
+            return self._fail(res, "region_too_small", "no region of at least "
+                              f"{P.min_region_fraction * n_exp:.0f} px (expected {n_exp:.0f} px "
+                              "for the fixture at the seed)", t_start)
+
+        # ---- 4. Sphere-Hough transform
+        t0 = time.perf_counter()
+        pts = np.stack([X[keep], Y[keep], Z[keep]], axis=1)
+        rng = np.random.default_rng(P.rng_seed)
+        hough = self._hough(pts, seed, n_exp, rng)
+        timings["hough"] = (time.perf_counter() - t0) * 1e3
+        peaks = hough["peaks"]
+        res.votes = peaks[0][1] if peaks else 0.0
+        res.votes_runner_up = peaks[1][1] if len(peaks) > 1 else 0.0
+        res.margin_raw = 1.0 - res.votes_runner_up / res.votes if res.votes > 0 else 0.0
+        res.votes_per_point = hough["M"]
+        if debug:
+            res.debug = HoughDebug(hough["acc"], hough["origin"], P.cell_size,
+                                   peaks[0][0] if peaks else (0, 0, 0),
+                                   peaks[1][0] if len(peaks) > 1 else None, win, keep)
+        if not peaks or peaks[0][1] < P.min_peak_votes:
+            res.center_hough = peaks[0][2] if peaks else res.center_hough
+            return self._fail(res, "weak_peak", f"best cell has {res.votes:.0f} smoothed "
+                              f"votes (< {P.min_peak_votes:g})", t_start)
+
+        # ---- 5. refinement and verification of the peaks, strongest first
+        t0 = time.perf_counter()
+        evals: list[dict | None] = [None] * len(peaks)
+        chosen = None
+        for i, (_idx, v, c_h, on_edge) in enumerate(peaks):
+            if chosen is not None and v < (1.0 - P.min_margin) * peaks[chosen][1]:
+                break
+            if v < P.min_peak_votes:
+                break
+            evals[i] = self._evaluate(depth, pts, c_h, on_edge, seed)
+            if chosen is None and evals[i]["reason"] is None:
+                chosen = i
+        timings["refine"] = (time.perf_counter() - t0) * 1e3
+        res.peaks_checked = sum(e is not None for e in evals)
+        if chosen is None:
+            # report the strongest peak that might be the fixture, else the strongest one
+            pick = next((i for i, e in enumerate(evals) if e is not None
+                         and e["reason"] not in _SHAPE_FAILURES), 0)
+            ev = evals[pick]
+            self._fill(res, ev, peaks[pick])
+            res.margin = res.margin_raw
+            return self._fail(res, ev["reason"], ev["detail"] + (
+                f" (strongest plausible of {res.peaks_checked} peaks)" if pick else ""), t_start)
+        ev = evals[chosen]
+        self._fill(res, ev, peaks[chosen])
+        # rivals: every other peak not shown to be something else (shape failures)
+        v_chosen = peaks[chosen][1]
+        rival = 0.0
+        for i, (_idx, v, _c, _e) in enumerate(peaks):
+            if i == chosen:
+                continue
+            e = evals[i]
+            if e is not None and e["reason"] in _SHAPE_FAILURES:
+                continue
+            rival = max(rival, v)
+        res.margin = 1.0 - rival / v_chosen
+        res.rank = chosen + 1
+        if res.margin < P.min_margin:
+            return self._fail(res, "ambiguous_peak", (
+                f"vote margin {res.margin:.2f} < {P.min_margin:g} ({rival:.0f} vs "
+                f"{v_chosen:.0f} votes for another plausible centre)"), t_start)
+        res.valid = True
+        res.reason = None
+        res.detail = "ok" if chosen == 0 else (
+            f"ok (peak {chosen + 1} by votes; {chosen} stronger peak(s) rejected as not a sphere "
+            f"of radius {r:g} m)")
+        timings["total"] = (time.perf_counter() - t_start) * 1e3
+        return res
+
+    def _fill(self, res: BallResult, ev: dict, peak: tuple) -> None:
+        res.center_hough = peak[2]
+        fit = ev.get("fit")
+        img = ev.get("img")
+        if fit is not None:
+            res.center = fit["center"]
+            res.n_points = fit["n"]
+            res.rms = fit["rms"]
+            res.noise_ratio = fit["scale"]
+            res.center_cov = fit["cov"]
+            res.iterations = fit["iterations"]
+            res.radius_fit, res.radius_sigma = fit["radius_fit"], fit["radius_sigma"]
+        if img is not None:
+            res.inlier_ratio, res.see_through, res.coverage = (img["inlier_ratio"],
+                                                               img["see_through"], img["coverage"])
+
+    def _evaluate(self, depth, pts, c_h, on_edge, seed) -> dict:
+        fit = self._refine(pts, c_h)
+        if fit is None:
+            return {"reason": "poor_fit", "detail": "too few points near the Hough peak to fit",
+                    "fit": None, "img": None}
+        img = self._image_check(depth, fit["center"], fit["scale"])
+        reason, detail = self._verdict(on_edge, fit, img, seed)
+        return {"reason": reason, "detail": detail, "fit": fit, "img": img}
+
+    # ------------------------------------------------------------------ stages
+    def _fail(self, res: BallResult, reason: str, detail: str, t_start: float) -> BallResult:
+        res.valid = False
+        res.reason = reason
+        res.detail = detail
+        res.timings["total"] = (time.perf_counter() - t_start) * 1e3
+        return res
+
+    def _regions(self, Z: np.ndarray, near: np.ndarray, seed: np.ndarray,
+                 n_exp: float) -> tuple[np.ndarray, int]:
+        import cv2
+
+        P = self.params
+        jump = max(P.depth_jump, 6.0 * float(P.noise.sigma(seed[2])))
+        Zf = np.where(near, Z, np.inf)
+        # cut the far side of every depth jump, so a foreground region stays whole
+        cut = np.zeros_like(near)
+        with np.errstate(invalid="ignore"):
+            dx = Zf[:, 1:] - Zf[:, :-1]
+            dy = Zf[1:, :] - Zf[:-1, :]
+        cut[:, 1:] |= dx > jump
+        cut[:, :-1] |= dx < -jump
+        cut[1:, :] |= dy > jump
+        cut[:-1, :] |= dy < -jump
+        mask = near & ~cut
+        n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=4)
+        min_size = max(P.min_points, P.min_region_fraction * n_exp)
+        big = stats[:, cv2.CC_STAT_AREA] >= min_size
+        big[0] = False
+        if not big[1:].any():
+            return np.zeros_like(near), 0
+        keep = big[lab]
+        return keep, int(keep.sum())
+
+    def _hough(self, pts: np.ndarray, seed: np.ndarray, n_exp: float,
+               rng: np.random.Generator) -> dict:
+        P, r = self.params, self.radius
+        c = P.cell_size
+        n_all = pts.shape[0]
+        if n_all > P.max_hough_points:
+            sub = pts[rng.choice(n_all, P.max_hough_points, replace=False)]
+        else:
+            sub = pts
+        nh = sub.shape[0]
+        if P.votes_per_point is not None:
+            M = int(P.votes_per_point)
+        else:
+            frac = 1.5 * c * c / (2.0 * math.pi * r * r)
+            n_sphere = max(1.0, min(n_exp, n_all) * nh / n_all)
+            M = int(np.clip(math.ceil(P.target_cell_votes / (n_sphere * frac)),
+                            P.min_votes_per_point, P.max_votes_per_point))
+        H = _hemisphere(M)                                         # (M, 3) about +z
+        # per point: orthonormal basis (b1, b2, ray) with a random twist about the ray
+        nrm = sub / np.linalg.norm(sub, axis=1, keepdims=True)     # ray directions, z > 0
+        a = -1.0 / (1.0 + nrm[:, 2])
+        b = nrm[:, 0] * nrm[:, 1] * a
+        b1 = np.stack([1.0 + nrm[:, 0] ** 2 * a, b, -nrm[:, 0]], axis=1)
+        b2 = np.stack([b, 1.0 + nrm[:, 1] ** 2 * a, -nrm[:, 1]], axis=1)
+        phi = rng.uniform(0.0, 2.0 * math.pi, nh)
+        cs, sn = np.cos(phi)[:, None], np.sin(phi)[:, None]
+        e1 = cs * b1 + sn * b2
+        e2 = cs * b2 - sn * b1
+        # votes[i, :, j] = sub[i] + r * (H[j, 0] e1[i] + H[j, 1] e2[i] + H[j, 2] ray[i]): one GEMM
+        basis = np.stack([e1, e2, nrm], axis=2).astype(np.float32) * np.float32(r)  # (nh,3,3)
+        votes = (basis.reshape(nh * 3, 3) @ H.T.astype(np.float32)).reshape(nh, 3, M)
+        # accumulator: cube around the seed covering the search region
+        half = P.seed_error + 2.0 * c
+        n = int(2 * math.ceil(half / c))
+        origin = seed - 0.5 * n * c
+        q = (votes + (sub - origin).astype(np.float32)[:, :, None]) * np.float32(1.0 / c)
+        ok = np.all((q >= 0) & (q < n), axis=1)                   # (nh, M)
+        qi = q.transpose(0, 2, 1)[ok].astype(np.int64)            # floor: all >= 0 here
+        flat = (qi[:, 0] * n + qi[:, 1]) * n + qi[:, 2]
+        acc = np.bincount(flat, minlength=n ** 3).reshape(n, n, n).astype(np.float32)
+        sm = acc.copy()
+        for ax in range(3):                       # separable [1 2 1] / 2 (binomial, centre weight 1)
+            s = 2.0 * sm
+            sl_lo = [slice(None)] * 3
+            sl_hi = [slice(None)] * 3
+            sl_lo[ax] = slice(1, None)
+            sl_hi[ax] = slice(None, -1)
+            s[tuple(sl_lo)] += sm[tuple(sl_hi)]
+            s[tuple(sl_hi)] += sm[tuple(sl_lo)]
+            sm = s * 0.5
+        # peaks: non-maximum suppression within the exclusion radius, strongest first
+        e = int(math.ceil((P.exclusion_radius if P.exclusion_radius is not None else r) / c))
+        work = sm.copy()
+        peaks = []
+        for _ in range(max(1, P.max_peaks)):
+            w = np.unravel_index(int(np.argmax(work)), work.shape)
+            v = float(work[w])
+            if v <= 0:
+                break
+            lo = [max(0, w[k] - 1) for k in range(3)]
+            hi = [min(n, w[k] + 2) for k in range(3)]
+            blk = acc[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
+            gi = np.mgrid[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]].reshape(3, -1).T
+            wts = blk.reshape(-1)
+            cell = (wts @ gi) / wts.sum() if wts.sum() > 0 else np.array(w, float)
+            center = origin + (cell + 0.5) * c                # sub-cell: vote-weighted mean
+            on_edge = any(wk <= 0 or wk >= n - 1 for wk in w)
+            peaks.append((tuple(int(x) for x in w), v, center, on_edge))
+            work[max(0, w[0] - e):w[0] + e + 1, max(0, w[1] - e):w[1] + e + 1,
+                 max(0, w[2] - e):w[2] + e + 1] = 0
+        return {"acc": sm, "origin": origin, "peaks": peaks, "M": M, "n": n}
+
+    def _weights(self, rays: np.ndarray, inv_sig2: np.ndarray, nrm: np.ndarray) -> np.ndarray:
+        """1 / variance of the radial residual: ray noise times |cos(incidence)| (floored).
+        ``rays``: unit ray directions; ``inv_sig2``: 1 / (noise along the ray)^2."""
+        cosg = np.maximum(np.abs(np.einsum("ij,ij->i", nrm, rays)), self.params.grazing_floor)
+        return inv_sig2 / (cosg * cosg)
+
+    def _prep(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Unit rays and 1 / (depth noise along the ray)^2 of points."""
+        rl = np.linalg.norm(pts, axis=1)
+        sig = self.params.noise.sigma(pts[:, 2]) * rl / pts[:, 2]
+        return pts / rl[:, None], 1.0 / (sig * sig)
+
+    def _iterate(self, pts: np.ndarray, c: np.ndarray, band0: float | None, scale: float,
+                 iterations: int, abort: bool,
+                 tol: float = 1e-6) -> tuple[np.ndarray | None, float, int, bool]:
+        """Weighted Gauss-Newton on ``sum w (|p - c| - r)^2`` with inliers re-selected every
+        iteration (first by ``band0`` in metres if given, then ``inlier_sigma * scale``)."""
+        P, r = self.params, self.radius
+        rays, inv_sig2 = self._prep(pts)
+        it = 0
+        for it in range(1, iterations + 1):
+            diff = pts - c
+            dist = np.linalg.norm(diff, axis=1)
+            nrm = diff / np.maximum(dist, 1e-12)[:, None]
+            e = dist - r
+            w = self._weights(rays, inv_sig2, nrm)
+            if it == 1 and band0 is not None:
+                inl = np.abs(e) < band0
+            else:
+                inl = np.abs(e) * np.sqrt(w) < P.inlier_sigma * scale
+            if inl.sum() < 6:
+                return None, scale, it, False
+            J = -nrm[inl]
+            Wi = w[inl]
+            try:
+                delta = -np.linalg.solve(J.T @ (J * Wi[:, None]), J.T @ (Wi * e[inl]))
+            except np.linalg.LinAlgError:
+                return None, scale, it, False
+            c = c + delta
+            ui = (np.linalg.norm(pts[inl] - c, axis=1) - r) * np.sqrt(Wi)
+            scale = max(1.4826 * float(np.median(np.abs(ui))), 0.5)   # MAD about the fit
+            if float(np.linalg.norm(delta)) < tol:
+                return c, scale, it, True
+            if abort and it >= 3 and scale > 2.5 * P.max_noise_ratio:
+                break                                   # clearly not our sphere: stop early
+        return c, scale, it, False
+
+    def _refine(self, pts: np.ndarray, c0: np.ndarray,
+                rng: np.random.Generator | None = None) -> dict | None:
+        P, r = self.params, self.radius
+        c = np.array(c0, dtype=float)
+        band0 = 1.5 * P.cell_size + P.inlier_sigma * float(P.noise.sigma(c[2]))
+        # candidates: points not far from the peak's sphere (the centre moves < a cell or two)
+        dist = np.linalg.norm(pts - c, axis=1)
+        cand = pts[np.abs(dist - r) < band0 + P.cell_size]
+        if cand.shape[0] < max(P.min_points // 2, 6):
+            return None
+        sub = cand
+        if cand.shape[0] > P.max_fit_points:           # iterate on a subset first
+            rng = rng if rng is not None else np.random.default_rng(P.rng_seed)
+            sub = cand[rng.choice(cand.shape[0], P.max_fit_points, replace=False)]
+        c, scale, it, converged = self._iterate(sub, c, band0, 1.0, P.max_iterations, True,
+                                                tol=1e-5 if sub is not cand else 1e-6)
+        if c is None:
+            return None
+        if sub is not cand and scale <= 1.5 * P.max_noise_ratio:
+            c2, scale2, it2, converged = self._iterate(cand, c, None, scale, 4, False)
+            if c2 is None:
+                return None
+            c, scale, it = c2, scale2, it + it2
+        # final quantities at c, on all candidates
+        rays, inv_sig2 = self._prep(cand)
+        diff = cand - c
+        dist = np.linalg.norm(diff, axis=1)
+        nrm = diff / np.maximum(dist, 1e-12)[:, None]
+        e = dist - r
+        w = self._weights(rays, inv_sig2, nrm)
+        u = e * np.sqrt(w)
+        inl = np.abs(u) < P.inlier_sigma * scale
+        nin = int(inl.sum())
+        if nin < 6:
+            return None
+        J = -nrm[inl]
+        Wi = w[inl]
+        A = J.T @ (J * Wi[:, None])
+        s2 = float(np.mean(u[inl] ** 2))
+        try:
+            cov = np.linalg.inv(A) * s2
+        except np.linalg.LinAlgError:
+            cov = np.full((3, 3), np.nan)
+        rms = float(np.sqrt(np.mean(e[inl] ** 2)))
+        if np.sqrt(s2) <= P.max_noise_ratio:
+            rf, rs = self._free_radius(cand[inl], c, Wi)
+        else:
+            rf, rs = float("nan"), float("nan")         # fails the noise check anyway
+        return {"center": c, "n": nin, "rms": rms, "scale": float(np.sqrt(s2)), "cov": cov,
+                "iterations": it, "converged": converged, "radius_fit": rf, "radius_sigma": rs,
+                "shift": float(np.linalg.norm(c - c0)), "inliers": cand[inl]}
+
+    def _free_radius(self, pts: np.ndarray, c0: np.ndarray,
+                     w: np.ndarray) -> tuple[float, float]:
+        """Weighted Gauss-Newton fit of centre and radius; returns (radius, sigma)."""
+        c = c0.copy()
+        rho = self.radius
+        A = None
+        e = None
+        for _ in range(8):
+            diff = pts - c
+            dist = np.linalg.norm(diff, axis=1)
+            nrm = diff / np.maximum(dist, 1e-12)[:, None]
+            e = dist - rho
+            J = np.concatenate([-nrm, -np.ones((len(pts), 1))], axis=1)
+            A = J.T @ (J * w[:, None])
+            g = J.T @ (w * e)
+            try:
+                d = -np.linalg.solve(A, g)
+            except np.linalg.LinAlgError:
+                return float("nan"), float("nan")
+            c = c + d[:3]
+            rho = rho + d[3]
+            if np.linalg.norm(d) < 1e-8:
+                break
+        diff = pts - c
+        e = np.linalg.norm(diff, axis=1) - rho
+        s2 = float(np.sum(w * e * e) / max(1, len(pts) - 4))
+        try:
+            var = float(np.linalg.inv(A)[3, 3]) * s2
+        except np.linalg.LinAlgError:
+            var = float("nan")
+        return float(rho), float(math.sqrt(max(var, 0.0)))
+
+    def _image_check(self, depth: np.ndarray, c: np.ndarray, scale: float) -> dict:
+        """Compare the fitted sphere's image with the depth: on it, in front (occluders),
+        behind it (background seen through it: the sphere is not there)."""
+        cam, r, P = self.camera, self.radius, self.params
+        out = {"inlier_ratio": 0.0, "see_through": 1.0, "coverage": 0.0, "touches_border": False,
+               "expected": cam.sphere_pixel_count(c, r), "in_image": False}
+        if c[2] <= r:
+            return out
+        win = cam.sphere_window(c, r, pad=1)
+        if win is None:
+            return out
+        u0, v0, u1, v1 = win
+        rays = cam.pixel_rays()[v0:v1, u0:u1]
+        x, y = rays[..., 0], rays[..., 1]
+        dd = x * x + y * y + 1.0
+        b = x * c[0] + y * c[1] + c[2]
+        q = float(c @ c) - r * r
+        disc = b * b - dd * q
+        hit = disc > 0
+        sq = np.sqrt(np.where(hit, disc, 0.0))
+        z_front = (b - sq) / dd
+        cosg = sq / (np.sqrt(dd) * r)                # cos of incidence at the front surface
+        interior = hit & (cosg >= 0.3)
+        H, W = cam.shape
+        bp = P.border_px
+        vv, uu = np.mgrid[v0:v1, u0:u1]
+        edge = (uu < bp) | (uu >= W - bp) | (vv < bp) | (vv >= H - bp)
+        out["touches_border"] = bool((hit & edge).any())
+        out["in_image"] = True
+        zm = depth[v0:v1, u0:u1].astype(np.float64)
+        valid = interior & np.isfinite(zm) & (zm > 0)
+        tol = P.inlier_sigma * max(scale, 1.0) * P.noise.sigma(z_front)
+        tol = np.maximum(tol, 1e-4)
+        with np.errstate(invalid="ignore"):
+            res = zm - z_front
+        front = valid & (res < -tol)
+        behind = valid & (res > tol)
+        on = valid & ~front & ~behind
+        n_unocc = int(valid.sum() - front.sum())
+        n_int = int(interior.sum())
+        out["inlier_ratio"] = float(on.sum()) / n_unocc if n_unocc else 0.0
+        out["see_through"] = float(behind.sum()) / n_unocc if n_unocc else 1.0
+        out["coverage"] = float(on.sum()) / n_int if n_int else 0.0
+        return out
+
+    def _verdict(self, on_edge: bool, fit: dict, img: dict,
+                 seed: np.ndarray) -> tuple[str | None, str]:
+        P, r = self.params, self.radius
+        c = fit["center"]
+        # shape first: a peak that is not a sphere of radius r is not a rival either
+        if fit["scale"] > P.max_noise_ratio:
+            return "poor_fit", (f"residuals {fit['scale']:.2f}x the expected noise "
+                                f"(> {P.max_noise_ratio:g}x); rms {fit['rms'] * 1e3:.2f} mm")
+        tol = max(P.radius_tolerance * r, 4.0 * fit["radius_sigma"])
+        if not math.isfinite(fit["radius_fit"]) or abs(fit["radius_fit"] - r) > tol:
+            return "radius_mismatch", (f"free-radius fit {fit['radius_fit']:.4f} m vs known "
+                                       f"{r:.4f} m (tolerance {tol:.4f} m)")
+        shift_max = P.max_refine_shift if P.max_refine_shift is not None else 3 * P.cell_size
+        if fit["shift"] > shift_max:
+            return "poor_fit", (f"refinement moved {fit['shift'] * 1e3:.1f} mm from the Hough "
+                                f"winner (> {shift_max * 1e3:.1f} mm)")
+        if img["see_through"] > P.max_see_through:
+            return "poor_fit", (f"{100 * img['see_through']:.0f}% of the sphere's image shows "
+                                "depth behind it")
+        if img["inlier_ratio"] < P.min_inlier_ratio:
+            return "poor_fit", (f"inlier ratio {img['inlier_ratio']:.2f} "
+                                f"< {P.min_inlier_ratio:g}")
+        if on_edge or np.linalg.norm(c - seed) > P.seed_error + 2 * P.cell_size:
+            return "outside_search_region", (f"centre {np.linalg.norm(c - seed):.3f} m from the "
+                                             f"seed (search radius {P.seed_error:g} m)")
+        if img["touches_border"]:
+            return "near_border", f"the fitted sphere's image is within {P.border_px} px of " \
+                                  "the image edge"
+        need = max(P.min_points, P.min_coverage * img["expected"])
+        if fit["n"] < need:
+            return "region_too_small", (f"{fit['n']} inlier points, need {need:.0f} "
+                                        f"(expected {img['expected']:.0f} px)")
+        return None, "ok"
+
+
+def find_ball(depth: np.ndarray, camera: PinholeCamera, seed: Sequence[float], radius: float,
+              **params: Any) -> BallResult:
+    """One-shot :class:`BallFinder` (``params`` override :class:`BallFinderParams`)."""
+    return BallFinder(camera, radius, **params).find(depth, seed)
