@@ -1,0 +1,88 @@
+"""Prerecorded configuration files: the poses an active collection drives the robot through.
+
+YAML, schema 1, joint angles in radians by joint name::
+
+    viscal-configurations: 1
+    robot: robonaut-a
+    units: rad
+    configurations:
+    - {arm.shoulder_roll: 0.12, arm.shoulder_pitch: -1.3, ..., neck.pitch: 0.1}
+    - ...
+
+Extra top-level keys (e.g. ``planner``, ``criterion``, ``predicted``) are kept as
+metadata. Reading checks that every configuration names every joint of the robot, with
+finite values that look like radians, and reports the file, the line and the field.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from viscal.errors import DataError
+from viscal.fileio import atomic_write_text
+
+SCHEMA_KEY = "viscal-configurations"
+SCHEMA = 1
+
+
+def write_configs(path: str | Path, joint_names: list[str], q: np.ndarray,
+                  meta: dict | None = None) -> None:
+    """Write configurations ``q`` (N, J) rad, columns in ``joint_names`` order, atomically."""
+    q = np.asarray(q, dtype=float)
+    if q.ndim != 2 or q.shape[1] != len(joint_names):
+        raise DataError(f"configurations must have shape (N, {len(joint_names)}), got {q.shape}",
+                        path=str(path))
+    if not np.isfinite(q).all():
+        raise DataError("configurations must be finite", path=str(path))
+    doc = {SCHEMA_KEY: SCHEMA, **(meta or {}), "units": "rad",
+           "configurations": [{n: float(v) for n, v in zip(joint_names, row)} for row in q]}
+    atomic_write_text(path, yaml.safe_dump(doc, sort_keys=False, default_flow_style=None,
+                                           width=10_000), DataError)
+
+
+def read_configs(path: str | Path, joint_names: list[str]) -> tuple[np.ndarray, dict]:
+    """Configurations (N, J) rad in ``joint_names`` order, and the file's metadata."""
+    path = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise DataError(f"cannot read configuration file: {exc.strerror or exc}", path=path) from None
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        raise DataError(f"not valid YAML: {getattr(exc, 'problem', exc)}", path=path,
+                        line=mark.line + 1 if mark else None) from None
+    if not isinstance(root, yaml.MappingNode):
+        raise DataError("a configuration file is a YAML mapping", path=path)
+    doc = yaml.safe_load(text)
+    if doc.get(SCHEMA_KEY) != SCHEMA:
+        raise DataError(f"not a viscal configuration file (needs '{SCHEMA_KEY}: {SCHEMA}')", path=path,
+                        line=1)
+    items = doc.get("configurations")
+    nodes = dict((k.value, v) for k, v in root.value).get("configurations")
+    if not isinstance(items, list) or not items:
+        raise DataError("'configurations' must be a non-empty list", path=path)
+    q = np.empty((len(items), len(joint_names)))
+    for i, (item, node) in enumerate(zip(items, nodes.value)):
+        line = node.start_mark.line + 1
+        if not isinstance(item, dict):
+            raise DataError("a configuration maps joint names to angles (rad)", path=path, line=line)
+        for j, name in enumerate(joint_names):
+            if name not in item:
+                raise DataError(f"configuration {i} has no joint {name!r}", path=path, line=line,
+                                column=name)
+            v = item[name]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise DataError(f"configuration {i}: {v!r} is not a finite angle", path=path,
+                                line=line, column=name)
+            if abs(v) > 2 * math.pi + 0.01:
+                raise DataError(f"configuration {i}: {v} looks like degrees; configuration files "
+                                "are in radians", path=path, line=line, column=name)
+            q[i, j] = float(v)
+    meta = {k: v for k, v in doc.items() if k not in (SCHEMA_KEY, "configurations", "units")}
+    return q, meta
