@@ -145,3 +145,26 @@ def test_demo_runs_and_reports_honest_numbers(tmp_path):
     assert vals["IV-A nominal, training"] > 8
     assert vals["IV-A full, held-out"] < 1.1 * 1.596 * 1.0 + 0.2
     assert vals["IV-C daily, held-out"] < 2.0
+
+
+def test_custom_mode_from_flags_and_file(sets, tmp_path):
+    spec = tmp_path / "params.yaml"
+    spec.write_text("free: [offsets, 'arm.*.d']\nfixed: [neck.roll.theta]\n"
+                    "ties: ['arm.wrist_roll.d = arm.elbow_roll.d']\n")
+    r = run("calibrate", sets / "train.csv", "--robot", "robonaut-a", "--mode", "custom",
+            "--params", spec, "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    p = {q["name"]: q for q in out["parameters"]}
+    assert p["arm.elbow_roll.d"]["status"] == "free"
+    assert p["arm.wrist_roll.d"]["status"] == "tied"
+    assert p["arm.wrist_roll.d"]["value"] == p["arm.elbow_roll.d"]["value"]
+    assert p["neck.roll.theta"]["status"] == "fixed"
+    assert p["neck.yaw.d"]["status"] == "fixed"
+    r2 = run("calibrate", sets / "train.csv", "--robot", "robonaut-a", "--mode", "custom",
+             "--free", "offsets,arm.*.d", "--fixed", "neck.roll.theta",
+             "--tie", "arm.wrist_roll.d = arm.elbow_roll.d", "--json")
+    assert json.loads(r2.stdout)["parameters"] == out["parameters"]
+    spec.write_text("free: offsets\n")
+    _expect_error(["calibrate", sets / "train.csv", "--robot", "robonaut-a", "--mode", "custom",
+                   "--params", spec], "must be a list")

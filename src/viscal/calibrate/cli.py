@@ -9,7 +9,7 @@ import numpy as np
 
 from viscal.calibrate.engine import LOSSES, SOLVERS, Options, calibrate_set
 from viscal.calibrate.evaluate import distances, stats
-from viscal.calibrate.selection import MODES, select
+from viscal.calibrate.selection import MODES, read_selection_file, select
 from viscal.dataset import read_set, train_test_split
 from viscal.errors import CalibrationError, ModelError
 from viscal.report.summary import result_dict, result_text
@@ -51,8 +51,11 @@ def run_calibrate(args) -> int:
         data, test = train_test_split(data, args.holdout, seed=args.seed)
     elif args.test:
         test = read_set(args.test, model.joint_names)
-    sel = select(model, args.mode, free=_csv_list(args.free), fixed=_csv_list(args.fixed),
-                 ties=args.tie)
+    free, fixed, ties = _csv_list(args.free), _csv_list(args.fixed), list(args.tie or [])
+    if args.params:
+        spec = read_selection_file(args.params)
+        free, fixed, ties = free + spec["free"], fixed + spec["fixed"], ties + spec["ties"]
+    sel = select(model, args.mode, free=free, fixed=fixed, ties=ties)
     opts = Options(solver=args.solver, loss=args.loss, reject=not args.no_reject,
                    reject_k=args.reject_k, seed=args.seed)
     res = calibrate_set(model, data, args.mode, sel, opts)
@@ -105,6 +108,7 @@ def register(sub) -> None:
     p.add_argument("--free", help="custom mode: groups and glob patterns to free, comma-separated")
     p.add_argument("--fixed", help="groups or patterns to hold fixed, comma-separated")
     p.add_argument("--tie", action="append", help="custom tie 'follower = [factor*]leader' (repeatable)")
+    p.add_argument("--params", help="YAML file with 'free', 'fixed' and 'ties' lists (as the flags)")
     p.add_argument("--holdout", type=float, help="fraction of samples held out for testing")
     p.add_argument("--test", help="separate test set (CSV)")
     p.add_argument("--solver", choices=SOLVERS, default="lm")

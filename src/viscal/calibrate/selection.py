@@ -160,3 +160,33 @@ def select(model: RobotModel, mode: str, free: list[str] | None = None,
     if not leaders:
         raise CalibrationError(f"mode {mode!r} leaves no parameter of model {model.name!r} free")
     return Selection(model, leaders, tie_list)
+
+
+def read_selection_file(path: str) -> dict[str, list[str]]:
+    """A custom selection from YAML: ``free``, ``fixed`` (groups or glob patterns) and
+    ``ties`` (``"follower = [factor*]leader"``) lists, each optional."""
+    import yaml
+
+    from viscal.errors import DataError
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = yaml.safe_load(fh)
+    except OSError as exc:
+        raise CalibrationError(f"cannot read parameter file: {exc.strerror or exc}", path=path) from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        raise DataError(f"not valid YAML: {getattr(exc, 'problem', exc)}", path=path,
+                        line=mark.line + 1 if mark else None) from None
+    if not isinstance(doc, dict):
+        raise CalibrationError("a parameter file is a mapping with free, fixed and ties lists",
+                               path=path)
+    out = {}
+    for key in ("free", "fixed", "ties"):
+        val = doc.get(key, [])
+        if not isinstance(val, list) or not all(isinstance(v, str) for v in val):
+            raise CalibrationError(f"{key!r} must be a list of strings", path=path, column=key)
+        out[key] = val
+    unknown = set(doc) - {"free", "fixed", "ties"}
+    if unknown:
+        raise CalibrationError(f"unknown keys {sorted(unknown)} (free, fixed, ties)", path=path)
+    return out
