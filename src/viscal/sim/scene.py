@@ -577,7 +577,7 @@ def _hash01(ix: np.ndarray, iy: np.ndarray, iz: np.ndarray, salt: int) -> np.nda
 
 
 def solid_texture(points: np.ndarray, salt: int = 0,
-                  scales: Sequence[float] = (0.003, 0.006, 0.012, 0.024)) -> np.ndarray:
+                  scales: Sequence[float] = (0.006, 0.012, 0.024, 0.048)) -> np.ndarray:
     """Multi-octave value noise in 3-D (a 'solid texture'), in [0, 1], for ``(N, 3)`` points.
 
     Both cameras of a pair see the same surface point with the same albedo, as real texture.
@@ -620,7 +620,8 @@ def _shade(camera, solids, origin, texture_salt, ambient):
     tex = np.zeros((H, W))
     tex[hit] = solid_texture(pts[hit], texture_salt)
     albedo = np.vectorize(_ALBEDO.get, otypes=[float])(np.arange(6))[label]
-    img = albedo * (0.35 + 0.65 * tex) * (ambient + (1 - ambient) * lam)
+    tex = np.clip(0.5 + 2.5 * (tex - 0.5), 0.0, 1.0)       # octave averaging lowers contrast
+    img = albedo * (0.2 + 0.8 * tex) * (ambient + (1 - ambient) * lam)
     return img, z
 
 
@@ -724,7 +725,9 @@ def random_scene(rng: np.random.Generator, camera: PinholeCamera, *, fixture_rad
         pitch = rng.uniform(0.2, 0.6)
         h = rng.uniform(1.0, 1.4)
         n = np.array([0.0, -math.cos(pitch), -math.sin(pitch)])   # normal up, towards camera
-        fl = Plane(n, -h)
+        # the fixture is held in the air: keep the floor at least 5 cm below its surface
+        offset = min(-h, float(n @ c) - r - 0.05)
+        fl = Plane(n, offset)
     clutter = []
     for _ in range(n_clutter):
         zc = rng.uniform(z - 0.4, z + 0.6)
