@@ -330,11 +330,15 @@ class BallFinder:
                          and e["reason"] not in _SHAPE_FAILURES), 0)
             ev = evals[pick]
             self._fill(res, ev, peaks[pick])
+            if res.debug is not None:
+                res.debug.winner = peaks[pick][0]
             res.margin = res.margin_raw
             return self._fail(res, ev["reason"], ev["detail"] + (
                 f" (strongest plausible of {res.peaks_checked} peaks)" if pick else ""), t_start)
         ev = evals[chosen]
         self._fill(res, ev, peaks[chosen])
+        if res.debug is not None:
+            res.debug.winner = peaks[chosen][0]
         # rivals: every other peak not shown to be something else (shape failures)
         v_chosen = peaks[chosen][1]
         rival = 0.0
