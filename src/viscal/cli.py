@@ -20,6 +20,7 @@ _COMMAND_MODULES = [
     "viscal.sim.cli",
     "viscal.calibrate.cli",
     "viscal.robots.cli",
+    "viscal.vision.cli",
 ]
 
 
