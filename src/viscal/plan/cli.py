@@ -1,0 +1,94 @@
+"""CLI: ``viscal plan`` -- choose calibration configurations and write them for collection."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from viscal.calibrate.selection import select
+from viscal.capture.configs import write_configs
+from viscal.errors import CalibrationError
+from viscal.plan.candidates import Workspace
+from viscal.plan.design import CRITERIA
+from viscal.plan.planner import PlanOptions, plan
+from viscal.robots import load_robot
+
+DEG = math.pi / 180
+
+
+def run_plan(args) -> int:
+    model = load_robot(args.robot)
+    if args.candidates < 1:
+        raise CalibrationError(f"--candidates must be at least 1, got {args.candidates}")
+    speeds = None
+    if args.speeds:
+        try:
+            speeds = tuple(float(v) for v in args.speeds.split(","))
+        except ValueError:
+            raise CalibrationError(f"--speeds {args.speeds!r}: give one speed (rad/s) per joint, "
+                                   "comma-separated") from None
+        if len(speeds) != len(model.joint_names) or min(speeds) <= 0:
+            raise CalibrationError(f"--speeds needs {len(model.joint_names)} positive speeds "
+                                   f"(rad/s) in the order {', '.join(model.joint_names)}")
+    ws = Workspace(margin=args.margin, max_facing=args.max_facing * DEG)
+    opts = PlanOptions(criterion=args.criterion, n_candidates=args.candidates, seed=args.seed,
+                       noise=args.noise, max_excursion=args.excursion, order=not args.no_order,
+                       speeds=speeds, workspace=ws)
+    sel = select(model, args.mode)
+    p = plan(model, args.mode, args.n, opts, selection=sel)
+    meta = p.meta()
+    meta["robot"] = args.robot
+    write_configs(args.output, model.joint_names, p.q, meta)
+    if args.json:
+        json.dump({**meta, "output": args.output, "n": len(p.q)}, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    pr, rp = p.predicted, p.random_predicted
+    c = p.candidates
+    print(f"{len(p.q)} configurations for a {args.mode} calibration of {args.robot} "
+          f"({len(p.selection)} identifiable parameters), criterion {opts.criterion} -> {args.output}")
+    print(f"  candidates: {len(c)} usable of {c.drawn} drawn (rejected: "
+          + ", ".join(f"{k} {v}" for k, v in c.rejected.items()) + ")")
+    print(f"  criterion: greedy {p.result.greedy_value:.4g} -> exchange {p.result.value:.4g} "
+          f"({p.result.exchanges} exchanges); O1 {p.observability['O1']:.3g}, "
+          f"O3 {p.observability['O3']:.3g}, O5 {p.observability['O5']:.3g}, "
+          f"condition {p.observability['condition']:.3g}")
+    print(f"  predicted at noise {opts.noise * 100:g} cm per axis: error vs truth {pr.rms_error * 100:.2f} cm "
+          f"RMS, held-out mean distance {pr.heldout_mean * 100:.2f} cm "
+          f"(random {len(p.q)} of the same candidates: {rp.rms_error * 100:.2f} / {rp.heldout_mean * 100:.2f} cm)")
+    worst = sorted(pr.sigma.items(), key=lambda kv: -kv[1] / (DEG if kv[0].endswith(("theta", "alpha", "beta")) else 0.01))[:3]
+    print("  largest sigma: " + ", ".join(
+        f"{n} {v / DEG:.3g} deg" if n.endswith(("theta", "alpha", "beta")) else f"{n} {v * 100:.3g} cm"
+        for n, v in worst))
+    for n, why in p.held.items():
+        print(f"  held: {n}: {why}")
+    print(f"  motion: {p.motion_selected:.1f} -> {p.motion_ordered:.1f} rad of largest-joint travel "
+          f"after ordering; {p.seconds['total']:.2f} s")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("plan", help="plan calibration configurations (optimal design)",
+                       description="Choose configurations that make a calibration accurate with "
+                                   "few samples, and write them as a prerecorded configuration "
+                                   "file (YAML, rad) for active collection.")
+    p.add_argument("--robot", default="robonaut-a", help="built-in robot name or model file")
+    p.add_argument("--mode", default="full", choices=("daily", "full", "complete"),
+                   help="calibration mode the plan is for")
+    p.add_argument("-n", type=int, default=65, help="number of configurations")
+    p.add_argument("--criterion", default="D", type=str.upper,
+                   choices=[*CRITERIA, "O1"], help="D (= O1, default), O3, O5 or I")
+    p.add_argument("--candidates", type=int, default=5000, help="number of usable candidates")
+    p.add_argument("--seed", type=int, default=0, help="candidate draw")
+    p.add_argument("--noise", type=float, default=0.01,
+                   help="measurement noise for the prediction, m per axis")
+    p.add_argument("--margin", type=float, default=0.05, help="joint-limit margin, rad")
+    p.add_argument("--max-facing", type=float, default=90.0,
+                   help="largest angle between the fixture's stand-off and the eye, degrees")
+    p.add_argument("--excursion", type=int, default=3, help="largest DETMAX excursion")
+    p.add_argument("--speeds", help="joint speeds for ordering, rad/s, comma-separated")
+    p.add_argument("--no-order", action="store_true", help="keep the selection order")
+    p.add_argument("--json", action="store_true", help="print the plan's metadata as JSON")
+    p.add_argument("-o", "--output", required=True, help="configuration file to write (YAML)")
+    p.set_defaults(func=run_plan)

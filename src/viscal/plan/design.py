@@ -1,0 +1,288 @@
+"""Optimal experimental design for calibration: observability criteria, greedy and DETMAX.
+
+Each candidate configuration c contributes a 3 x F block ``J_c`` of the identification
+Jacobian (three measured coordinates, F free parameters, columns scaled so that every
+parameter's mean squared column norm over the candidates is 1: angles and lengths compare).
+A set S of configurations has the information matrix ``M = sum_{c in S} J_c^T J_c`` (F x F;
+``sigma^2 M^-1`` is the parameters' covariance), and the criteria are functions of it:
+
+* ``D`` (O1, D-optimality): ``log det M``. The O1 index of Sun & Hollerbach is
+  ``(s_1...s_F)^(1/F) / sqrt(m) = exp(log det M / 2F) / sqrt(m)``, the same ordering of
+  sets of one size. Adding a candidate is a rank-3 update, so by the matrix determinant
+  lemma ``log det(M + J_c^T J_c) = log det M + log det(I_3 + J_c M^-1 J_c^T)``, evaluated for
+  every candidate at once as a batch of 3 x 3 determinants; removing one is
+  ``log det(I_3 - J_c M^-1 J_c^T)``.
+* ``O3``: the smallest singular value ``sqrt(lambda_min(M))``.
+* ``O5``: ``1 / sum_i lambda_i(M)^(-1/2)``.
+
+* ``I`` (I-optimality, an addition to Sun & Hollerbach's list): ``-trace(W M^-1)`` with
+  ``W`` the mean information of one candidate, i.e. minus the mean prediction variance of
+  the calibrated model over the candidate pool taken as the workspace -- the quantity a
+  held-out evaluation measures. Adding or removing a candidate is again rank 3 (Woodbury):
+  ``trace(W (M +- J^T J)^-1) = trace(W M^-1) -+ trace((I_3 +- G)^-1 J M^-1 W M^-1 J^T)``
+  with ``G = J M^-1 J^T``, batched 3 x 3 solves.
+
+O3 and O5 have no determinant lemma: candidates are screened by the first-order change of
+the eigenvalues (``delta lambda_i = |J_c v_i|^2``) and the best ``shortlist`` are evaluated
+exactly (a batch of F x F symmetric eigenvalue problems).
+
+Selection starts from a greedy D-optimal pick (from a tiny ridge ``ridge * I`` so the first
+few rank-3 updates are defined), then runs Mitchell's DETMAX exchange for the chosen
+criterion: excursions that add k candidates one at a time (each the best addition) and then
+remove k (each the least loss), or remove then add, for k = 1 ... ``max_excursion``; an
+excursion is kept only if it increases the criterion, so the criterion never decreases, and
+the search stops when no excursion improves it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from viscal.errors import CalibrationError
+
+CRITERIA = ("D", "O3", "O5", "I")
+ALIASES = {"d": "D", "o1": "D", "d-optimal": "D", "o3": "O3", "o5": "O5",
+           "i": "I", "i-optimal": "I", "v": "I"}
+
+
+def criterion_name(text: str) -> str:
+    name = ALIASES.get(str(text).strip().lower())
+    if name is None:
+        raise CalibrationError(f"unknown observability criterion {text!r} (D or O1, O3, O5, I)")
+    return name
+
+
+def logdet3(g: np.ndarray) -> np.ndarray:
+    """log det of a stack of 3 x 3 matrices (..., 3, 3); -inf where det <= 0."""
+    det = (g[..., 0, 0] * (g[..., 1, 1] * g[..., 2, 2] - g[..., 1, 2] * g[..., 2, 1])
+           - g[..., 0, 1] * (g[..., 1, 0] * g[..., 2, 2] - g[..., 1, 2] * g[..., 2, 0])
+           + g[..., 0, 2] * (g[..., 1, 0] * g[..., 2, 1] - g[..., 1, 1] * g[..., 2, 0]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(det > 0, np.log(np.where(det > 0, det, 1.0)), -np.inf)
+
+
+def information(blocks: np.ndarray) -> np.ndarray:
+    """M = sum_c J_c^T J_c of blocks (n, 3, F) -> (F, F)."""
+    b = blocks.reshape(-1, blocks.shape[-1])
+    return b.T @ b
+
+
+def value(m: np.ndarray, criterion: str) -> float:
+    """Criterion value of information matrix ``m`` (higher is better)."""
+    if criterion == "D":
+        sign, ld = np.linalg.slogdet(m)
+        return float(ld) if sign > 0 else float("-inf")
+    if criterion == "I":
+        raise CalibrationError("the I criterion needs the workspace information: use i_value")
+    lam = np.linalg.eigvalsh(m)
+    if lam[0] <= 0:
+        return 0.0
+    if criterion == "O3":
+        return float(np.sqrt(lam[0]))
+    return float(1.0 / np.sum(lam ** -0.5))
+
+
+def i_value(m: np.ndarray, w: np.ndarray) -> float:
+    """I criterion ``-trace(W M^-1)`` (-inf where M is singular)."""
+    lam = np.linalg.eigvalsh(m)
+    if lam[0] <= lam[-1] * 1e-14:
+        return float("-inf")
+    return float(-np.trace(np.linalg.solve(m, w)))
+
+
+def i_changes(minv: np.ndarray, w: np.ndarray, blocks: np.ndarray, sign: float) -> np.ndarray:
+    """Change of ``-trace(W M^-1)`` when each block is added (sign +1) or removed (-1)."""
+    g = _quad(minv, blocks, sign)                     # I +- J M^-1 J^T
+    a = minv @ w @ minv
+    c, _, f = blocks.shape
+    h = np.matmul((blocks.reshape(-1, f) @ a).reshape(c, 3, f), blocks.transpose(0, 2, 1))
+    with np.errstate(all="ignore"):
+        x = np.linalg.solve(g, h)
+    tr = np.trace(x, axis1=1, axis2=2)
+    bad = ~np.isfinite(tr) | (np.linalg.det(g) <= 0)
+    out = sign * tr
+    out[bad] = -np.inf
+    return out
+
+
+def _values_batch(ms: np.ndarray, criterion: str) -> np.ndarray:
+    if criterion == "D":
+        sign, ld = np.linalg.slogdet(ms)
+        return np.where(sign > 0, ld, -np.inf)
+    lam = np.linalg.eigvalsh(ms)
+    pos = lam[:, 0] > 0
+    out = np.zeros(len(ms))
+    if criterion == "O3":
+        out[pos] = np.sqrt(lam[pos, 0])
+    else:
+        out[pos] = 1.0 / np.sum(lam[pos] ** -0.5, axis=1)
+    return out
+
+
+def _inv(m: np.ndarray) -> np.ndarray:
+    try:
+        inv = np.linalg.inv(m)
+    except np.linalg.LinAlgError:
+        inv = np.linalg.pinv(m)
+    return 0.5 * (inv + inv.T)
+
+
+def add_gains_d(minv: np.ndarray, blocks: np.ndarray) -> np.ndarray:
+    """log det(M + J_c^T J_c) - log det M for every block (C, 3, F): the determinant lemma."""
+    return logdet3(_quad(minv, blocks, 1.0))
+
+
+def remove_losses_d(minv: np.ndarray, blocks: np.ndarray) -> np.ndarray:
+    """log det(M - J_c^T J_c) - log det M for blocks (n, 3, F) in the set (<= 0)."""
+    return logdet3(_quad(minv, blocks, -1.0))
+
+
+def _quad(minv: np.ndarray, blocks: np.ndarray, sign: float) -> np.ndarray:
+    """I_3 + sign * J_c M^-1 J_c^T for every block, (C, 3, 3)."""
+    c, _, f = blocks.shape
+    b = (blocks.reshape(-1, f) @ minv).reshape(c, 3, f)
+    g = np.matmul(b, blocks.transpose(0, 2, 1))
+    if sign != 1.0:
+        g *= sign
+    g[:, [0, 1, 2], [0, 1, 2]] += 1.0
+    return g
+
+
+@dataclass
+class _State:
+    blocks: np.ndarray           # (C, 3, F) all candidates
+    criterion: str
+    ridge: float
+    chosen: list[int] = field(default_factory=list)
+    m: np.ndarray | None = None
+
+    def __post_init__(self):
+        f = self.blocks.shape[-1]
+        self.w = information(self.blocks) / len(self.blocks) if self.criterion == "I" else None
+        self.m = self.ridge * np.eye(f) + (information(self.blocks[self.chosen]) if self.chosen
+                                           else 0.0)
+        self.in_set = np.zeros(len(self.blocks), dtype=bool)
+        self.in_set[self.chosen] = True
+
+    def value(self) -> float:
+        if self.criterion == "I":
+            return i_value(self.m, self.w)
+        return value(self.m, self.criterion)
+
+    def add(self, c: int) -> None:
+        b = self.blocks[c]
+        self.m = self.m + b.T @ b
+        self.chosen.append(int(c))
+        self.in_set[c] = True
+
+    def remove(self, c: int) -> None:
+        b = self.blocks[c]
+        self.m = self.m - b.T @ b
+        self.chosen.remove(int(c))
+        self.in_set[c] = False
+
+    def best_add(self, shortlist: int = 32) -> int:
+        if self.criterion == "D":
+            gains = add_gains_d(_inv(self.m), self.blocks)
+            gains[self.in_set] = -np.inf
+            return int(np.argmax(gains))
+        if self.criterion == "I":
+            gains = i_changes(_inv(self.m), self.w, self.blocks, 1.0)
+            gains[self.in_set] = -np.inf
+            return int(np.argmax(gains))
+        free = np.flatnonzero(~self.in_set)
+        cand = self.blocks[free]
+        lam, vec = np.linalg.eigh(self.m)
+        proj = np.einsum("cif,fk->cik", cand, vec, optimize=True)
+        dlam = np.einsum("cik,cik->ck", proj, proj)        # first-order eigenvalue changes
+        lam = np.maximum(lam, 1e-300)
+        if self.criterion == "O3":
+            approx = np.min(lam[None, :] + dlam, axis=1)
+        else:
+            approx = 0.5 * np.sum(dlam * lam[None, :] ** -1.5, axis=1)
+        top = np.argsort(-approx)[:shortlist]
+        ms = self.m[None] + np.einsum("cif,cig->cfg", cand[top], cand[top])
+        return int(free[top[np.argmax(_values_batch(ms, self.criterion))]])
+
+    def best_remove(self) -> int:
+        idx = np.array(self.chosen)
+        cand = self.blocks[idx]
+        if self.criterion == "D":
+            return int(idx[np.argmax(remove_losses_d(_inv(self.m), cand))])
+        if self.criterion == "I":
+            return int(idx[np.argmax(i_changes(_inv(self.m), self.w, cand, -1.0))])
+        ms = self.m[None] - np.einsum("cif,cig->cfg", cand, cand)
+        return int(idx[np.argmax(_values_batch(ms, self.criterion))])
+
+
+@dataclass
+class DesignResult:
+    """Chosen candidate indices (selection order), criterion after the greedy start and
+    after the exchange, and the number of accepted excursions."""
+
+    chosen: list[int]
+    criterion: str
+    greedy_value: float
+    value: float
+    exchanges: int
+    history: list[float]
+
+
+def greedy(blocks: np.ndarray, n: int, ridge: float = 1e-6) -> list[int]:
+    """Greedy D-optimal pick of ``n`` candidates (best rank-3 determinant gain each step)."""
+    if n > len(blocks):
+        raise CalibrationError(f"cannot choose {n} configurations from {len(blocks)} candidates")
+    st = _State(blocks, "D", ridge)
+    for _ in range(n):
+        st.add(st.best_add())
+    return st.chosen
+
+
+def detmax(blocks: np.ndarray, start: list[int], criterion: str = "D", max_excursion: int = 3,
+           max_rounds: int = 1000, ridge: float = 1e-9, tol: float = 1e-10,
+           shortlist: int = 32) -> DesignResult:
+    """DETMAX exchange from ``start`` (candidate indices) for ``criterion``."""
+    criterion = criterion_name(criterion)
+    st = _State(blocks, criterion, ridge, chosen=list(start))
+    best = st.value()
+    first = best
+    history = [best]
+    accepted = 0
+    n = len(start)
+    for _ in range(max_rounds):
+        improved = False
+        for k in range(1, max_excursion + 1):
+            for direction in ("forward", "backward"):
+                if direction == "backward" and k >= n:
+                    continue
+                if direction == "forward" and n + k > len(blocks):
+                    continue
+                saved_m, saved_c, saved_in = st.m.copy(), list(st.chosen), st.in_set.copy()
+                if direction == "forward":
+                    for _ in range(k):
+                        st.add(st.best_add(shortlist))
+                    for _ in range(k):
+                        st.remove(st.best_remove())
+                else:
+                    for _ in range(k):
+                        st.remove(st.best_remove())
+                    for _ in range(k):
+                        st.add(st.best_add(shortlist))
+                # M from scratch: no drift from many rank-3 updates and downdates
+                st.m = ridge * np.eye(blocks.shape[-1]) + information(blocks[st.chosen])
+                v = st.value()
+                if set(st.chosen) != set(saved_c) and v > best + tol * max(1.0, abs(best)):
+                    best = v
+                    history.append(v)
+                    accepted += 1
+                    improved = True
+                    break
+                st.m, st.chosen, st.in_set = saved_m, saved_c, saved_in
+            if improved:
+                break
+        if not improved:
+            break
+    return DesignResult(chosen=list(st.chosen), criterion=criterion, greedy_value=first,
+                        value=best, exchanges=accepted, history=history)

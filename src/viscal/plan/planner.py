@@ -1,0 +1,236 @@
+"""Planning calibration poses: candidates -> identifiable parameters -> optimal design -> order.
+
+``plan(model, mode, n)``:
+
+1. draws ``n_candidates`` usable configurations (:mod:`viscal.plan.candidates`);
+2. computes every candidate's identification Jacobian block for the ``mode``'s free
+   parameters (ties applied, as the engine does) at the model's values, and keeps the
+   parameters the whole candidate pool can identify (:func:`viscal.calibrate.identify.identifiable`,
+   the engine's priority order) -- the others are held and listed;
+3. picks ``n`` configurations greedily and improves them by DETMAX for the criterion
+   (:mod:`viscal.plan.design`);
+4. orders them for short motion (:mod:`viscal.plan.order`);
+5. predicts what a calibration on them will achieve at measurement noise ``noise`` (m per
+   axis): the parameters' standard deviations ``sigma (J^T J)^-1`` at the model's values,
+   the RMS error of the calibrated model against the truth over the candidate pool (taken
+   as the workspace the robot will be used in), ``sqrt(mean_t trace(J_t C J_t^T))``, the
+   expected held-out mean distance (noise included) and, for comparison, the same for
+   ``n`` configurations drawn at random from the same candidates. The prediction is
+   linear (first order at the model's values) and ignores errors the mode does not model.
+
+Units: m, rad.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from viscal.calibrate import identify
+from viscal.calibrate.selection import Selection, select
+from viscal.errors import CalibrationError
+from viscal.kinematics.elements import ANGLE
+from viscal.kinematics.model import RobotModel
+from viscal.plan import design
+from viscal.plan.candidates import CandidateSet, Workspace, generate
+from viscal.plan.order import order_path, path_cost
+
+# mean distance of an isotropic 3-D Gaussian error over its RMS: sqrt(8/pi)/sqrt(3)
+MEAN_OVER_RMS = math.sqrt(8.0 / (3.0 * math.pi))
+
+
+@dataclass
+class PlanOptions:
+    """Planner settings (SI units)."""
+
+    criterion: str = "D"
+    n_candidates: int = 5000
+    seed: int = 0
+    noise: float = 0.01
+    max_excursion: int = 3
+    order: bool = True
+    speeds: tuple[float, ...] | None = None
+    workspace: Workspace = field(default_factory=Workspace)
+
+    def __post_init__(self):
+        self.criterion = design.criterion_name(self.criterion)
+        if self.noise <= 0 or not math.isfinite(self.noise):
+            raise CalibrationError(f"measurement noise must be a positive length in m, got {self.noise}")
+
+
+@dataclass
+class Blocks:
+    """Identification Jacobian blocks of candidates for the identifiable free leaders."""
+
+    selection: Selection           # restricted to the identifiable leaders
+    blocks: np.ndarray             # (C, 3, F) unscaled, SI
+    scale: np.ndarray              # (F,) column scale (RMS column norm over the candidates)
+    held: dict[str, str]           # not identifiable from the pool: name -> reason
+
+
+def jacobian_blocks(model: RobotModel, sel: Selection, q: np.ndarray) -> np.ndarray:
+    """(N, 3, F) derivatives of the eye-frame fixture centre w.r.t. the selection's leaders."""
+    pred = model.predict(q, jacobian=True, wrt=sel.moving)
+    return pred.d_params @ sel.matrix[sel.moving]
+
+
+def identifiable_blocks(model: RobotModel, sel: Selection, q: np.ndarray) -> Blocks:
+    jac = jacobian_blocks(model, sel, q)
+    kept, dep = identify.identifiable(jac.reshape(-1, len(sel)), sel.free, sel.priority())
+    held = {d.name: d.reason() for d in dep}
+    cur = sel.restrict([sel.free[k] for k in kept])
+    for t in sel.ties:
+        if t.leader in held:
+            held[t.follower] = f"tied to {t.leader}, which is not identifiable"
+    b = jac[:, :, kept]
+    scale = np.sqrt(np.mean(np.sum(b ** 2, axis=1), axis=0))
+    scale = np.where(scale > 0, scale, 1.0)
+    return Blocks(cur, b, scale, held)
+
+
+@dataclass
+class Prediction:
+    """Predicted calibration quality of a set of configurations (SI units)."""
+
+    sigma: dict[str, float]
+    rms_error: float          # calibrated model vs truth, RMS over the reference configurations
+    heldout_mean: float       # expected held-out mean distance, measurement noise included
+    noise: float
+
+
+def predict(blocks_set: np.ndarray, blocks_ref: np.ndarray, sel: Selection,
+            noise: float) -> Prediction:
+    """Linear prediction of a calibration on configurations with blocks ``blocks_set``."""
+    f = blocks_set.shape[-1]
+    m = design.information(blocks_set)
+    s = np.linalg.svd(m, compute_uv=False)
+    if s.size == 0 or s[-1] <= s[0] * 1e-13:
+        nan = float("nan")
+        return Prediction({n: nan for n in sel.free}, nan, nan, noise)
+    cov = noise ** 2 * np.linalg.inv(m)
+    sd = np.sqrt(np.clip(np.diag(cov), 0, None))
+    sigma = {n: float(v) for n, v in zip(sel.free, sd)}
+    for t in sel.ties:
+        sigma[t.follower] = abs(t.factor) * sigma[t.leader]
+    jc = blocks_ref.reshape(-1, f) @ cov
+    e2 = np.sum(jc.reshape(blocks_ref.shape) * blocks_ref, axis=(1, 2))
+    rms = float(np.sqrt(np.mean(e2)))
+    heldout = MEAN_OVER_RMS * math.sqrt(3 * noise ** 2 + rms ** 2)
+    return Prediction(sigma, rms, heldout, noise)
+
+
+@dataclass
+class Plan:
+    """A planned set of configurations and what it should achieve."""
+
+    model: RobotModel
+    mode: str
+    q: np.ndarray                 # (n, J) rad, in visiting order
+    candidate_index: np.ndarray   # (n,) rows of candidates.q, in visiting order
+    candidates: CandidateSet
+    selection: Selection
+    held: dict[str, str]
+    result: design.DesignResult
+    observability: dict[str, float]
+    predicted: Prediction
+    random_predicted: Prediction
+    motion_selected: float
+    motion_ordered: float
+    seconds: dict[str, float]
+    options: PlanOptions
+
+    def meta(self) -> dict:
+        """Metadata for the configuration file (plain YAML types, SI units)."""
+        info = {i.name: i for i in self.model.infos}
+        unit = {n: ("rad" if info[n].kind == ANGLE else "m") for n in self.predicted.sigma}
+        o = self.options
+        return {
+            "robot": self.model.name,
+            "planner": {"generator": "viscal plan", "mode": self.mode, "criterion": o.criterion,
+                        "candidates": len(self.candidates), "drawn": int(self.candidates.drawn),
+                        "rejected": {k: int(v) for k, v in self.candidates.rejected.items()},
+                        "seed": int(o.seed), "max_excursion": int(o.max_excursion),
+                        "exchanges": int(self.result.exchanges),
+                        "seconds": {k: round(float(v), 4) for k, v in self.seconds.items()}},
+            "criterion": {"name": o.criterion, "greedy": float(self.result.greedy_value),
+                          "final": float(self.result.value)},
+            "observability": {k: float(v) for k, v in self.observability.items()},
+            "predicted": {
+                "noise": float(o.noise),
+                "rms_error_vs_truth": float(self.predicted.rms_error),
+                "heldout_mean_distance": float(self.predicted.heldout_mean),
+                "random_rms_error_vs_truth": float(self.random_predicted.rms_error),
+                "random_heldout_mean_distance": float(self.random_predicted.heldout_mean),
+                "sigma": {n: float(v) for n, v in self.predicted.sigma.items()},
+                "sigma_units": unit,
+                "held": dict(self.held),
+                "note": "linear prediction at the model's values; lengths m, angles rad; "
+                        "errors over the candidate pool",
+            },
+            "motion": {"metric": "sum of max_j |dq_j| / v_j (s; v = 1 rad/s unless given)",
+                       "as_selected": float(self.motion_selected),
+                       "ordered": float(self.motion_ordered)},
+            "workspace": {"margin": o.workspace.margin,
+                          "max_facing": o.workspace.max_facing,
+                          "z_range": [o.workspace.view.z_min, o.workspace.view.z_max],
+                          "half_fov": [o.workspace.view.half_fov_x, o.workspace.view.half_fov_y],
+                          "link_radius": o.workspace.link_radius,
+                          "clearance": o.workspace.clearance},
+        }
+
+
+def plan(model: RobotModel, mode: str, n: int, options: PlanOptions | None = None,
+         candidates: CandidateSet | None = None, selection: Selection | None = None) -> Plan:
+    """Plan ``n`` configurations for a ``mode`` calibration of ``model``."""
+    o = options or PlanOptions()
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    rng = np.random.default_rng([o.seed, 0x91A4])
+    if candidates is None:
+        candidates = generate(model, o.n_candidates, rng, o.workspace)
+    times["candidates"] = time.perf_counter() - t0
+    t = time.perf_counter()
+    sel = selection or select(model, mode)
+    bl = identifiable_blocks(model, sel, candidates.q)
+    f = len(bl.selection)
+    if f == 0:
+        raise CalibrationError(f"no parameter of a {mode} calibration is identifiable from "
+                               "these candidates")
+    need = math.ceil(f / 3)
+    if n < need:
+        raise CalibrationError(f"-n {n}: a {mode} calibration of {f} identifiable parameters "
+                               f"needs at least {need} configurations (3 equations each)")
+    if n > len(candidates):
+        raise CalibrationError(f"-n {n} is more than the {len(candidates)} candidates")
+    scaled = bl.blocks / bl.scale
+    times["jacobian"] = time.perf_counter() - t
+    t = time.perf_counter()
+    start = design.greedy(scaled, n)
+    times["greedy"] = time.perf_counter() - t
+    t = time.perf_counter()
+    res = design.detmax(scaled, start, o.criterion, max_excursion=o.max_excursion)
+    times["exchange"] = time.perf_counter() - t
+    t = time.perf_counter()
+    chosen = np.array(res.chosen, dtype=int)
+    speeds = None if o.speeds is None else np.asarray(o.speeds, float)
+    home = model.joint_limits.mean(axis=1)
+    q_sel = candidates.q[chosen]
+    moved_sel = path_cost(q_sel, np.arange(len(chosen)), home, speeds)
+    if o.order:
+        perm = order_path(q_sel, home, speeds)
+        chosen = chosen[perm]
+    q = candidates.q[chosen]
+    moved = path_cost(q, np.arange(len(chosen)), home, speeds)
+    times["order"] = time.perf_counter() - t
+    obs = identify.observability(bl.blocks[chosen].reshape(-1, f))
+    pred = predict(bl.blocks[chosen], bl.blocks, bl.selection, o.noise)
+    rnd = np.random.default_rng([o.seed, 0xA11]).choice(len(candidates), n, replace=False)
+    rpred = predict(bl.blocks[rnd], bl.blocks, bl.selection, o.noise)
+    times["total"] = time.perf_counter() - t0
+    return Plan(model=model, mode=mode, q=q, candidate_index=chosen, candidates=candidates,
+                selection=bl.selection, held=bl.held, result=res, observability=obs,
+                predicted=pred, random_predicted=rpred, motion_selected=moved_sel,
+                motion_ordered=moved, seconds=times, options=o)
