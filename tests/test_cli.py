@@ -133,8 +133,8 @@ def test_bad_input_exits_2_with_one_line(sets, tmp_path):
                    "--free", "bogus.*"], "matches no parameter")
 
 
-def test_demo_runs_and_reports_honest_numbers(tmp_path):
-    r = run("demo", "-o", tmp_path / "demo")
+def test_kinematic_demo_reports_honest_numbers(tmp_path):
+    r = run("demo", "--kinematic", "-o", tmp_path / "demo")
     assert r.returncode == 0, r.stderr
     for needle in ("TABLE I.", "TABLE II.", "TABLE III.", "TABLE IV.", "held-out", "σ = 1 cm",
                    "vs simulated truth"):

@@ -18,8 +18,10 @@ from viscal.errors import ViscalError
 _COMMAND_MODULES = [
     "viscal.demo",
     "viscal.sim.cli",
+    "viscal.capture.cli",
     "viscal.calibrate.cli",
     "viscal.robots.cli",
+    "viscal.plan.cli",
     "viscal.vision.cli",
 ]
 

@@ -1,99 +1,182 @@
-"""``viscal demo``: the paper's experiments on a simulated Robonaut Unit A.
+"""``viscal demo``: the paper's whole workflow on a simulated Robonaut Unit A.
 
-1. Table I, the as-designed model. The simulated robot's true kinematics are the
-   paper's Table II plus small errors in what the paper did not calibrate.
-2. IV-A: 67 configurations, full calibration (Table II's counterpart), errors on the
-   training set and on 75 held-out configurations of the same day.
-3. IV-B: a new day (power cycle, new joint offsets), 150 configurations, error with the
+1. Power up the simulated robot (its true kinematics: the paper's Table II plus small
+   errors in what the paper did not calibrate) and show Table I, the as-designed model.
+2. IV-A: drive it through the shipped 65-configuration set (active collection: command,
+   settle, read joints, render the head camera's depth, BallFinder seeded by the model),
+   full calibration (Table II's counterpart); errors on those samples and on 75 held-out
+   configurations measured the same day.
+3. IV-B: a new day (power cycle: new joint offsets), 150 configurations, error with the
    full calibration, then a daily calibration started from it (Table III's counterpart).
-4. IV-C: another day, 150 configurations split in halves; a daily calibration on the
-   first half (Table IV's counterpart), errors on both halves.
+4. IV-C: another day, 150 configurations; a daily calibration on the first half (Table
+   IV's counterpart), errors on both halves.
 
-Measurements come from the kinematic simulator: the true fixture centre plus Gaussian
-noise of ``--noise`` m per axis. Every number printed says whether it is a training or a
+With ``--kinematic`` the measurements come from the kinematic simulator instead (true
+fixture centre plus Gaussian noise of ``--noise`` m per axis): seconds instead of a
+minute, and the paper's noise level. Every number says whether it is a training or a
 held-out error; the error against the simulated truth (known only in simulation) is
-printed beside them.
+printed beside them. Sets, models and a summary go to ``-o DIR``.
 """
 
 from __future__ import annotations
 
+import json
 import math
+import sys
 import time
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from viscal.calibrate.engine import calibrate_set
 from viscal.calibrate.evaluate import distances, stats
-from viscal.dataset import write_set
+from viscal.dataset import read_set, write_set
+from viscal.fileio import atomic_write_text
+from viscal.report.summary import result_dict, result_text
 from viscal.report.tables import dh_table, error_line
-from viscal.report.summary import result_text
-from viscal.robots import save_model
-from viscal.sim.cli import simulate_set
+from viscal.robots import load_robot, save_model
 
 PAPER = {"IV-A before": 13.75, "IV-A after": 1.85, "IV-B before": 7.94, "IV-B after": 2.02,
          "IV-C before": 7.87, "IV-C train": 2.04, "IV-C test": 2.35}
+SHIPPED_CONFIGS = "robonaut-a-65.yaml"
 
 
-def _truth_error(model, truth, cs) -> dict:
-    return stats(np.linalg.norm(model.predict(cs.joints).points - truth.predict(cs.joints).points, axis=1))
+def shipped_configs_path() -> Path:
+    """The 65-configuration set for Unit A that ships with viscal."""
+    return Path(str(resources.files("viscal") / "data" / SHIPPED_CONFIGS))
+
+
+class _Kinematic:
+    """Sets from the kinematic simulator."""
+
+    def __init__(self, seed: int, noise: float):
+        from viscal.sim.cli import simulate_set
+        self.seed, self.noise, self._simulate = seed, noise, simulate_set
+        self.truths: dict[int, object] = {}
+        self.note = f"kinematic simulator, σ = {noise * 100:g} cm per axis"
+        self.floor = math.sqrt(8 / math.pi) * noise
+
+    def set(self, day: int, n: int, sample_seed: int, path: Path, model, label: str):
+        _, truth, cs = self._simulate("robonaut-a", n, self.noise, self.seed, day, sample_seed)
+        self.truths[day] = truth
+        write_set(path, cs)
+        return cs
+
+    def truth(self, day: int):
+        return self.truths[day]
+
+    def breakdown(self) -> str:
+        return ""
+
+
+class _Visual:
+    """Sets from active collection on the simulated robot (rendered depth + BallFinder)."""
+
+    def __init__(self, seed: int, quiet: bool):
+        from viscal.sim.robot import SimRobot
+        from viscal.vision.ballfinder import BallFinder
+        self.robot = SimRobot("robonaut-a", seed=seed, day=0)
+        self.finder = BallFinder(self.robot.camera, self.robot.nominal.fixture.radius,
+                                 seed_error=0.25)
+        self.seed, self.quiet = seed, quiet
+        self.seconds: dict[str, float] = {}
+        self.note = "rendered depth (stereo noise model) + BallFinder"
+        self.floor = None
+
+    def set(self, day: int, n: int | None, sample_seed: int, path: Path, model, label: str):
+        from viscal.capture.active import collect, terminal_progress
+        from viscal.capture.configs import read_configs
+        from viscal.capture.generate import generate_configs
+        if self.robot.day != day:
+            self.robot.power_cycle(day)
+        if n is None:
+            q, _ = read_configs(shipped_configs_path(), self.robot.joint_names)
+        else:
+            q = generate_configs(model, n, np.random.default_rng([self.seed, sample_seed]))
+        if path.exists():
+            path.unlink()
+        if not self.quiet:
+            sys.stderr.write(f"{label}: collecting {len(q)} configurations\n")
+        prog = collect(self.robot, model, q, str(path), self.finder,
+                       meta={"demo": label, "day": str(day)},
+                       on_sample=None if self.quiet else terminal_progress)
+        for k, v in prog.seconds.items():
+            self.seconds[k] = self.seconds.get(k, 0.0) + v
+        return read_set(path, model.joint_names)
+
+    def truth(self, day: int):
+        from viscal.sim.truth import drift_offsets
+        return drift_offsets(self.robot.as_built, self.seed, day)
+
+    def breakdown(self) -> str:
+        return "; ".join(f"{k} {v:.1f} s" for k, v in self.seconds.items())
 
 
 def _err(model, cs) -> dict:
-    return stats(distances(model, cs.joints, cs.measured))
+    v = cs.valid
+    return stats(distances(model, cs.joint_matrix(model.joint_names)[v], cs.measured[v]))
+
+
+def _truth_err(model, truth, cs) -> dict:
+    q = cs.joint_matrix(model.joint_names)[cs.valid]
+    return stats(np.linalg.norm(model.predict(q).points - truth.predict(q).points, axis=1))
+
+
+def _valid_note(cs) -> str:
+    n_bad = int((~cs.valid).sum())
+    return f"{len(cs)} samples, {len(cs) - n_bad} valid" + (
+        f" ({n_bad} detections rejected by the BallFinder)" if n_bad else "")
 
 
 def run_demo(args) -> int:
     t0 = time.perf_counter()
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    noise, seed, robot = args.noise, args.seed, "robonaut-a"
-    floor = math.sqrt(8 / math.pi) * noise
-    print(f"viscal demo: simulated Robonaut Unit A (as-built seed {seed}), measurement noise "
-          f"σ = {noise * 100:g} cm per axis; noise floor of the mean distance "
-          f"√(8/π)·σ = {floor * 100:.2f} cm.\nOutputs in {out}/\n")
-
-    nominal, truth0, train = simulate_set(robot, 67, noise, seed, day=0, sample_seed=1)
-    _, _, test0 = simulate_set(robot, 75, noise, seed, day=0, sample_seed=2)
-    write_set(out / "day0-train.csv", train)
-    write_set(out / "day0-test.csv", test0)
-    save_model(truth0, out / "truth-day0.yaml")
+    src = _Kinematic(args.seed, args.noise) if args.kinematic else _Visual(args.seed, args.quiet)
+    nominal = load_robot("robonaut-a")
+    print(f"viscal demo: simulated Robonaut Unit A (as-built seed {args.seed}); measurements: "
+          f"{src.note}." + (f" Noise floor of the mean distance √(8/π)·σ = {src.floor * 100:.2f} cm."
+                            if src.floor else "") + f"\nOutputs in {out}/\n")
     print(dh_table(nominal, "TABLE I. AS-DESIGNED D-H PARAMETERS FOR ROBONAUT, UNIT A. "
                             "ANGLES ARE IN DEGREES AND LENGTHS IN CM."))
+    results = {}
 
-    print("\n=== IV-A: full calibration, 67 configurations (day 0) ===\n")
+    print("\n=== IV-A: full calibration (day 0) ===\n")
+    train = src.set(0, 67 if args.kinematic else None, 1, out / "day0-train.csv", nominal, "IV-A")
+    test0 = src.set(0, 75, 2, out / "day0-test.csv", nominal, "IV-A held-out")
+    print(f"training: {_valid_note(train)}; held-out: {_valid_note(test0)}\n")
     full = calibrate_set(nominal, train, "full")
     save_model(full.model, out / "full.yaml")
-    print(result_text(full, "TABLE II. D-H PARAMETERS AFTER FULL CALIBRATION", _err(nominal, test0),
-                      _err(full.model, test0), f"σ = {noise * 100:g} cm"))
-    print(error_line("  after, vs simulated truth (test)", _truth_error(full.model, truth0, test0)))
+    print(result_text(full, "TABLE II. D-H PARAMETERS AFTER FULL CALIBRATION",
+                      _err(nominal, test0), _err(full.model, test0), src.note))
+    print(error_line("  after, vs simulated truth (held-out)", _truth_err(full.model, src.truth(0), test0)))
     print(f"  paper: {PAPER['IV-A before']} cm before, {PAPER['IV-A after']} cm after (training set)")
+    results["IV-A"] = result_dict(full, _err(nominal, test0), _err(full.model, test0))
 
     print("\n=== IV-B: a new day, daily calibration from the full one, 150 configurations ===\n")
-    _, truth1, day1 = simulate_set(robot, 150, noise, seed, day=1, sample_seed=3)
-    write_set(out / "day1.csv", day1)
+    day1 = src.set(1, 150, 3, out / "day1.csv", full.model, "IV-B")
+    print(f"{_valid_note(day1)}\n")
     daily = calibrate_set(full.model, day1, "daily")
     save_model(daily.model, out / "daily-day1.yaml")
-    print(result_text(daily, "TABLE III. D-H PARAMETERS AFTER DAILY CALIBRATION",
-                      noise_note=f"σ = {noise * 100:g} cm"))
-    print(error_line("  after, vs simulated truth (train)", _truth_error(daily.model, truth1, day1)))
+    print(result_text(daily, "TABLE III. D-H PARAMETERS AFTER DAILY CALIBRATION", noise_note=src.note))
+    print(error_line("  after, vs simulated truth (training)", _truth_err(daily.model, src.truth(1), day1)))
     print(f"  paper: {PAPER['IV-B before']} cm before, {PAPER['IV-B after']} cm after (training set)")
+    results["IV-B"] = result_dict(daily)
 
     print("\n=== IV-C: another day, daily calibration on 75, tested on the other 75 ===\n")
-    _, truth2, day2 = simulate_set(robot, 150, noise, seed, day=2, sample_seed=4)
-    first, second = day2.subset(np.arange(75)), day2.subset(np.arange(75, 150))
-    write_set(out / "day2.csv", day2)
+    day2 = src.set(2, 150, 4, out / "day2.csv", full.model, "IV-C")
+    first, second = day2.subset(np.arange(75)), day2.subset(np.arange(75, len(day2)))
+    print(f"first half: {_valid_note(first)}; second half: {_valid_note(second)}\n")
     split = calibrate_set(full.model, first, "daily")
     save_model(split.model, out / "daily-day2.yaml")
     print(result_text(split, "TABLE IV. D-H PARAMETERS AFTER DAILY CALIBRATION",
-                      _err(full.model, second), _err(split.model, second),
-                      f"σ = {noise * 100:g} cm"))
-    print(error_line("  after, vs simulated truth (test)", _truth_error(split.model, truth2, second)))
+                      _err(full.model, second), _err(split.model, second), src.note))
+    print(error_line("  after, vs simulated truth (held-out)", _truth_err(split.model, src.truth(2), second)))
     print(f"  paper: {PAPER['IV-C before']} cm before, {PAPER['IV-C train']} cm training, "
           f"{PAPER['IV-C test']} cm held-out")
+    results["IV-C"] = result_dict(split, _err(full.model, second), _err(split.model, second))
 
-    print("\n=== Summary (mean distance error, cm; σ = "
-          f"{noise * 100:g} cm per axis, floor {floor * 100:.2f} cm) ===")
     rows = [("IV-A nominal, training", full.before["mean"], PAPER["IV-A before"]),
             ("IV-A full, training", full.after["mean"], PAPER["IV-A after"]),
             ("IV-A full, held-out", _err(full.model, test0)["mean"], None),
@@ -101,17 +184,30 @@ def run_demo(args) -> int:
             ("IV-B daily, training", daily.after["mean"], PAPER["IV-B after"]),
             ("IV-C daily, training", split.after["mean"], PAPER["IV-C train"]),
             ("IV-C daily, held-out", _err(split.model, second)["mean"], PAPER["IV-C test"])]
-    print(f"  {'experiment':<30}{'viscal':>8}{'paper':>8}")
-    for label, v, p in rows:
-        print(f"  {label:<30}{v * 100:8.2f}{'' if p is None else f'{p:8.2f}'}")
-    print(f"\nDone in {time.perf_counter() - t0:.1f} s.")
+    lines = [f"=== Summary (mean distance error, cm; {src.note}) ===",
+             f"  {'experiment':<30}{'viscal':>8}{'paper':>8}"]
+    lines += [f"  {label:<30}{v * 100:8.2f}{'' if p is None else f'{p:8.2f}'}" for label, v, p in rows]
+    seconds = time.perf_counter() - t0
+    if src.breakdown():
+        lines.append(f"\nCollection time: {src.breakdown()}")
+    lines.append(f"Done in {seconds:.1f} s (wall clock).")
+    print("\n" + "\n".join(lines))
+    atomic_write_text(out / "summary.txt", "\n".join(lines) + "\n")
+    atomic_write_text(out / "results.json", json.dumps(
+        {"measurements": src.note, "seed": args.seed, "experiments": results,
+         "summary": [{"experiment": l, "viscal_m": v, "paper_cm": p} for l, v, p in rows],
+         "seconds": seconds}, indent=2))
     return 0
 
 
 def register(sub) -> None:
-    p = sub.add_parser("demo", help="the paper's experiments on a simulated Robonaut",
+    p = sub.add_parser("demo", help="the paper's workflow on a simulated Robonaut",
                        description=__doc__.split("\n\n")[0])
-    p.add_argument("-o", "--output", default="out/demo", help="folder for sets and models")
+    p.add_argument("-o", "--output", default="out/demo", help="folder for sets, models, summary")
     p.add_argument("--seed", type=int, default=0, help="the simulated robot's as-built errors")
-    p.add_argument("--noise", type=float, default=0.01, help="measurement noise, m per axis")
+    p.add_argument("--kinematic", action="store_true",
+                   help="measure with the kinematic simulator (Gaussian noise) instead of vision")
+    p.add_argument("--noise", type=float, default=0.01,
+                   help="--kinematic: measurement noise, m per axis")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run_demo)

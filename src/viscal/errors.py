@@ -42,3 +42,7 @@ class CalibrationError(ViscalError):
 
 class VisionError(ViscalError):
     """Camera, depth image or BallFinder input is invalid."""
+
+
+class RobotError(ViscalError):
+    """A robot refused a command (joint limit, speed limit), faulted, or stopped answering."""

@@ -14,6 +14,16 @@ from pathlib import Path
 from viscal.errors import ViscalError
 
 
+def _mode_for(path: Path) -> int:
+    """The existing file's permissions, or what a newly created file gets (0666 & ~umask)."""
+    try:
+        return os.stat(path).st_mode & 0o7777
+    except OSError:
+        mask = os.umask(0)
+        os.umask(mask)
+        return 0o666 & ~mask
+
+
 def atomic_write_bytes(path: str | Path, data: bytes,
                        error: type[ViscalError] = ViscalError) -> None:
     """Replace ``path`` with ``data`` atomically; an OSError becomes ``error`` naming the file."""
@@ -22,6 +32,7 @@ def atomic_write_bytes(path: str | Path, data: bytes,
     tmp = None
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+        os.chmod(tmp, _mode_for(path))
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()

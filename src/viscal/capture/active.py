@@ -1,0 +1,155 @@
+"""Active collection (the paper's SumVisCal / RoboVisCal): drive the robot through
+prerecorded configurations and measure the fixture at each.
+
+For every configuration: command it (the driver checks limits and speed), wait until the
+robot has settled, read the joints, grab a frame, run the BallFinder seeded by the current
+model's prediction, and append the sample to the calibration set at once (flushed and
+fsynced by :class:`~viscal.dataset.SetWriter`). Detection failures are logged as invalid
+samples with the reason. An interrupted run keeps every sample; ``resume`` continues with
+the first configuration not yet in the file.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from viscal.capture.driver import Frame, RobotDriver
+from viscal.dataset import SetWriter, read_set, write_set
+from viscal.errors import DataError, RobotError
+from viscal.kinematics.model import RobotModel
+from viscal.vision.ballfinder import BallFinder, BallResult
+
+QUALITY = ("n_points", "rms", "inlier_ratio", "margin")
+
+
+@dataclass
+class Progress:
+    """Running state of a collection, for progress displays."""
+
+    done: int = 0
+    total: int = 0
+    valid: int = 0
+    errors: list[float] = field(default_factory=list)  # m, measured vs the old model
+    last: BallResult | None = None
+    seconds: dict[str, float] = field(default_factory=lambda: {
+        "motion (simulated or real robot time)": 0.0, "frame grab / render": 0.0,
+        "ballfinder": 0.0, "viscal bookkeeping": 0.0})
+
+    @property
+    def mean_error(self) -> float:
+        return float(np.mean(self.errors)) if self.errors else float("nan")
+
+
+def measure(driver: RobotDriver, model: RobotModel, finder: BallFinder,
+            progress: Progress | None = None) -> tuple[np.ndarray, float, Frame, BallResult]:
+    """Read the joints, grab a frame and find the fixture, seeded by ``model``'s
+    prediction. Returns (joint angles in the model's order, stamp, frame, result)."""
+    t0 = time.perf_counter()
+    reading = driver.read_joints()
+    q = _model_order(driver, model, reading.positions)
+    seed = model.predict(q[None, :]).points[0]
+    t1 = time.perf_counter()
+    frame = driver.grab_frame()
+    t2 = time.perf_counter()
+    if frame.depth is None:
+        raise RobotError("the driver's frame has no depth map (stereo pairs need "
+                         "viscal.vision.depth.stereo_depth first)")
+    result = finder.find(frame.depth, seed)
+    t3 = time.perf_counter()
+    if progress is not None:
+        progress.seconds["frame grab / render"] += t2 - t1
+        progress.seconds["ballfinder"] += t3 - t2
+        progress.seconds["viscal bookkeeping"] += t1 - t0
+    return q, reading.stamp, frame, result
+
+
+def _model_order(driver: RobotDriver, model: RobotModel, positions: np.ndarray) -> np.ndarray:
+    where = {n: k for k, n in enumerate(driver.joint_names)}
+    missing = [n for n in model.joint_names if n not in where]
+    if missing:
+        raise RobotError(f"the robot does not report joints {missing} of model {model.name!r}")
+    return np.asarray(positions, dtype=float)[[where[n] for n in model.joint_names]]
+
+
+def _sample(writer: SetWriter, q, stamp, frame: Frame, result: BallResult, source: str) -> None:
+    reason = "" if result.valid else f"{result.reason}: {result.detail}"
+    writer.append(q, result.center if result.valid else None, valid=bool(result.valid),
+                  reason=reason, stamp=stamp, source=source, quality=result.quality())
+
+
+def collect(driver: RobotDriver, model: RobotModel, configs: np.ndarray, path: str,
+            finder: BallFinder, *, resume: bool = False, meta: dict | None = None,
+            on_sample: Callable[[Progress], None] | None = None) -> Progress:
+    """Drive ``driver`` through ``configs`` (N, J) rad (in ``driver.joint_names`` order) and
+    log a sample per configuration into the calibration set at ``path``."""
+    configs = np.asarray(configs, dtype=float)
+    meta = {"robot": model.name, **(meta or {})}
+    writer = SetWriter(path, model.joint_names, meta, quality_names=QUALITY, resume=resume)
+    prog = Progress(done=len(writer), total=len(configs))
+    if prog.done > len(configs):
+        writer.close()
+        raise DataError(f"the set already has {prog.done} samples, more than the "
+                        f"{len(configs)} configurations", path=path)
+    with writer:
+        for i in range(prog.done, len(configs)):
+            t_motion = driver.now()
+            driver.command(configs[i])
+            driver.wait_settled()
+            prog.seconds["motion (simulated or real robot time)"] += driver.now() - t_motion
+            q, stamp, frame, res = measure(driver, model, finder, prog)
+            _sample(writer, q, stamp, frame, res, f"config {i}; {frame.source}")
+            prog.done += 1
+            prog.last = res
+            if res.valid:
+                prog.valid += 1
+                prog.errors.append(float(np.linalg.norm(res.center - model.predict(q[None]).points[0])))
+            if on_sample is not None:
+                on_sample(prog)
+    return prog
+
+
+def remeasure(driver: RobotDriver, model: RobotModel, path: str, index: int,
+              finder: BallFinder) -> BallResult:
+    """RoboVisCal's "actuate to this configuration and update this point": drive to the
+    joint angles of sample ``index`` of the set at ``path``, measure again, and replace
+    that sample (the file is rewritten atomically)."""
+    cs = read_set(path)
+    if not 0 <= index < len(cs):
+        raise DataError(f"sample {index} does not exist (the set has {len(cs)})", path=path)
+    target = dict(zip(cs.joint_names, cs.joints[index]))
+    missing = [n for n in driver.joint_names if n not in target]
+    if missing:
+        raise DataError(f"the set lacks joints {missing} that the robot needs", path=path)
+    driver.command({n: target[n] for n in driver.joint_names})
+    driver.wait_settled()
+    q, stamp, frame, res = measure(driver, model, finder)
+    by_name = dict(zip(model.joint_names, q))
+    cs.joints[index] = [by_name.get(n, old) for n, old in zip(cs.joint_names, cs.joints[index])]
+    cs.measured[index] = res.center if res.valid else np.nan
+    cs.valid[index] = bool(res.valid)
+    cs.reason[index] = "" if res.valid else f"{res.reason}: {res.detail}"
+    cs.stamp[index] = stamp
+    cs.source[index] = f"re-measured; {frame.source}"
+    for k, v in res.quality().items():
+        if k in cs.quality:
+            cs.quality[k][index] = v
+    write_set(path, cs)
+    return res
+
+
+def terminal_progress(prog: Progress, stream=sys.stderr) -> None:
+    """A one-line progress bar with the running mean error against the old model."""
+    width = 30
+    frac = prog.done / prog.total if prog.total else 1.0
+    bar = "#" * int(width * frac) + "-" * (width - int(width * frac))
+    err = f"{prog.mean_error * 100:6.2f} cm" if prog.errors else "   n/a  "
+    stream.write(f"\r[{bar}] {prog.done}/{prog.total}  valid {prog.valid}  "
+                 f"mean error (old model) {err}")
+    if prog.done >= prog.total:
+        stream.write("\n")
+    stream.flush()

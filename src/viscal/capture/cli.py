@@ -1,0 +1,165 @@
+"""CLI: ``viscal collect``, ``viscal observe``, ``viscal remeasure``, ``viscal configs generate``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from viscal.capture.active import collect, remeasure, terminal_progress
+from viscal.capture.configs import read_configs, write_configs
+from viscal.capture.driver import RobotDriver
+from viscal.capture.generate import generate_configs
+from viscal.capture.passive import observe
+from viscal.errors import RobotError
+from viscal.robots import load_model, load_robot
+from viscal.vision.ballfinder import BallFinder
+
+BACKENDS = "sim:<robot> (the simulator, e.g. sim:robonaut-a)"
+
+
+def open_robot(spec: str, seed: int = 0, day: int = 0, **kw) -> RobotDriver:
+    """A robot driver from a backend spec; today ``sim:<built-in name or model file>``."""
+    kind, _, rest = spec.partition(":")
+    if kind == "sim" and rest:
+        from viscal.sim.robot import SimRobot
+        return SimRobot(rest, seed=seed, day=day, **kw)
+    raise RobotError(f"unknown robot backend {spec!r}; available: {BACKENDS}")
+
+
+def _seed_model(args, driver):
+    if args.initial:
+        return load_model(args.initial)
+    name = args.model or args.robot.partition(":")[2]
+    model = load_robot(name)
+    if model.joint_names != [n for n in model.joint_names if n in driver.joint_names]:
+        raise RobotError(f"model {name!r} has joints the robot does not report")
+    return model
+
+
+def _finder(driver, model, args) -> BallFinder:
+    return BallFinder(driver.camera, model.fixture.radius, seed_error=args.seed_error)
+
+
+def _interrupted(path: str, n: int, why: str) -> int:
+    print(f"\n{why}; the {n} samples measured so far are in {path}: continue with --resume",
+          file=sys.stderr)
+    return 2
+
+
+def run_collect(args) -> int:
+    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after)
+    model = _seed_model(args, driver)
+    q_model, meta = read_configs(args.configs, driver.joint_names)
+    done = {"n": 0}
+
+    def show(p):
+        done["n"] = p.done
+        if not args.quiet:
+            terminal_progress(p)
+    try:
+        prog = collect(driver, model, q_model, args.output, _finder(driver, model, args),
+                       resume=args.resume, meta={"configs": args.configs, "backend": args.robot},
+                       on_sample=show)
+    except KeyboardInterrupt:
+        return _interrupted(args.output, done["n"], "interrupted")
+    except RobotError as exc:
+        return _interrupted(args.output, done["n"], f"viscal collect: error: {exc}")
+    print(f"{prog.done} samples ({prog.valid} valid) in {args.output}; mean error with the "
+          f"model used for seeding: {prog.mean_error * 100:.2f} cm")
+    print("time: " + ", ".join(f"{k} {v:.1f} s" for k, v in prog.seconds.items()))
+    return 0
+
+
+def run_observe(args) -> int:
+    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after)
+    model = _seed_model(args, driver)
+    if hasattr(driver, "start_teleop"):
+        # the simulator's stand-in for a teleoperator: random visible poses with pauses
+        rng = np.random.default_rng(args.sim_seed + 1000)
+        from viscal.sim.truth import sample_configurations
+        driver.start_teleop(sample_configurations(model, 200, rng), speed=0.4, dwell=3.0)
+    done = {"n": 0}
+
+    def show(st):
+        done["n"] = st.done
+        if not args.quiet:
+            err = f"{st.mean_error * 100:.2f} cm" if st.errors else "n/a"
+            sys.stderr.write(f"\rt = {driver.now():7.1f} s  {'moving' if st.moving else 'still '}  "
+                             f"logged {st.done} (valid {st.valid}, skipped as near {st.skipped_near})"
+                             f"  mean error {err}   ")
+    try:
+        st = observe(driver, model, args.output, _finder(driver, model, args), args.duration,
+                     resume=args.resume, meta={"backend": args.robot}, on_poll=show)
+    except KeyboardInterrupt:
+        return _interrupted(args.output, done["n"], "interrupted")
+    except RobotError as exc:
+        return _interrupted(args.output, done["n"], f"viscal observe: error: {exc}")
+    print(f"\n{st.done} samples ({st.valid} valid) in {args.output}")
+    return 0
+
+
+def run_remeasure(args) -> int:
+    driver = open_robot(args.robot, args.sim_seed, args.day)
+    model = _seed_model(args, driver)
+    res = remeasure(driver, model, args.data, args.index, _finder(driver, model, args))
+    state = "valid" if res.valid else f"invalid ({res.reason})"
+    print(f"sample {args.index} re-measured: {state}")
+    return 0
+
+
+def run_generate(args) -> int:
+    model = load_robot(args.robot.partition(":")[2] if args.robot.startswith("sim:") else args.robot)
+    q = generate_configs(model, args.n, np.random.default_rng(args.seed))
+    write_configs(args.output, model.joint_names, q,
+                  {"robot": model.name, "generator": f"viscal configs generate -n {args.n} "
+                                                     f"--seed {args.seed}"})
+    print(f"{len(q)} configurations for {model.name} -> {args.output}")
+    return 0
+
+
+def _robot_args(p):
+    p.add_argument("--robot", required=True, help=f"robot backend: {BACKENDS}")
+    p.add_argument("--model", help="model that seeds the BallFinder (default: the robot's nominal)")
+    p.add_argument("--initial", help="model file that seeds the BallFinder (e.g. a calibration)")
+    p.add_argument("--sim-seed", type=int, default=0, help="simulator: the as-built robot")
+    p.add_argument("--day", type=int, default=0, help="simulator: the power cycle")
+    p.add_argument("--seed-error", type=float, default=0.25,
+                   help="largest expected error of the model's prediction, m (BallFinder search)")
+
+
+def register(sub) -> None:
+    c = sub.add_parser("collect", help="drive the robot through prerecorded configurations")
+    _robot_args(c)
+    c.add_argument("--configs", required=True, help="configuration file (YAML)")
+    c.add_argument("-o", "--output", required=True, help="calibration set (CSV), appended per sample")
+    c.add_argument("--resume", action="store_true", help="continue an interrupted collection")
+    c.add_argument("--quiet", action="store_true")
+    c.add_argument("--sim-fail-after", type=int, help=argparse.SUPPRESS)
+    c.set_defaults(func=run_collect)
+
+    o = sub.add_parser("observe", help="log samples while something else moves the robot")
+    _robot_args(o)
+    o.add_argument("--duration", type=float, required=True, help="seconds of robot time")
+    o.add_argument("-o", "--output", required=True)
+    o.add_argument("--resume", action="store_true")
+    o.add_argument("--quiet", action="store_true")
+    o.add_argument("--sim-fail-after", type=int, help=argparse.SUPPRESS)
+    o.set_defaults(func=run_observe)
+
+    r = sub.add_parser("remeasure", help="drive to one sample's configuration and measure it again")
+    r.add_argument("data")
+    r.add_argument("--index", type=int, required=True, help="sample row in the set (from 0)")
+    _robot_args(r)
+    r.set_defaults(func=run_remeasure)
+
+    g = sub.add_parser("configs", help="prerecorded configuration sets")
+    gs = g.add_subparsers(dest="configs_command", metavar="ACTION", required=True)
+    gen = gs.add_parser("generate", help="configurations with the fixture in view, unoccluded")
+    gen.add_argument("--robot", required=True, help="built-in robot name or model file")
+    gen.add_argument("-n", type=int, default=65)
+    gen.add_argument("--seed", type=int, default=0)
+    gen.add_argument("-o", "--output", required=True)
+    gen.set_defaults(func=run_generate)
+

@@ -1,0 +1,83 @@
+"""Passive collection (the paper's GenVisCalData): observe the robot while something else
+moves it, and log a sample whenever it holds still somewhere new.
+
+The joints are polled every ``poll`` s. The robot is *still* when every joint's speed
+(difference of successive readings over their time difference) stays below
+``still_speed`` rad/s for ``settle`` s; then, once per still period, the fixture is
+measured and the sample appended at once (fsynced) -- unless the configuration is within
+``min_separation`` rad (largest joint difference) of one already logged. The callback
+gets every poll, for a live view of the current calibration's error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from viscal.capture.active import QUALITY, Progress, _model_order, _sample, measure
+from viscal.capture.driver import RobotDriver
+from viscal.dataset import SetWriter, read_set
+from viscal.kinematics.model import RobotModel
+from viscal.vision.ballfinder import BallFinder
+
+
+@dataclass
+class ObserveState(Progress):
+    """Progress of a passive collection; ``moving`` says whether the robot moves now."""
+
+    moving: bool = True
+    skipped_near: int = 0
+    current: np.ndarray | None = None
+    logged: list = field(default_factory=list)
+
+
+def observe(driver: RobotDriver, model: RobotModel, path: str, finder: BallFinder,
+            duration: float, *, poll: float = 0.1, still_speed: float = 0.01,
+            settle: float = 1.0, min_separation: float = 0.1, resume: bool = False,
+            meta: dict | None = None,
+            on_poll: Callable[[ObserveState], None] | None = None) -> ObserveState:
+    """Watch ``driver`` for ``duration`` s (robot clock) and log still configurations."""
+    meta = {"robot": model.name, "capture": "passive", **(meta or {})}
+    writer = SetWriter(path, model.joint_names, meta, quality_names=QUALITY, resume=resume)
+    state = ObserveState()
+    if len(writer):
+        state.logged = list(read_set(path, model.joint_names).joints)
+        state.done = len(writer)
+    t_end = driver.now() + duration
+    prev = driver.read_joints()
+    still_since: float | None = None
+    measured_this_stop = False
+    with writer:
+        while driver.now() < t_end:
+            driver.sleep(poll)
+            cur = driver.read_joints()
+            dt = max(cur.stamp - prev.stamp, 1e-9)
+            speed = float(np.max(np.abs(cur.positions - prev.positions))) / dt
+            prev = cur
+            state.current = _model_order(driver, model, cur.positions)
+            if speed > still_speed:
+                still_since, measured_this_stop, state.moving = None, False, True
+            else:
+                still_since = cur.stamp if still_since is None else still_since
+                state.moving = False
+                if not measured_this_stop and cur.stamp - still_since >= settle:
+                    measured_this_stop = True
+                    q = state.current
+                    if state.logged and np.min(np.max(np.abs(np.array(state.logged) - q),
+                                                      axis=1)) < min_separation:
+                        state.skipped_near += 1
+                    else:
+                        q, stamp, frame, res = measure(driver, model, finder, state)
+                        _sample(writer, q, stamp, frame, res, f"passive; {frame.source}")
+                        state.logged.append(q)
+                        state.done += 1
+                        state.last = res
+                        if res.valid:
+                            state.valid += 1
+                            state.errors.append(float(np.linalg.norm(
+                                res.center - model.predict(q[None]).points[0])))
+            if on_poll is not None:
+                on_poll(state)
+    return state
