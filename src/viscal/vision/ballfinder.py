@@ -88,7 +88,8 @@ class BallFinderParams:
     max_peaks: int = 6                    # Hough peaks to refine and verify, strongest first
     noise: DepthNoiseModel = DepthNoiseModel()
     inlier_sigma: float = 3.0             # inlier band in robust sigmas
-    grazing_floor: float = 0.3            # floor of |cos(incidence)| in the weights
+    grazing_floor: float = 0.2            # floor of |cos(incidence)| in the weights
+    silhouette_px: float = 0.5            # inliers' rays must pass within r + this (px)
     max_iterations: int = 15
     max_fit_points: int = 600             # random subset for the first iterations
     min_points: int = 30                  # inliers, absolute
@@ -96,6 +97,8 @@ class BallFinderParams:
     radius_tolerance: float = 0.1         # |r_free - r| <= max(this * r, 4 sigma_r)
     max_noise_ratio: float = 1.6          # residual RMS / expected noise (normalised)
     min_inlier_ratio: float = 0.8         # on-sphere / unoccluded pixels of the sphere image
+    max_continuation: float = 0.25        # ring pixels continuing the surface at the outline
+    ring_px: tuple[float, float] = (1.5, 5.0)  # the ring, px outside the outline
     max_see_through: float = 0.05         # pixels seen behind the fitted sphere
     max_refine_shift: float | None = None # m, refinement vs Hough; default 3 cells
     border_px: int = 2                    # sphere image must stay this far from the edge
@@ -139,6 +142,7 @@ class BallResult:
     center_cov: np.ndarray = field(default_factory=lambda: np.full((3, 3), np.nan))
     noise_ratio: float = float("nan")
     see_through: float = float("nan")
+    continuation: float = float("nan")
     coverage: float = float("nan")
     votes: float = 0.0
     votes_runner_up: float = 0.0
@@ -150,6 +154,7 @@ class BallResult:
     iterations: int = 0
     votes_per_point: int = 0
     timings: dict = field(default_factory=dict)
+    inlier_points: np.ndarray | None = field(default=None, repr=False)  # (n, 3) m, the fit's
     debug: HoughDebug | None = field(default=None, repr=False)
 
     def quality(self) -> dict[str, float]:
@@ -163,7 +168,7 @@ class BallResult:
                                "center": [_num(x) for x in np.asarray(self.center).tolist()],
                                "reason": self.reason, "detail": self.detail}
         for key in ("n_points", "inlier_ratio", "rms", "margin", "radius", "radius_fit",
-                    "radius_sigma", "noise_ratio", "see_through", "coverage", "votes",
+                    "radius_sigma", "noise_ratio", "see_through", "continuation", "coverage", "votes",
                     "votes_runner_up", "margin_raw", "rank", "peaks_checked", "n_region", "expected_points", "iterations",
                     "votes_per_point"):
             out[key] = _num(getattr(self, key))
@@ -375,9 +380,11 @@ class BallFinder:
             res.center_cov = fit["cov"]
             res.iterations = fit["iterations"]
             res.radius_fit, res.radius_sigma = fit["radius_fit"], fit["radius_sigma"]
+            res.inlier_points = fit["inliers"]
         if img is not None:
             res.inlier_ratio, res.see_through, res.coverage = (img["inlier_ratio"],
                                                                img["see_through"], img["coverage"])
+            res.continuation = img["continues"]
 
     def _evaluate(self, depth, pts, c_h, on_edge, seed) -> dict:
         fit = self._refine(pts, c_h)
@@ -500,6 +507,15 @@ class BallFinder:
         cosg = np.maximum(np.abs(np.einsum("ij,ij->i", nrm, rays)), self.params.grazing_floor)
         return inv_sig2 / (cosg * cosg)
 
+    def _on_silhouette(self, rays: np.ndarray, pts: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """Points whose pixel ray passes within the sphere (plus half a pixel): only those
+        can be on it. Excludes e.g. a handle or hand touching the fixture's limb."""
+        t = rays @ c
+        perp2 = float(c @ c) - t * t
+        slack = self.params.silhouette_px * pts[:, 2] / self.camera.fx
+        lim = self.radius + slack
+        return perp2 < lim * lim
+
     def _prep(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Unit rays and 1 / (depth noise along the ray)^2 of points."""
         rl = np.linalg.norm(pts, axis=1)
@@ -524,6 +540,7 @@ class BallFinder:
                 inl = np.abs(e) < band0
             else:
                 inl = np.abs(e) * np.sqrt(w) < P.inlier_sigma * scale
+                inl &= self._on_silhouette(rays, pts, c)
             if inl.sum() < 6:
                 return None, scale, it, False
             J = -nrm[inl]
@@ -572,7 +589,7 @@ class BallFinder:
         e = dist - r
         w = self._weights(rays, inv_sig2, nrm)
         u = e * np.sqrt(w)
-        inl = np.abs(u) < P.inlier_sigma * scale
+        inl = (np.abs(u) < P.inlier_sigma * scale) & self._on_silhouette(rays, cand, c)
         nin = int(inl.sum())
         if nin < 6:
             return None
@@ -627,13 +644,17 @@ class BallFinder:
 
     def _image_check(self, depth: np.ndarray, c: np.ndarray, scale: float) -> dict:
         """Compare the fitted sphere's image with the depth: on it, in front (occluders),
-        behind it (background seen through it: the sphere is not there)."""
+        behind it (background seen *through* it: the sphere is not there), and, in a ring of
+        pixels just outside its outline, surfaces that *continue* at the outline's depth (a
+        box corner or a bulge of a larger body, not a separate ball)."""
         cam, r, P = self.camera, self.radius, self.params
         out = {"inlier_ratio": 0.0, "see_through": 1.0, "coverage": 0.0, "touches_border": False,
-               "expected": cam.sphere_pixel_count(c, r), "in_image": False}
+               "expected": cam.sphere_pixel_count(c, r), "in_image": False, "continues": 1.0}
         if c[2] <= r:
             return out
-        win = cam.sphere_window(c, r, pad=1)
+        px = float(c[2]) / cam.fx                     # metres per pixel at the fixture
+        r_in, r_out = r + P.ring_px[0] * px, r + P.ring_px[1] * px
+        win = cam.sphere_window(c, r_out, pad=1)
         if win is None:
             return out
         u0, v0, u1, v1 = win
@@ -655,9 +676,9 @@ class BallFinder:
         out["touches_border"] = bool((hit & edge).any())
         out["in_image"] = True
         zm = depth[v0:v1, u0:u1].astype(np.float64)
-        valid = interior & np.isfinite(zm) & (zm > 0)
-        tol = P.inlier_sigma * max(scale, 1.0) * P.noise.sigma(z_front)
-        tol = np.maximum(tol, 1e-4)
+        finite = np.isfinite(zm) & (zm > 0)
+        valid = interior & finite
+        tol = np.maximum(P.inlier_sigma * max(scale, 1.0) * P.noise.sigma(z_front), 1e-4)
         with np.errstate(invalid="ignore"):
             res = zm - z_front
         front = valid & (res < -tol)
@@ -668,6 +689,18 @@ class BallFinder:
         out["inlier_ratio"] = float(on.sum()) / n_unocc if n_unocc else 0.0
         out["see_through"] = float(behind.sum()) / n_unocc if n_unocc else 1.0
         out["coverage"] = float(on.sum()) / n_int if n_int else 0.0
+        # the ring outside the outline: depth near the outline's depth = a continuing surface
+        perp2 = float(c @ c) - b * b / dd
+        ring_all = (perp2 > r_in * r_in) & (perp2 < r_out * r_out)
+        ring = finite & ring_all
+        n_ring = int(ring_all.sum())          # no data around a ball is normal (far background)
+        if n_ring:
+            z_near = b / dd                            # depth of the ray's closest approach
+            tol_r = np.maximum(4.0 * max(scale, 1.0) * P.noise.sigma(z_near), 0.5 * r)
+            cont = ring & (np.abs(zm - z_near) < tol_r)
+            out["continues"] = float(cont.sum()) / n_ring
+        else:
+            out["continues"] = 0.0
         return out
 
     def _verdict(self, on_edge: bool, fit: dict, img: dict,
@@ -686,6 +719,9 @@ class BallFinder:
         if fit["shift"] > shift_max:
             return "poor_fit", (f"refinement moved {fit['shift'] * 1e3:.1f} mm from the Hough "
                                 f"winner (> {shift_max * 1e3:.1f} mm)")
+        if img["continues"] > P.max_continuation:
+            return "poor_fit", (f"{100 * img['continues']:.0f}% of the ring around the outline "
+                                "is a surface continuing at its depth: not a separate ball")
         if img["see_through"] > P.max_see_through:
             return "poor_fit", (f"{100 * img['see_through']:.0f}% of the sphere's image shows "
                                 "depth behind it")
