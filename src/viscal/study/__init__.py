@@ -1,0 +1,15 @@
+"""The measurement study: how many configurations does a calibration need?
+
+The paper's open question (V): "systematically study the number of measurements required
+to calibrate the system, both in the reduced and full cases". ``viscal study`` answers it by
+Monte-Carlo simulation over the number of configurations, the mode, the noise level and
+random against planned configurations (:mod:`viscal.study.trial`), in parallel on the local
+cores or on a Dask cluster, resumable (:mod:`viscal.study.runner`), with tables and plots
+(:mod:`viscal.study.report`). See ``docs/planning.md``.
+"""
+
+from viscal.study.runner import run_study
+from viscal.study.spec import StudySpec, Task
+from viscal.study.trial import run_task
+
+__all__ = ["StudySpec", "Task", "run_study", "run_task"]

@@ -1,0 +1,214 @@
+"""Summaries of a measurement study: error against N with spread, configurations needed.
+
+* ``summary.csv`` -- per mode, noise, strategy and N: trials, failures, the median and the
+  quartiles / 10-90 % range of the held-out error against the truth (``err_mean`` of each
+  trial, m), the median held-out mean distance to the noisy measurements and the median
+  predicted RMS error;
+* ``needed.csv`` -- per mode, noise, strategy and accuracy: the smallest N whose median
+  error is at or below the accuracy (log-log interpolation between the study's Ns; empty
+  when no N reaches it);
+* ``ratio.csv`` -- per mode and noise, for each N of the random strategy: the N a planned
+  set needs for the same median error, and the ratio (random N / planned N);
+* ``report.md`` -- these as text tables; ``error_vs_n.png`` when matplotlib is installed
+  (``pip install 'viscal[report]'``), otherwise the CSV files are the plot data.
+
+Lengths in m in the files; the text tables say cm.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+
+from viscal.fileio import atomic_write_text
+from viscal.errors import DataError
+from viscal.study.spec import StudySpec
+
+
+def _quant(v, q):
+    return float(np.quantile(v, q)) if len(v) else float("nan")
+
+
+def summarise(results: list[dict]) -> list[dict]:
+    groups: dict[tuple, list[dict]] = {}
+    for r in results:
+        groups.setdefault((r["mode"], float(r["noise"]), r["strategy"], int(r["n"])), []).append(r)
+    rows = []
+    for (mode, noise, strategy, n), rs in sorted(groups.items()):
+        ok = [r for r in rs if r.get("status") == "ok"]
+        e = np.array([r["err_mean"] for r in ok])
+        rows.append({"mode": mode, "noise": noise, "strategy": strategy, "n": n,
+                     "trials": len(rs), "failed": len(rs) - len(ok),
+                     "err_median": _quant(e, 0.5), "err_q25": _quant(e, 0.25),
+                     "err_q75": _quant(e, 0.75), "err_p10": _quant(e, 0.1),
+                     "err_p90": _quant(e, 0.9),
+                     "err_mean": float(e.mean()) if len(e) else float("nan"),
+                     "heldout_median": _quant(np.array([r["heldout_mean"] for r in ok]), 0.5),
+                     "predicted_rms_median": _quant(np.array([r["predicted_rms"] for r in ok]), 0.5)})
+    return rows
+
+
+def n_for(ns: np.ndarray, err: np.ndarray, target: float) -> float:
+    """Smallest N whose error reaches ``target``, log-log interpolated; NaN if none does."""
+    ok = np.isfinite(err)
+    ns, err = ns[ok], err[ok]
+    for i in range(len(ns)):
+        if err[i] <= target:
+            if i == 0:
+                return float(ns[0])  # reached at the smallest N studied: "at most"
+            x0, x1 = math.log(ns[i - 1]), math.log(ns[i])
+            y0, y1 = math.log(err[i - 1]), math.log(err[i])
+            if y1 == y0:
+                return float(ns[i])
+            return float(math.exp(x0 + (math.log(target) - y0) * (x1 - x0) / (y1 - y0)))
+    return float("nan")
+
+
+def _curve(rows, mode, noise, strategy):
+    sel = [r for r in rows if r["mode"] == mode and r["noise"] == noise and r["strategy"] == strategy]
+    sel.sort(key=lambda r: r["n"])
+    return (np.array([r["n"] for r in sel], float), np.array([r["err_median"] for r in sel], float))
+
+
+def needed(rows: list[dict], accuracies) -> list[dict]:
+    out = []
+    keys = sorted({(r["mode"], r["noise"], r["strategy"]) for r in rows})
+    for mode, noise, strategy in keys:
+        ns, err = _curve(rows, mode, noise, strategy)
+        for a in accuracies:
+            first_reaches = len(err) and np.isfinite(err).any() and err[np.isfinite(err)][0] <= a
+            out.append({"mode": mode, "noise": noise, "strategy": strategy, "accuracy": a,
+                        "n_needed": n_for(ns, err, a), "at_most": bool(first_reaches)})
+    return out
+
+
+def ratios(rows: list[dict]) -> list[dict]:
+    out = []
+    for mode, noise in sorted({(r["mode"], r["noise"]) for r in rows}):
+        nr, er = _curve(rows, mode, noise, "random")
+        npl, epl = _curve(rows, mode, noise, "planned")
+        if not len(nr) or not len(npl):
+            continue
+        for n, e in zip(nr, er):
+            if not np.isfinite(e):
+                continue
+            m = n_for(npl, epl, e)
+            reached_first = np.isfinite(epl).any() and epl[np.isfinite(epl)][0] <= e
+            out.append({"mode": mode, "noise": noise, "n_random": int(n), "err_random": float(e),
+                        "n_planned": m, "ratio": n / m if m == m else float("nan"),
+                        "planned_reaches_at_smallest_n": bool(reached_first)})
+    return out
+
+
+def _csv(rows: list[dict]) -> str:
+    if not rows:
+        return ""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+def _cm(v: float) -> str:
+    return "–" if not (v == v) else f"{v * 100:.2f}"
+
+
+def text_report(spec: StudySpec, rows, need, rat) -> str:
+    lines = [f"# Measurement study: {spec.robot}, criterion {spec.criterion}, {spec.reps} repetitions",
+             "",
+             f"Held-out error of the calibrated model against the simulated truth (mean over "
+             f"{spec.n_test} held-out configurations, noise-free), median over repetitions "
+             "[quartiles], cm. Candidates: "
+             f"{spec.n_candidates} usable configurations per repetition; random = the first N of "
+             "a random permutation of them, planned = the planner's N of the same candidates.", ""]
+    for mode, noise in sorted({(r["mode"], r["noise"]) for r in rows}):
+        lines += [f"## {mode}, noise {noise * 100:g} cm per axis", "",
+                  "| N | random | planned | random/planned error | failed (r/p) |", "|---|---|---|---|---|"]
+        by = {(r["strategy"], r["n"]): r for r in rows if r["mode"] == mode and r["noise"] == noise}
+        for n in sorted({r["n"] for r in rows if r["mode"] == mode and r["noise"] == noise}):
+            rr, pp = by.get(("random", n)), by.get(("planned", n))
+            def cell(r):
+                return "–" if r is None else f"{_cm(r['err_median'])} [{_cm(r['err_q25'])}–{_cm(r['err_q75'])}]"
+            q = (rr["err_median"] / pp["err_median"]) if rr and pp and pp["err_median"] > 0 else float("nan")
+            lines.append(f"| {n} | {cell(rr)} | {cell(pp)} | {q:.2f} | "
+                         f"{rr['failed'] if rr else '–'}/{pp['failed'] if pp else '–'} |")
+        lines.append("")
+        rs = [r for r in rat if r["mode"] == mode and r["noise"] == noise]
+        if rs:
+            lines += ["Configurations for the same median error:", "",
+                      "| random N | its error (cm) | planned N | ratio |", "|---|---|---|---|"]
+            for r in rs:
+                pn = "–" if r["n_planned"] != r["n_planned"] else (
+                    f"≤ {r['n_planned']:.0f}" if r["planned_reaches_at_smallest_n"] else f"{r['n_planned']:.1f}")
+                ratio = "–" if r["ratio"] != r["ratio"] else (
+                    f"≥ {r['ratio']:.2f}" if r["planned_reaches_at_smallest_n"] else f"{r['ratio']:.2f}")
+                lines.append(f"| {r['n_random']} | {_cm(r['err_random'])} | {pn} | {ratio} |")
+            lines.append("")
+    lines += ["## Configurations needed for a given accuracy (median error against the truth)", "",
+              "| mode | noise (cm) | accuracy (cm) | random N | planned N |", "|---|---|---|---|---|"]
+    by = {(r["mode"], r["noise"], r["accuracy"], r["strategy"]): r for r in need}
+    for mode, noise, acc in sorted({(r["mode"], r["noise"], r["accuracy"]) for r in need},
+                                   key=lambda k: (k[0], k[1], -k[2])):
+        def c(s):
+            r = by.get((mode, noise, acc, s))
+            if r is None:
+                return "–"
+            if r["n_needed"] != r["n_needed"]:
+                return f"> {max(spec.ns)}"
+            return f"≤ {r['n_needed']:.0f}" if r["at_most"] else f"{r['n_needed']:.0f}"
+        lines.append(f"| {mode} | {noise * 100:g} | {acc * 100:g} | {c('random')} | {c('planned')} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(rows, path: Path) -> bool:
+    """error_vs_n.png if matplotlib is available; False otherwise."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    combos = sorted({(r["mode"], r["noise"]) for r in rows})
+    fig, axes = plt.subplots(1, len(combos), figsize=(4.2 * len(combos), 3.6), squeeze=False)
+    for ax, (mode, noise) in zip(axes[0], combos):
+        for strategy, colour in (("random", "tab:orange"), ("planned", "tab:blue")):
+            sel = sorted((r for r in rows if r["mode"] == mode and r["noise"] == noise
+                          and r["strategy"] == strategy and r["err_median"] == r["err_median"]),
+                         key=lambda r: r["n"])
+            if not sel:
+                continue
+            n = [r["n"] for r in sel]
+            ax.plot(n, [r["err_median"] * 100 for r in sel], "o-", color=colour, label=strategy)
+            ax.fill_between(n, [r["err_q25"] * 100 for r in sel], [r["err_q75"] * 100 for r in sel],
+                            color=colour, alpha=0.25, lw=0)
+            ax.plot(n, [r["err_p90"] * 100 for r in sel], ":", color=colour, lw=0.8)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_title(f"{mode}, σ = {noise * 100:g} cm")
+        ax.set_xlabel("configurations N")
+        ax.set_ylabel("held-out error vs truth (cm)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def write_report(spec: StudySpec, results: list[dict], folder: str | Path) -> dict:
+    folder = Path(folder)
+    rows = summarise(results)
+    need = needed(rows, spec.accuracies)
+    rat = ratios(rows)
+    for name, data in (("summary.csv", rows), ("needed.csv", need), ("ratio.csv", rat)):
+        atomic_write_text(folder / name, _csv(data), DataError)
+    text = text_report(spec, rows, need, rat)
+    atomic_write_text(folder / "report.md", text, DataError)
+    png = plot(rows, folder / "error_vs_n.png")
+    return {"summary": rows, "needed": need, "ratios": rat, "text": text, "plot": png}

@@ -1,0 +1,130 @@
+"""One trial of the measurement study: simulate, choose configurations, calibrate, evaluate.
+
+For repetition ``rep`` of a study with seed ``seed``:
+
+* the simulated robot is ``as_built(nominal, 1000 * seed + rep)`` (Robonaut: Table II plus
+  1 mm / 0.1 deg unmodelled errors). ``full`` and ``complete`` calibrations start from the
+  nominal model (Table I) and estimate against that truth. A ``daily`` calibration starts
+  from the as-built robot of day 0 (as after a full calibration) and estimates the offsets
+  of day 1 (each encoder offset moved by 1-4 deg);
+* the candidate pool is ``n_candidates`` usable configurations of the nominal model
+  (:func:`viscal.plan.candidates.generate`), shared by both strategies, with one noise draw
+  per candidate: ``random`` takes the first ``n`` of a seeded permutation of the pool (so the
+  random sets of one repetition are nested), ``planned`` the ``n`` the planner picks from the
+  same pool (criterion of the study, at the model the calibration starts from) -- the two
+  differ only in which candidates they use;
+* the held-out set is ``n_test`` further usable configurations (their own draw), the same
+  for every mode, strategy and ``n`` of the repetition.
+
+The result records the held-out error of the calibrated model against the truth (noise-free:
+``err_mean``, ``err_rms``, ``err_max``), the held-out mean distance to noisy measurements
+(``heldout_mean``, whose floor is 1.596 sigma), the training error, the number of parameters
+estimated and held, and times. Lengths in m.
+
+Workers cache the pools, the truth and the identification blocks per repetition, so a worker
+that runs many tasks of one repetition draws them once. Everything here is a plain function
+of plain data, importable by process-pool and Dask workers.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from functools import lru_cache
+
+import numpy as np
+
+from viscal.calibrate.engine import calibrate
+from viscal.calibrate.selection import select
+from viscal.errors import ViscalError
+from viscal.plan.candidates import generate
+from viscal.plan.planner import PlanOptions, identifiable_blocks, plan, predict
+from viscal.robots import load_robot
+from viscal.sim.truth import as_built, drift_offsets
+from viscal.study.spec import Task
+
+_MODE_CODE = {"daily": 1, "full": 2, "complete": 3}
+
+
+@lru_cache(maxsize=4)
+def _nominal(robot: str):
+    return load_robot(robot)
+
+
+@lru_cache(maxsize=16)
+def _models(robot: str, seed: int, rep: int, daily: bool):
+    """(prior the calibration starts from, truth)."""
+    nominal = _nominal(robot)
+    built = as_built(nominal, 1000 * seed + rep)
+    if daily:
+        return built, drift_offsets(built, 1000 * seed + rep, 1)
+    return nominal, built
+
+
+@lru_cache(maxsize=8)
+def _pool(robot: str, seed: int, rep: int, n_candidates: int):
+    nominal = _nominal(robot)
+    cs = generate(nominal, n_candidates, np.random.default_rng([seed, rep, 0x9001]))
+    rng = np.random.default_rng([seed, rep, 0x9002])
+    perm = rng.permutation(n_candidates)
+    unit_noise = rng.normal(size=(n_candidates, 3))
+    return cs, perm, unit_noise
+
+
+@lru_cache(maxsize=8)
+def _test(robot: str, seed: int, rep: int, n_test: int):
+    nominal = _nominal(robot)
+    cs = generate(nominal, n_test, np.random.default_rng([seed, rep, 0x7E57]))
+    unit_noise = np.random.default_rng([seed, rep, 0x7E58]).normal(size=(n_test, 3))
+    return cs.q, unit_noise
+
+
+@lru_cache(maxsize=24)
+def _blocks(robot: str, seed: int, rep: int, n_candidates: int, mode: str):
+    prior, _ = _models(robot, seed, rep, mode == "daily")
+    cs, _, _ = _pool(robot, seed, rep, n_candidates)
+    return identifiable_blocks(prior, select(prior, mode), cs.q)
+
+
+def run_task(task: dict | Task) -> dict:
+    """Run one trial; never raises for a failed calibration (``status`` says why)."""
+    t = task if isinstance(task, Task) else Task(**task)
+    out = {"key": t.key, "mode": t.mode, "noise": t.noise, "strategy": t.strategy, "n": t.n,
+           "rep": t.rep}
+    t0 = time.perf_counter()
+    try:
+        prior, truth = _models(t.robot, t.seed, t.rep, t.mode == "daily")
+        cs, perm, unit_noise = _pool(t.robot, t.seed, t.rep, t.n_candidates)
+        bl = _blocks(t.robot, t.seed, t.rep, t.n_candidates, t.mode)
+        tp = time.perf_counter()
+        if t.strategy == "planned":
+            p = plan(prior, t.mode, t.n, PlanOptions(criterion=t.criterion, noise=t.noise,
+                                                     n_candidates=t.n_candidates),
+                     candidates=cs, selection=bl.selection, blocks=bl)
+            idx = p.candidate_index
+            out["criterion_gain"] = float(p.result.value - p.result.greedy_value)
+        else:
+            idx = perm[:t.n]
+        out["plan_seconds"] = time.perf_counter() - tp
+        out["predicted_rms"] = predict(bl.blocks[idx], bl.blocks, bl.selection, t.noise).rms_error
+        q = cs.q[idx]
+        y = truth.predict(q).points + t.noise * unit_noise[idx]
+        tc = time.perf_counter()
+        res = calibrate(prior, q, y, t.mode)
+        out["calib_seconds"] = time.perf_counter() - tc
+        qt, test_noise = _test(t.robot, t.seed, t.rep, t.n_test)
+        true_t = truth.predict(qt).points
+        pred_t = res.model.predict(qt).points
+        err = np.linalg.norm(pred_t - true_t, axis=1)
+        held = np.linalg.norm(pred_t - (true_t + t.noise * test_noise), axis=1)
+        out.update(status="ok", err_mean=float(err.mean()), err_rms=float(np.sqrt(np.mean(err ** 2))),
+                   err_max=float(err.max()), heldout_mean=float(held.mean()),
+                   train_mean=float(res.after["mean"]), n_free=int(res.n_free),
+                   n_held=len(res.unidentifiable), n_rejected=len(res.rejected))
+    except ViscalError as exc:
+        out.update(status="failed", error=str(exc))
+    except Exception as exc:  # a bug must not kill a long study; it is recorded and shown
+        out.update(status="error", error=f"{type(exc).__name__}: {exc}",
+                   traceback=traceback.format_exc(limit=5))
+    out["seconds"] = time.perf_counter() - t0
+    return out
