@@ -1,0 +1,127 @@
+"""The report's figures as PNG bytes (matplotlib, Agg canvas; no pyplot, no global state).
+
+Colours follow the paper (section II-A): red = visual measurement, blue = prediction with
+the previous (initial) calibration, green = prediction with the updated one. Inputs are SI;
+the axes are labelled in cm and degrees.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+
+import numpy as np
+
+from viscal.errors import ViscalError
+
+RED, BLUE, GREEN = "#e62828", "#1e6eff", "#28a83c"
+AXES = (("x", "#333333"), ("y", "#d98c00"), ("z", "#8a2be2"))  # residual components
+DPI = 90
+
+
+def _figure(w: float, h: float):
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError:
+        raise ViscalError("the report's figures need matplotlib: pip install 'viscal[report]'") from None
+    fig = Figure(figsize=(w, h), dpi=DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=DPI)
+    return buf.getvalue()
+
+
+def error_per_sample(ids: np.ndarray, before: np.ndarray, after: np.ndarray,
+                     inliers: np.ndarray) -> bytes:
+    """Distance error (cm) of every sample before (blue) and after (green); rejected
+    samples circled."""
+    fig = _figure(9, 3.2)
+    ax = fig.add_subplot()
+    ax.plot(ids, before * 100, "o", ms=3.5, color=BLUE, label="before (previous calibration)")
+    ax.plot(ids, after * 100, "o", ms=3.5, color=GREEN, label="after (updated calibration)")
+    out = ~np.asarray(inliers, bool)
+    if out.any():
+        ax.plot(ids[out], after[out] * 100, "o", ms=9, mfc="none", mec="k", label="rejected")
+    ax.set_xlabel("sample (row of the set)")
+    ax.set_ylabel("distance error (cm)")
+    ax.set_title("Error per sample")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def error_histogram(before: np.ndarray, after: np.ndarray) -> bytes:
+    """Histograms of the distance errors (cm) before and after."""
+    fig = _figure(6, 3.2)
+    ax = fig.add_subplot()
+    top = max(float(np.max(before, initial=0)), float(np.max(after, initial=0))) * 100
+    bins = np.linspace(0, max(top, 1e-3) * 1.02, 31)
+    ax.hist(before * 100, bins=bins, color=BLUE, alpha=0.6, label="before")
+    ax.hist(after * 100, bins=bins, color=GREEN, alpha=0.75, label="after")
+    ax.set_xlabel("distance error (cm)")
+    ax.set_ylabel("samples")
+    ax.set_title("Error histogram")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def points_3d(measured: np.ndarray, before: np.ndarray, after: np.ndarray) -> bytes:
+    """Measured (red) and predicted fixture centres before (blue) and after (green),
+    eye frame, cm; thin lines join each measurement to its updated prediction."""
+    fig = _figure(6.5, 5.5)
+    ax = fig.add_subplot(projection="3d")
+    m, b, a = (np.asarray(p) * 100 for p in (measured, before, after))
+    ax.scatter(b[:, 0], b[:, 2], -b[:, 1], s=8, color=BLUE, label="predicted, before")
+    ax.scatter(a[:, 0], a[:, 2], -a[:, 1], s=8, color=GREEN, label="predicted, after")
+    ax.scatter(m[:, 0], m[:, 2], -m[:, 1], s=8, color=RED, label="measured")
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    ends = np.stack([m, a], axis=1)[:, :, [0, 2, 1]] * np.array([1.0, 1.0, -1.0])
+    ax.add_collection3d(Line3DCollection(ends, colors="#999999", linewidths=0.5))
+    ax.set_xlabel("x, right (cm)")
+    ax.set_ylabel("z, forward (cm)")
+    ax.set_zlabel("-y, up (cm)")
+    ax.set_title("Measured vs predicted (eye frame)")
+    ax.legend(fontsize=8, loc="upper left")
+    fig.subplots_adjust(left=0.0, right=0.97, bottom=0.03, top=0.95)
+    return _png(fig)
+
+
+def residuals_vs_joints(q: np.ndarray, residuals: np.ndarray, joint_names: list[str],
+                        inliers: np.ndarray) -> bytes:
+    """After-calibration residual components (predicted - measured, cm) against each joint
+    angle (deg): a trend reveals an effect the model does not have."""
+    n = len(joint_names)
+    cols = 3
+    rows = int(math.ceil(n / cols))
+    fig = _figure(10, 2.4 * rows + 0.4)
+    r = np.asarray(residuals) * 100
+    ok = np.asarray(inliers, bool)
+    for j, name in enumerate(joint_names):
+        ax = fig.add_subplot(rows, cols, j + 1)
+        x = np.degrees(q[:, j])
+        for k, (lab, col) in enumerate(AXES):
+            ax.plot(x[ok], r[ok, k], ".", ms=3, color=col, label=lab)
+            if (~ok).any():
+                ax.plot(x[~ok], r[~ok, k], "x", ms=4, color=col)
+        ax.axhline(0, color="k", lw=0.6)
+        ax.set_title(name, fontsize=9)
+        ax.tick_params(labelsize=7)
+        if j % cols == 0:
+            ax.set_ylabel("residual (cm)", fontsize=8)
+        if j >= n - cols:
+            ax.set_xlabel("joint angle (deg)", fontsize=8)
+        if j == 0:
+            ax.legend(fontsize=7, loc="upper right", ncol=3, handletextpad=0.1)
+    fig.suptitle("Residuals after calibration against each joint (x marks rejected samples)",
+                 fontsize=10)
+    fig.subplots_adjust(left=0.07, right=0.99, bottom=0.4 / fig.get_figheight() + 0.04,
+                        top=1 - 0.65 / fig.get_figheight(), wspace=0.22, hspace=0.5)
+    return _png(fig)
