@@ -78,6 +78,24 @@ class CalibrationSet:
             quality={k: v[rows] for k, v in self.quality.items()},
             meta=dict(self.meta), path=self.path)
 
+    def rotations(self) -> np.ndarray | None:
+        """The measured target orientations (N, 3), rotation vectors in rad in the eye
+        frame, from the optional columns ``rx, ry, rz`` (read as quality columns), or None
+        when the set has none. Pose measurements (e.g. a chessboard) fill them in."""
+        if not all(k in self.quality for k in ("rx", "ry", "rz")):
+            return None
+        rot = np.column_stack([self.quality[k] for k in ("rx", "ry", "rz")])
+        bad = self.valid & ~np.isfinite(rot).all(axis=1)
+        if bad.any():
+            raise DataError(f"sample {int(np.flatnonzero(bad)[0])}: a valid sample needs a finite "
+                            "rotation (rx, ry, rz)", path=self.path, column="rx")
+        big = np.isfinite(rot).all(axis=1) & (np.linalg.norm(np.nan_to_num(rot), axis=1) > MAX_ANGLE)
+        if big.any():
+            raise DataError(f"sample {int(np.flatnonzero(big)[0])}: rotation vector longer than 2 pi "
+                            "looks like degrees; viscal files are in radians",
+                            path=self.path, column="rx")
+        return rot
+
     def joint_matrix(self, names: list[str]) -> np.ndarray:
         """Joint angles (N, len(names)) in rad, columns in the order of ``names``.
 

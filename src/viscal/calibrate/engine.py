@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import least_squares, minimize
+from scipy.spatial.transform import Rotation
 
 from viscal.calibrate import identify
 from viscal.calibrate.evaluate import stats
@@ -59,6 +60,7 @@ class Options:
     nm_restarts: int = 3
     nm_maxfev: int = 20000
     seed: int = 0
+    rotation_weight: float | None = None  # m per rad for pose measurements; None = from the data
 
     def __post_init__(self):
         if self.solver not in SOLVERS:
@@ -114,43 +116,89 @@ class CalibrationResult:
     seconds: float
     message: str = ""
     sample_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    rotation: dict | None = None  # pose measurements: angle errors (rad) before / after
 
     @property
     def n_free(self) -> int:
         return sum(p.status == "free" for p in self.parameters)
 
 
-class _Problem:
-    """Residuals and Jacobian of a selection on the inlier samples, cached per x."""
+@dataclass
+class _Data:
+    """Measurements: configurations, target positions (N, 3) m and, for pose
+    measurements, target rotations (N, 3, 3) with the weight ``w_rot`` (m per rad) that
+    puts rotation residuals on the scale of position residuals (sigma_pos / sigma_rot)."""
 
-    def __init__(self, model: RobotModel, sel: Selection, base: np.ndarray,
-                 q: np.ndarray, measured: np.ndarray):
-        self.model, self.sel, self.base = model, sel, base
-        self.q, self.measured = q, measured
-        self.mask = np.ones(len(q), dtype=bool)
-        self._x = None
+    q: np.ndarray
+    measured: np.ndarray
+    rot: np.ndarray | None = None
+    w_rot: float = 0.0
+
+    @property
+    def width(self) -> int:
+        return 3 if self.rot is None else 6
+
+
+def _rotvec(r: np.ndarray) -> np.ndarray:
+    return Rotation.from_matrix(r).as_rotvec() if len(r) else np.zeros((0, 3))
+
+
+class _Problem:
+    """Residuals and Jacobian of a selection on the inlier samples, cached per x.
+
+    Per sample: the position residual (3, m) and, for pose measurements, the eye-frame
+    rotation residual ``log(R_pred R_meas^T)`` times ``w_rot`` (3); its Jacobian is the
+    predicted rotation's eye-frame angular velocity per parameter (exact at zero residual,
+    first-order otherwise)."""
+
+    def __init__(self, model: RobotModel, sel: Selection, base: np.ndarray, data: _Data):
+        self.model, self.sel, self.base, self.data = model, sel, base, data
+        self.mask = np.ones(len(data.q), dtype=bool)
+        self._x = self._r = self._j = None
         self.nfev = 0
 
-    def _eval(self, x: np.ndarray):
-        if self._x is None or not np.array_equal(x, self._x):
-            p = self.sel.expand(x, self.base)
-            pred = self.model.predict(self.q[self.mask], p, jacobian=True, wrt=self.sel.moving)
-            self._r = (pred.points - self.measured[self.mask]).ravel()
-            self._j = (pred.d_params @ self.sel.matrix[self.sel.moving]).reshape(-1, len(self.sel))
-            self._x = x.copy()
-            self.nfev += 1
+    def _eval(self, x: np.ndarray, jacobian: bool):
+        """Residuals (and, if asked, the Jacobian) at ``x``; the last result is cached, and a
+        residual-only call (LM's trial steps) skips the Jacobian's frame bookkeeping."""
+        fresh = self._x is not None and np.array_equal(x, self._x)
+        if fresh and (self._j is not None or not jacobian):
+            return self._r, self._j
+        d, m = self.data, self.mask
+        p = self.sel.expand(x, self.base)
+        pose = d.rot is not None
+        pred = self.model.predict(d.q[m], p, jacobian=jacobian, wrt=self.sel.moving,
+                                  orientation=pose)
+        r = pred.points - d.measured[m]
+        if pose:
+            r = np.concatenate([r, d.w_rot * _rotvec(pred.rotations @ np.swapaxes(d.rot[m], 1, 2))],
+                               axis=1)
+        self._r, self._j, self._x = r.ravel(), None, x.copy()
+        if jacobian:
+            sm = self.sel.matrix[self.sel.moving]
+            j = pred.d_params @ sm
+            if pose:
+                j = np.concatenate([j, d.w_rot * (pred.d_rot_params @ sm)], axis=1)
+            self._j = j.reshape(-1, len(self.sel))
+        self.nfev += 1
         return self._r, self._j
 
     def residuals(self, x):
-        return self._eval(x)[0]
+        return self._eval(x, False)[0]
 
     def jacobian(self, x):
-        return self._eval(x)[1]
+        return self._eval(x, True)[1]
 
-    def all_residuals(self, x) -> np.ndarray:
-        """(N, 3) residuals of every sample, inlier or not."""
-        p = self.sel.expand(x, self.base)
-        return self.model.predict(self.q, p).points - self.measured
+    def all_residuals(self, x) -> tuple[np.ndarray, np.ndarray | None]:
+        """Position residuals (N, 3) m and rotation residuals (N, 3) rad (or None) of
+        every sample, inlier or not."""
+        return _residuals(self.model, self.sel.expand(x, self.base), self.data)
+
+
+def _residuals(model: RobotModel, params: np.ndarray, data: _Data):
+    pose = data.rot is not None
+    pred = model.predict(data.q, params, orientation=pose)
+    rot = _rotvec(pred.rotations @ np.swapaxes(data.rot, 1, 2)) if pose else None
+    return pred.points - data.measured, rot
 
 
 def _robust_sigma(r: np.ndarray) -> float:
@@ -181,8 +229,9 @@ def _nelder_mead(prob: _Problem, x0: np.ndarray, opts: Options) -> np.ndarray:
                                for n in prob.sel.free]), math.radians(2.0), 0.01)
 
     def objective(z):
-        r = prob.residuals(x0 + z * scale).reshape(-1, 3)
-        return float(np.sqrt((r ** 2).sum(axis=1)).sum())
+        r = prob.residuals(x0 + z * scale).reshape(-1, prob.data.width)
+        dist = np.linalg.norm(r[:, :3], axis=1).sum()
+        return float(dist + np.linalg.norm(r[:, 3:], axis=1).sum())
 
     best = np.zeros(len(x0))
     for _ in range(max(opts.nm_restarts, 1)):
@@ -207,9 +256,12 @@ def _fmt_sigma(kind: str, s: float) -> str:
 
 def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str = "full",
               selection: Selection | None = None, options: Options | None = None,
-              sample_ids: np.ndarray | None = None) -> CalibrationResult:
+              sample_ids: np.ndarray | None = None,
+              rotations: np.ndarray | None = None) -> CalibrationResult:
     """Calibrate ``model`` (its values are the priors and the starting point) on
-    configurations ``q`` (N, J) rad and measured fixture centres ``measured`` (N, 3) m."""
+    configurations ``q`` (N, J) rad and measured fixture centres ``measured`` (N, 3) m --
+    and, for a target whose full pose is measured (a model with an oriented fixture),
+    its measured orientation ``rotations`` (N, 3) rotation vectors, rad, eye frame."""
     t0 = time.perf_counter()
     opts = options or Options()
     q = model.check_joints(q)
@@ -218,15 +270,26 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
         raise CalibrationError(f"measured points must have shape ({len(q)}, 3), got {measured.shape}")
     if not (np.isfinite(q).all() and np.isfinite(measured).all()):
         raise CalibrationError("joint angles and measured points must be finite")
+    rot = None
+    if rotations is not None:
+        rotations = np.asarray(rotations, dtype=float)
+        if rotations.shape != (len(q), 3) or not np.isfinite(rotations).all():
+            raise CalibrationError(f"measured rotations must be finite rotation vectors of shape "
+                                   f"({len(q)}, 3)")
+        if not model.fixture.oriented:
+            raise CalibrationError(f"model {model.name!r} has a point target: its fixture has no "
+                                   "orientation to compare measured rotations with")
+        rot = Rotation.from_rotvec(rotations).as_matrix()
+    data = _Data(q, measured, rot, opts.rotation_weight or 0.1)
     sel = selection or select(model, mode)
     ids = np.arange(len(q)) if sample_ids is None else np.asarray(sample_ids)
-    n_eq = 3 * len(q)
+    n_eq = data.width * len(q)
     if n_eq < len(sel):
         raise CalibrationError(f"{len(q)} samples give {n_eq} equations, fewer than the "
                                f"{len(sel)} parameters of a {mode} calibration")
     prior = model.values.copy()
     base = prior.copy()
-    prob = _Problem(model, sel, base, q, measured)
+    prob = _Problem(model, sel, base, data)
     x_prior = sel.x_of(prior)
 
     # 1. structural identifiability at the prior
@@ -235,7 +298,7 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
     cur = sel.restrict([sel.free[k] for k in kept])
 
     def run(current: Selection, x_start: np.ndarray, mask: np.ndarray):
-        p = _Problem(model, current, base, q, measured)
+        p = _Problem(model, current, base, data)
         p.mask = mask
         fs = None
         if opts.loss != "linear":
@@ -248,27 +311,44 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
     rejected: dict[int, str] = {}
     nfev = 0
     message = ""
+    weighted = rot is None or opts.rotation_weight is not None
     while True:
         x0 = cur.x_of(prior)
         prob, x = run(cur, x0, mask)
         nfev += prob.nfev
+        if not weighted:
+            # weigh rotations by the noise the first fit shows: w = sigma_pos / sigma_rot
+            r_pos, r_rot = prob.all_residuals(x)
+            data.w_rot = _robust_sigma(r_pos[mask]) / max(_robust_sigma(r_rot[mask]), 1e-6)
+            weighted = True
+            prob, x = run(cur, x, mask)
+            nfev += prob.nfev
         # 2. outlier rejection, iterated to a stable inlier set
         for _ in range(10 if opts.reject else 0):
-            r_all = prob.all_residuals(x)
-            sig = _robust_sigma(r_all[mask])
-            worst = np.linalg.norm(r_all, axis=1)
+            r_pos, r_rot = prob.all_residuals(x)
+            sig = _robust_sigma(r_pos[mask])
+            worst = np.linalg.norm(r_pos, axis=1)
             new_mask = worst <= opts.reject_k * sig
+            why = {int(i): f"residual {worst[i] * 100:.2f} cm > {opts.reject_k:g} x "
+                           f"robust sigma {sig * 100:.2f} cm per axis" for i in np.flatnonzero(~new_mask)}
+            if r_rot is not None:
+                sig_r = _robust_sigma(r_rot[mask])
+                ang = np.linalg.norm(r_rot, axis=1)
+                bad_r = (ang > opts.reject_k * sig_r) & new_mask
+                why.update({int(i): f"rotation residual {math.degrees(ang[i]):.2f} deg > "
+                                    f"{opts.reject_k:g} x robust sigma {math.degrees(sig_r):.2f} deg per axis"
+                            for i in np.flatnonzero(bad_r)})
+                new_mask &= ~bad_r
             if new_mask.sum() < (1 - opts.max_reject_fraction) * len(q):
                 message = (f"outlier rejection stopped: more than {opts.max_reject_fraction:.0%} "
                            "of the samples would be rejected")
                 break
-            if 3 * new_mask.sum() < len(cur):
+            if data.width * new_mask.sum() < len(cur):
                 break
             if np.array_equal(new_mask, mask):
                 break
             mask = new_mask
-            rejected = {int(i): f"residual {worst[i] * 100:.2f} cm > {opts.reject_k:g} x "
-                                f"robust sigma {sig * 100:.2f} cm per axis" for i in np.flatnonzero(~mask)}
+            rejected = why
             prob, x = run(cur, x, mask)
             nfev += prob.nfev
         # 3. weak observability: hold the worst parameter the data cannot pin down
@@ -289,7 +369,7 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
         cur = cur.restrict([n for n in cur.free if n != name])
 
     values = cur.expand(x, base) if len(cur) else base.copy()
-    final = _Problem(model, cur, base, q, measured)
+    final = _Problem(model, cur, base, data)
     final.mask = mask
     sigmas = np.full(model.n_params, np.nan)
     correlated: list[tuple[str, str, float]] = []
@@ -328,8 +408,15 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
         if t.leader in held and t.follower not in held:
             held[t.follower] = f"tied to {t.leader}, which is held"
     calibrated = model.with_values(values)
-    d_before = np.linalg.norm(model.predict(q).points - measured, axis=1)
-    d_after = np.linalg.norm(calibrated.predict(q).points - measured, axis=1)
+    pos_b, rot_b = _residuals(model, prior, data)
+    pos_a, rot_a = _residuals(calibrated, values, data)
+    d_before = np.linalg.norm(pos_b, axis=1)
+    d_after = np.linalg.norm(pos_a, axis=1)
+    rotation = None
+    if rot is not None:
+        a_b, a_a = np.linalg.norm(rot_b, axis=1), np.linalg.norm(rot_a, axis=1)
+        rotation = {"before": stats(a_b), "after": stats(a_a), "after_inliers": stats(a_a[mask]),
+                    "weight_m_per_rad": data.w_rot, "angles_before": a_b, "angles_after": a_a}
     return CalibrationResult(
         mode=mode, model=calibrated, initial=model, parameters=params,
         unidentifiable=[(n, held[n]) for n in model.names if n in held],
@@ -338,7 +425,7 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
         before=stats(d_before), after=stats(d_after), after_inliers=stats(d_after[mask]),
         distances_before=d_before, distances_after=d_after,
         solver=opts.solver, loss=opts.loss, nfev=nfev,
-        seconds=time.perf_counter() - t0, message=message, sample_ids=ids)
+        seconds=time.perf_counter() - t0, message=message, sample_ids=ids, rotation=rotation)
 
 
 def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selection | None = None,
@@ -350,4 +437,8 @@ def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selectio
         raise CalibrationError("the calibration set has no valid sample" +
                                (f" ({cs.path})" if cs.path else ""))
     q = cs.joint_matrix(model.joint_names)[idx]
-    return calibrate(model, q, cs.measured[idx], mode, selection, options, sample_ids=idx)
+    rot = cs.rotations()
+    if rot is not None and not model.fixture.oriented:
+        rot = None  # a point target: the set's orientations are not used
+    return calibrate(model, q, cs.measured[idx], mode, selection, options, sample_ids=idx,
+                     rotations=None if rot is None else rot[idx])

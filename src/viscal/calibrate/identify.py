@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 STRUCTURAL_TOL = 1e-7
+NO_EFFECT = 1e-9  # RMS effect per row (m per unit of the parameter) below which it has none
 
 
 @dataclass
@@ -44,39 +45,56 @@ def scale_columns(jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return jac / safe, safe
 
 
-def identifiable(jac: np.ndarray, names: list[str], priority: list[int],
+def identifiable(jac: np.ndarray, names: list[str], priority: list[float],
                  tol: float = STRUCTURAL_TOL) -> tuple[list[int], list[Dependence]]:
     """Indices (into ``names``) of the parameters to estimate, and the dependent ones."""
-    js, norms = scale_columns(jac)
+    js, _ = scale_columns(jac)
     order = sorted(range(len(names)), key=lambda k: (priority[k], k))
     basis = np.zeros((js.shape[0], 0))
     kept: list[int] = []
-    dropped: list[Dependence] = []
+    no_effect: list[int] = []
+    dependent: list[int] = []
     for k in order:
-        c = js[:, k]
-        if np.linalg.norm(jac[:, k]) == 0:
-            dropped.append(Dependence(names[k], []))
+        if np.linalg.norm(jac[:, k]) <= NO_EFFECT * np.sqrt(jac.shape[0]):
+            no_effect.append(k)
             continue
+        c = js[:, k]
         r = c - basis @ (basis.T @ c)
         r -= basis @ (basis.T @ r)  # re-orthogonalise once (classical GS twice is stable)
         nr = np.linalg.norm(r)
         if nr < tol:
-            coef, *_ = np.linalg.lstsq(js[:, kept], c, rcond=None)
-            big = np.argsort(-np.abs(coef))
-            partners = [(names[kept[i]], float(coef[i])) for i in big if abs(coef[i]) > 1e-3]
-            dropped.append(Dependence(names[k], partners))
+            dependent.append(k)
             continue
         basis = np.column_stack([basis, r / nr])
         kept.append(k)
+    dropped = [Dependence(names[k], []) for k in no_effect]
+    if dependent:
+        # the kept columns are basis @ R (R upper triangular), so a dependent column
+        # c = basis @ b is the combination R^-1 b of the kept ones
+        r_kept = basis.T @ js[:, kept]
+        coef = np.linalg.solve(r_kept, basis.T @ js[:, dependent])
+        for col, k in enumerate(dependent):
+            big = np.argsort(-np.abs(coef[:, col]))
+            dropped.append(Dependence(names[k], [(names[kept[i]], float(coef[i, col]))
+                                                 for i in big if abs(coef[i, col]) > 1e-3]))
     kept.sort()
+    dropped.sort(key=lambda d: names.index(d.name))
     return kept, dropped
+
+
+def _singular_values(js: np.ndarray) -> np.ndarray:
+    """Singular values, descending, from the small Gram matrix (columns are unit-scaled,
+    so squaring the condition number costs no accuracy that matters here; a tall SVD
+    through a multithreaded BLAS on a shared 2-core machine is 10-50x slower)."""
+    ev = np.linalg.eigvalsh(js.T @ js)[::-1]
+    return np.sqrt(np.clip(ev, 0.0, None))
 
 
 def observability(jac: np.ndarray) -> dict[str, float]:
     """Condition number and O1-O5 of the column-scaled Jacobian (m, L)."""
     js, _ = scale_columns(jac)
-    s = np.linalg.svd(js, compute_uv=False)
     m, n = js.shape
+    s = _singular_values(js) if n else np.zeros(0)
     if n == 0 or s[-1] <= 0:
         return {"condition": float("inf"), "O1": 0.0, "O2": 0.0, "O3": 0.0, "O4": 0.0, "O5": 0.0}
     return {
@@ -91,10 +109,14 @@ def observability(jac: np.ndarray) -> dict[str, float]:
 
 def covariance(jac: np.ndarray, residuals: np.ndarray, n_params: int | None = None) -> np.ndarray:
     """Parameter covariance s^2 (J^T J)^-1 at a least-squares solution, with the residual
-    variance s^2 = RSS / (m - F) estimated from the data (units of the parameters^2)."""
+    variance s^2 = RSS / (m - F) estimated from the data (units of the parameters^2).
+    Computed on unit-scaled columns; directions the data do not determine (eigenvalues
+    below 1e-12 of the largest) get no variance rather than an infinite one."""
     m, f = jac.shape
     dof = max(m - (n_params if n_params is not None else f), 1)
     s2 = float(residuals @ residuals) / dof
-    u, s, vt = np.linalg.svd(jac, full_matrices=False)
-    inv = np.where(s > s[0] * 1e-12, 1.0 / s ** 2, 0.0) if s.size else s
-    return (vt.T * inv) @ vt * s2
+    js, norms = scale_columns(jac)
+    ev, vec = np.linalg.eigh(js.T @ js)
+    inv = np.where(ev > ev.max(initial=0.0) * 1e-12, 1.0 / np.where(ev > 0, ev, 1.0), 0.0)
+    cov_scaled = (vec * inv) @ vec.T * s2
+    return cov_scaled / np.outer(norms, norms)

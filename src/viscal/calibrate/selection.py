@@ -78,10 +78,12 @@ class Selection:
     def followers_of(self, leader: str) -> list[Tie]:
         return [t for t in self.ties if t.leader == leader]
 
-    def priority(self) -> list[int]:
-        """Rank of each free parameter when confounded ones compete (lower is kept)."""
+    def priority(self) -> list[float]:
+        """Rank of each free parameter when confounded ones compete (lower is kept): by
+        group, and within the target group the fixture's own offset first."""
         info = {i.name: i for i in self.model.infos}
-        return [PRIORITY.get(info[n].group, 9) for n in self.free]
+        return [PRIORITY.get(info[n].group, 9) + (0.0 if info[n].chain is None else 0.5)
+                for n in self.free]
 
 
 def _is_right_angle_or_zero(v: float) -> bool:

@@ -119,6 +119,18 @@ def run_generate(args) -> int:
     return 0
 
 
+def run_import_csv(args) -> int:
+    from viscal.capture.importcsv import import_csv, parse_mapping
+    from viscal.dataset import write_set
+    model = load_robot(args.robot)
+    cs = import_csv(args.foreign, model, parse_mapping(args.map), robot=args.robot,
+                    orientation=args.orientation)
+    write_set(args.output, cs)
+    pose = " with target orientations" if cs.rotations() is not None else ""
+    print(f"{len(cs)} samples{pose} -> {args.output}")
+    return 0
+
+
 def _robot_args(p):
     p.add_argument("--robot", required=True, help=f"robot backend: {BACKENDS}")
     p.add_argument("--model", help="model that seeds the BallFinder (default: the robot's nominal)")
@@ -153,6 +165,15 @@ def register(sub) -> None:
     r.add_argument("--index", type=int, required=True, help="sample row in the set (from 0)")
     _robot_args(r)
     r.set_defaults(func=run_remeasure)
+
+    i = sub.add_parser("import-csv", help="a foreign CSV table as a calibration set")
+    i.add_argument("foreign", help="foreign CSV (a header row; trailing commas are fine)")
+    i.add_argument("--robot", required=True, help="built-in robot name or model file")
+    i.add_argument("--map", help="set column=foreign column, comma-separated (e.g. x=x1,y=y1,z=z1)")
+    i.add_argument("--orientation", choices=("rotvec", "rpy"), default="rotvec",
+                   help="what the foreign rx, ry, rz columns hold (default: rotation vector)")
+    i.add_argument("-o", "--output", required=True, help="calibration set (CSV)")
+    i.set_defaults(func=run_import_csv)
 
     g = sub.add_parser("configs", help="prerecorded configuration sets")
     gs = g.add_subparsers(dest="configs_command", metavar="ACTION", required=True)

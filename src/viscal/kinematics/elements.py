@@ -6,6 +6,9 @@ Each element names its parameters and expands into elementary operations (see
 * standard DH:  ``Rz(theta + q) Tz(d) Tx(a) Rx(alpha) [Ry(beta)]``
 * modified DH (Craig): ``Rx(alpha) [Ry(beta)] Tx(a) Rz(theta + q) Tz(d)``
 * fixed transform (URDF ``<origin xyz rpy>``): ``T(x, y, z) Rz(rz) Ry(ry) Rx(rx)``
+* URDF joint: its nominal ``<origin>`` (constants), a small origin correction
+  ``T(dx, dy, dz) Rz(drz) Ry(dry) Rx(drx)`` (parameters, 0 nominally, so never near a
+  gimbal lock), then the motion about (or along) its ``<axis>`` by ``q + offset``
 
 A prismatic DH joint adds its joint variable to ``d`` instead of ``theta``. A DH row with
 no joint (``joint=None``) is a passive row whose parameters still exist and can be
@@ -60,16 +63,17 @@ class DHJoint:
             out.append(("beta", self.beta, ANGLE))
         return out
 
-    def op_specs(self) -> list[tuple[str, str, str, bool]]:
-        """(kind 'r'|'t', axis 'x'|'y'|'z', field, carries the joint variable) in order."""
+    def op_specs(self) -> list[OpSpec]:
+        """The elementary operations in order (see :data:`OpSpec`)."""
         rev = self.joint is not None and self.kind == "revolute"
         pri = self.joint is not None and self.kind == "prismatic"
-        beta = [("r", "y", "beta", False)] if self.beta is not None else []
+        beta = [("r", "y", "beta", False, 0.0)] if self.beta is not None else []
         if self.convention == "standard":
-            return ([("r", "z", "theta", rev), ("t", "z", "d", pri), ("t", "x", "a", False),
-                     ("r", "x", "alpha", False)] + beta)
-        return ([("r", "x", "alpha", False)] + beta +
-                [("t", "x", "a", False), ("r", "z", "theta", rev), ("t", "z", "d", pri)])
+            return ([("r", "z", "theta", rev, 0.0), ("t", "z", "d", pri, 0.0),
+                     ("t", "x", "a", False, 0.0), ("r", "x", "alpha", False, 0.0)] + beta)
+        return ([("r", "x", "alpha", False, 0.0)] + beta +
+                [("t", "x", "a", False, 0.0), ("r", "z", "theta", rev, 0.0),
+                 ("t", "z", "d", pri, 0.0)])
 
 
 @dataclass
@@ -89,36 +93,141 @@ class FixedTransform:
         return [("x", self.x, LENGTH), ("y", self.y, LENGTH), ("z", self.z, LENGTH),
                 ("rz", self.rz, ANGLE), ("ry", self.ry, ANGLE), ("rx", self.rx, ANGLE)]
 
-    def op_specs(self) -> list[tuple[str, str, str, bool]]:
-        return [("t", "x", "x", False), ("t", "y", "y", False), ("t", "z", "z", False),
-                ("r", "z", "rz", False), ("r", "y", "ry", False), ("r", "x", "rx", False)]
+    def op_specs(self) -> list[OpSpec]:
+        return _six_ops(("x", "y", "z", "rz", "ry", "rx"))
 
     @classmethod
     def from_matrix(cls, name: str, t: np.ndarray) -> "FixedTransform":
-        """The fixed transform equal to 4x4 matrix ``t`` (roll-pitch-yaw extracted)."""
+        """The fixed transform equal to 4x4 matrix ``t`` (roll-pitch-yaw extracted; at a
+        gimbal lock, pitch = +-90 deg, the yaw is set to 0 and the roll carries the rest)."""
         r = t[:3, :3]
         ry = float(np.arctan2(-r[2, 0], np.hypot(r[0, 0], r[1, 0])))
-        rz = float(np.arctan2(r[1, 0], r[0, 0]))
-        rx = float(np.arctan2(r[2, 1], r[2, 2]))
+        if np.hypot(r[0, 0], r[1, 0]) < 1e-10:
+            rz = 0.0
+            c, s = np.cos(ry), np.sin(ry)
+            m = np.array([[c, 0, -s], [0, 1, 0], [s, 0, c]]) @ r  # Ry(ry)^T r = Rx(rx)
+            rx = float(np.arctan2(m[2, 1], m[1, 1]))
+        else:
+            rz = float(np.arctan2(r[1, 0], r[0, 0]))
+            rx = float(np.arctan2(r[2, 1], r[2, 2]))
         return cls(name, float(t[0, 3]), float(t[1, 3]), float(t[2, 3]), rx, ry, rz)
 
 
 @dataclass
 class Fixture:
-    """The calibration target: a sphere whose centre is at (x, y, z) m in the frame at the
-    end of the arm chain (the hand frame); ``radius`` (m) is used by vision only."""
+    """The calibration target at (x, y, z) m in the frame at the end of the arm chain (the
+    hand frame): a sphere's centre (``radius`` m, used by vision only), or, with an
+    orientation (rx, ry, rz rad, URDF roll-pitch-yaw), a target frame such as a
+    chessboard whose full pose is measured."""
 
     name: str = "fixture"
     x: float = 0.0
     y: float = 0.0
     z: float = 0.0
     radius: float = 0.035
+    rx: float | None = None
+    ry: float | None = None
+    rz: float | None = None
+
+    @property
+    def oriented(self) -> bool:
+        return self.rx is not None
 
     def fields(self) -> list[tuple[str, float, str]]:
-        return [("x", self.x, LENGTH), ("y", self.y, LENGTH), ("z", self.z, LENGTH)]
+        out = [("x", self.x, LENGTH), ("y", self.y, LENGTH), ("z", self.z, LENGTH)]
+        if self.oriented:
+            out += [("rz", self.rz, ANGLE), ("ry", self.ry, ANGLE), ("rx", self.rx, ANGLE)]
+        return out
+
+    def op_specs(self) -> list[OpSpec]:
+        return _six_ops(("x", "y", "z", "rz", "ry", "rx"))[:6 if self.oriented else 3]
 
 
-Element = DHJoint | FixedTransform
+# (kind 'r' | 't', local axis 'x' | 'y' | 'z', parameter field or None for a constant,
+#  carries the joint variable, constant value)
+OpSpec = tuple
+
+
+def _six_ops(fields) -> list[OpSpec]:
+    kinds = ("t", "t", "t", "r", "r", "r")
+    axes = ("x", "y", "z", "z", "y", "x")
+    return [(k, a, f, False, 0.0) for k, a, f in zip(kinds, axes, fields)]
+
+
+def _axis_alignment(axis) -> tuple[float, float]:
+    """(phi, theta) with Rz(phi) Ry(theta) e_z = axis (unit)."""
+    a = np.asarray(axis, dtype=float)
+    return float(np.arctan2(a[1], a[0])) if np.hypot(a[0], a[1]) > 1e-12 else 0.0, \
+        float(np.arccos(np.clip(a[2], -1.0, 1.0)))
+
+
+@dataclass
+class URDFJoint:
+    """A URDF joint: nominal ``<origin>`` (xyz m, rpy rad), ``<axis>``, type (revolute,
+    continuous, prismatic or fixed) and name (``joint``; None for fixed joints).
+
+    Calibration parameters: ``offset`` (rad or m, added to the joint reading; not for fixed
+    joints) and the origin correction ``dx, dy, dz`` (m), ``drx, dry, drz`` (rad), applied
+    after the nominal origin. ``group`` overrides the correction's parameter group
+    (``camera``, ``target``, ``base``; default ``geometry``)."""
+
+    name: str
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    kind: str = "fixed"
+    joint: str | None = None
+    limits: tuple[float, float] = (-np.pi, np.pi)
+    offset: float = 0.0
+    dx: float = 0.0
+    dy: float = 0.0
+    dz: float = 0.0
+    drx: float = 0.0
+    dry: float = 0.0
+    drz: float = 0.0
+    group: str | None = None
+
+    def __post_init__(self):
+        if self.kind not in ("revolute", "continuous", "prismatic", "fixed"):
+            raise ModelError(f"URDF joint {self.name!r}: unsupported type {self.kind!r} "
+                             "(revolute, continuous, prismatic, fixed)")
+        if self.kind != "fixed":
+            n = float(np.linalg.norm(self.axis))
+            if not n > 0:
+                raise ModelError(f"URDF joint {self.name!r}: its axis is zero")
+            self.axis = tuple(float(v) / n for v in self.axis)
+            if self.joint is None:
+                self.joint = self.name
+        else:
+            self.joint = None
+
+    @property
+    def moving(self) -> bool:
+        return self.kind != "fixed"
+
+    def fields(self) -> list[tuple[str, float, str]]:
+        out = [("offset", self.offset, LENGTH if self.kind == "prismatic" else ANGLE)] \
+            if self.moving else []
+        return out + [("dx", self.dx, LENGTH), ("dy", self.dy, LENGTH), ("dz", self.dz, LENGTH),
+                      ("drz", self.drz, ANGLE), ("dry", self.dry, ANGLE), ("drx", self.drx, ANGLE)]
+
+    def op_specs(self) -> list[OpSpec]:
+        x, y, z = self.xyz
+        r, p, w = self.rpy
+        ops: list[OpSpec] = [(k, a, None, False, float(v)) for k, a, v in
+                             (("t", "x", x), ("t", "y", y), ("t", "z", z),
+                              ("r", "z", w), ("r", "y", p), ("r", "x", r)) if v != 0.0]
+        ops += _six_ops(("dx", "dy", "dz", "drz", "dry", "drx"))
+        if self.moving:
+            phi, theta = _axis_alignment(self.axis)
+            align = [(k, a, None, False, v) for k, a, v in (("r", "z", phi), ("r", "y", theta))
+                     if v != 0.0]
+            motion = ("r" if self.kind != "prismatic" else "t", "z", "offset", True, 0.0)
+            ops += align + [motion] + [(k, a, None, False, -v) for k, a, _, _, v in reversed(align)]
+        return ops
+
+
+Element = DHJoint | FixedTransform | URDFJoint
 
 
 @dataclass

@@ -23,7 +23,7 @@ import numpy as np
 
 from viscal.errors import ModelError
 from viscal.kinematics.chain import AXES, Op, forward, point_jacobian
-from viscal.kinematics.elements import ANGLE, ChainSpec, DHJoint, Fixture, FixedTransform, Tie
+from viscal.kinematics.elements import ChainSpec, DHJoint, Fixture, FixedTransform, Tie, URDFJoint
 
 
 @dataclass
@@ -42,11 +42,14 @@ class ParamInfo:
 @dataclass
 class Prediction:
     """Predicted fixture centres ``points`` (N, 3) in the eye frame; with Jacobians,
-    ``d_params`` (N, 3, P) and ``d_joints`` (N, 3, J)."""
+    ``d_params`` (N, 3, P) and ``d_joints`` (N, 3, J); for oriented targets the rotation
+    of the target frame in the eye frame ``rotations`` (N, 3, 3) and ``d_rot_params``."""
 
     points: np.ndarray
     d_params: np.ndarray | None = None
     d_joints: np.ndarray | None = None
+    rotations: np.ndarray | None = None
+    d_rot_params: np.ndarray | None = None
 
 
 @dataclass
@@ -67,6 +70,7 @@ class RobotModel:
     base_names: tuple[str, ...] = ()
     camera_names: tuple[str, ...] = ()
     camera: dict | None = None
+    meta: dict = field(default_factory=dict)
 
     def __post_init__(self):
         self._compile()
@@ -86,24 +90,12 @@ class RobotModel:
                 is_dh = isinstance(el, DHJoint)
                 prefix = f"{cname}.{el.name}" if is_dh else el.name
                 jidx = None
-                if is_dh and el.joint is not None:
+                if getattr(el, "joint", None) is not None:
                     if el.joint in joints:
                         raise ModelError(f"model {self.name!r}: joint {el.joint!r} appears twice")
                     jidx = len(joints)
                     joints.append(el.joint)
                     limits.append(tuple(el.limits))
-                if is_dh:
-                    group_of = {"theta": "offsets" if el.joint and el.kind == "revolute" else "geometry",
-                                "d": "offsets" if el.joint and el.kind == "prismatic" else "geometry"}
-                elif el.name in self.base_names:
-                    group_of = {}
-                    default_group = "base"
-                elif el.name in self.camera_names:
-                    group_of = {}
-                    default_group = "camera"
-                else:
-                    group_of = {}
-                    default_group = "geometry"
                 field_index = {}
                 for fname, val, kind in el.fields():
                     pname = f"{prefix}.{fname}"
@@ -112,20 +104,23 @@ class RobotModel:
                     field_index[fname] = len(names)
                     names.append(pname)
                     values.append(float(val))
-                    group = group_of.get(fname, "geometry") if is_dh else default_group
-                    if is_dh and fname == "theta" and el.joint is None:
-                        group = "offsets"  # a passive row's angle is calibrated like an offset
-                    infos.append(ParamInfo(pname, kind, group, cname, el.name, fname))
-                for kind, axis, fname, carries in el.op_specs():
-                    ops.append(Op(kind=kind, axis=AXES[axis], param=field_index[fname],
-                                  joint=jidx if carries else None))
+                    infos.append(ParamInfo(pname, kind, self._group(el, fname), cname, el.name, fname))
+                for kind, axis, fname, carries, const in el.op_specs():
+                    ops.append(Op(kind=kind, axis=AXES[axis],
+                                  param=field_index[fname] if fname is not None else None,
+                                  const=const, joint=jidx if carries else None))
             self._ops[cname] = ops
-        self._fixture_index = len(names)
+        first = len(names)
         for fname, val, kind in self.fixture.fields():
             pname = f"{self.fixture.name}.{fname}"
             names.append(pname)
             values.append(float(val))
             infos.append(ParamInfo(pname, kind, "target", None, self.fixture.name, fname))
+        lookup = {f: first + k for k, (f, _, _) in enumerate(self.fixture.fields())}
+        self._target_ops = self._ops[self.arm] + [
+            Op(kind=kind, axis=AXES[axis], param=lookup[fname])
+            for kind, axis, fname, _, _ in self.fixture.op_specs()]
+        self._fixture_index = first
         self.names: list[str] = names
         self.values: np.ndarray = np.array(values)
         self.infos: list[ParamInfo] = infos
@@ -136,6 +131,20 @@ class RobotModel:
             for n in (t.follower, t.leader):
                 if n not in self.index:
                     raise ModelError(f"model {self.name!r}: tie names unknown parameter {n!r}")
+
+    def _group(self, el, fname: str) -> str:
+        """The parameter group of field ``fname`` of element ``el``."""
+        if isinstance(el, DHJoint):
+            offset_field = "theta" if el.kind == "revolute" else "d"
+            return "offsets" if (fname == offset_field and el.joint is not None) or \
+                (fname == "theta" and el.joint is None) else "geometry"
+        if isinstance(el, URDFJoint):
+            return "offsets" if fname == "offset" else (el.group or "geometry")
+        if el.name in self.base_names:
+            return "base"
+        if el.name in self.camera_names:
+            return "camera"
+        return "geometry"
 
     @property
     def n_params(self) -> int:
@@ -196,57 +205,61 @@ class RobotModel:
     def hand_point_base(self, q: np.ndarray, params: np.ndarray | None = None) -> np.ndarray:
         """Fixture centre in the base (chest) frame, (N, 3) m."""
         p = self.values if params is None else params
-        arm, _ = self.chain_frames(q, p, keep=False)
-        fx = p[self._fixture_index:self._fixture_index + 3]
-        return arm.pos + arm.rot @ fx
+        return forward(self._target_ops, p, self.check_joints(q), keep=False).pos
 
     def predict(self, q: np.ndarray, params: np.ndarray | None = None,
-                jacobian: bool = False, wrt: np.ndarray | None = None) -> Prediction:
+                jacobian: bool = False, wrt: np.ndarray | None = None,
+                orientation: bool = False) -> Prediction:
         """Fixture centres in the eye frame for configurations ``q`` (N, J) rad, and with
         ``jacobian`` their derivatives with respect to every parameter and joint -- or,
         when ``wrt`` lists parameter indices, with respect to those only (in that order;
         ``d_joints`` is then not computed). Restricting ``wrt`` to the parameters a
-        calibration moves is what makes a daily calibration cheap."""
+        calibration moves is what makes a daily calibration cheap.
+
+        With ``orientation`` the target frame's rotation in the eye frame is predicted too
+        (``rotations`` (N, 3, 3)), and with ``jacobian`` its derivatives ``d_rot_params``
+        (N, 3, P): the eye-frame rotation vector per unit parameter change."""
         p = self.values if params is None else np.asarray(params, dtype=float)
         q = self.check_joints(q)
         if not jacobian:
-            arm, head = self.chain_frames(q, p, keep=False)
-            return Prediction(points=self._eye_point(arm, head, p))
+            arm = forward(self._target_ops, p, q, keep=False)
+            head = forward(self._ops[self.head], p, q, keep=False)
+            y, _, rot_t = self._eye_point(arm, head)
+            return Prediction(points=y, rotations=rot_t @ arm.rot if orientation else None)
         cols = np.arange(self.n_params) if wrt is None else np.asarray(wrt, dtype=int)
         col_of = {int(c): k for k, c in enumerate(cols)}
-        plan = {}
-        for cname in (self.arm, self.head):
-            ops = self._ops[cname]
-            plan[cname] = [k for k, op in enumerate(ops)
-                           if op.param in col_of or (wrt is None and op.joint is not None)]
-        arm = forward(self._ops[self.arm], p, q, keep=plan[self.arm])
-        head = forward(self._ops[self.head], p, q, keep=plan[self.head])
-        y, p_base, rot_t = self._eye_point(arm, head, p, parts=True)
+        chains = ((self._target_ops, 1.0), (self._ops[self.head], -1.0))
+        plans = [[k for k, op in enumerate(ops)
+                  if op.param in col_of or (wrt is None and op.joint is not None)]
+                 for ops, _ in chains]
+        arm = forward(self._target_ops, p, q, keep=plans[0])
+        head = forward(self._ops[self.head], p, q, keep=plans[1])
+        y, p_base, rot_t = self._eye_point(arm, head)
         n = q.shape[0]
         jp = np.zeros((n, 3, len(cols)))
+        jr = np.zeros((n, 3, len(cols))) if orientation else None
         jq = np.zeros((n, 3, len(self.joint_names))) if wrt is None else None
-        for frames, cname, sign in ((arm, self.arm, 1.0), (head, self.head, -1.0)):
-            ops = [self._ops[cname][k] for k in plan[cname]]
+        for frames, (all_ops, sign), plan in zip((arm, head), chains, plans):
+            ops = [all_ops[k] for k in plan]
             if not ops:
                 continue
             j_ops = sign * (rot_t @ point_jacobian(frames, ops, p_base))
+            if orientation:
+                is_rot = np.array([op.kind == "r" for op in ops])
+                w_ops = sign * (rot_t @ np.swapaxes(frames.axis, 1, 2)) * is_rot
             for k, op in enumerate(ops):
                 c = col_of.get(op.param)
                 if c is not None:
                     jp[:, :, c] += j_ops[:, :, k]
+                    if orientation:
+                        jr[:, :, c] += w_ops[:, :, k]
                 if jq is not None and op.joint is not None:
                     jq[:, :, op.joint] += op.scale * j_ops[:, :, k]
-        fx = [col_of.get(self._fixture_index + k) for k in range(3)]
-        if any(c is not None for c in fx):
-            d_fix = rot_t @ arm.rot  # (N, 3, 3): eye-frame motion per hand-frame fixture axis
-            for k, c in enumerate(fx):
-                if c is not None:
-                    jp[:, :, c] = d_fix[:, :, k]
-        return Prediction(points=y, d_params=jp, d_joints=jq)
+        return Prediction(points=y, d_params=jp, d_joints=jq,
+                          rotations=rot_t @ arm.rot if orientation else None, d_rot_params=jr)
 
-    def _eye_point(self, arm, head, p, parts: bool = False):
-        fx = p[self._fixture_index:self._fixture_index + 3]
-        p_base = arm.pos + arm.rot @ fx
+    def _eye_point(self, arm, head):
+        """(eye-frame point, base-frame point, eye-from-base rotation) of target frames."""
         rot_t = np.swapaxes(head.rot, 1, 2)
-        y = np.einsum("nij,nj->ni", rot_t, p_base - head.pos)
-        return (y, p_base, rot_t) if parts else y
+        y = np.einsum("nij,nj->ni", rot_t, arm.pos - head.pos)
+        return y, arm.pos, rot_t

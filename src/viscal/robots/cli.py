@@ -30,6 +30,36 @@ def run_export(args) -> int:
     return 0
 
 
+def run_from_urdf(args) -> int:
+    from viscal.robots.urdf import model_from_urdf
+    m = model_from_urdf(args.urdf, args.camera_link, args.target_link, args.base_link,
+                        name=args.name, target_pose=args.target_pose)
+    save_model(m, args.output)
+    print(f"{m.name}: {len(m.joint_names)} joints ({', '.join(m.joint_names)}), "
+          f"{m.n_params} parameters, chains from {m.meta['base_link']} -> {args.output}")
+    return 0
+
+
+def run_to_urdf(args) -> int:
+    import yaml
+
+    from viscal.fileio import atomic_write_text
+    from viscal.robots.urdf import corrections, export_urdf
+    m = load_robot(args.model)
+    source = args.urdf or m.meta.get("urdf")
+    if not source:
+        from viscal.errors import ModelError
+        raise ModelError("the model does not name its URDF: give --urdf", path=args.model)
+    edited = export_urdf(m, source, args.output, offsets=args.offsets)
+    print(f"{len(edited)} joints calibrated ({', '.join(edited) or 'none'}) -> {args.output}")
+    if args.corrections:
+        atomic_write_text(args.corrections, yaml.safe_dump(
+            {"viscal-corrections": 1, "model": m.name, "urdf": str(source), "units": "m, rad",
+             "joints": corrections(m)}, sort_keys=False))
+        print(f"corrections -> {args.corrections}")
+    return 0
+
+
 def register(sub) -> None:
     p = sub.add_parser("model", help="show or export a robot model")
     msub = p.add_subparsers(dest="model_command", metavar="ACTION", required=True)
@@ -40,3 +70,22 @@ def register(sub) -> None:
     e.add_argument("model")
     e.add_argument("-o", "--output", required=True)
     e.set_defaults(func=run_export)
+    u = msub.add_parser("from-urdf", help="a hand-eye model from a URDF's camera and target links")
+    u.add_argument("urdf")
+    u.add_argument("--camera-link", required=True, help="link of the camera (optical) frame")
+    u.add_argument("--target-link", required=True, help="link that carries the target")
+    u.add_argument("--base-link", help="a link above both (the chains start at their deepest "
+                                        "common ancestor either way)")
+    u.add_argument("--target-pose", action="store_true",
+                   help="the target's full pose is measured (e.g. a chessboard), not only its centre")
+    u.add_argument("--name", help="model name")
+    u.add_argument("-o", "--output", required=True, help="model file (YAML)")
+    u.set_defaults(func=run_from_urdf)
+    t = msub.add_parser("to-urdf", help="write a calibrated URDF model back into its URDF file")
+    t.add_argument("model", help="calibrated model file (from viscal calibrate -o)")
+    t.add_argument("--urdf", help="the original URDF (default: the one the model came from)")
+    t.add_argument("--offsets", choices=("origin", "calibration"), default="origin",
+                   help="fold joint offsets into <origin> (default) or write <calibration rising=...>")
+    t.add_argument("--corrections", help="also write the corrections (YAML) here")
+    t.add_argument("-o", "--output", required=True, help="calibrated URDF")
+    t.set_defaults(func=run_to_urdf)

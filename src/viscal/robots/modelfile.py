@@ -16,7 +16,7 @@ import yaml
 
 from viscal.errors import ModelError
 from viscal.fileio import atomic_write_text
-from viscal.kinematics.elements import ChainSpec, DHJoint, Fixture, FixedTransform, Tie
+from viscal.kinematics.elements import ChainSpec, DHJoint, Fixture, FixedTransform, Tie, URDFJoint
 from viscal.kinematics.model import RobotModel
 
 SCHEMA = 1
@@ -37,6 +37,16 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
                 if el.joint is not None:
                     d["type"] = el.kind
                     d["limits"] = [float(el.limits[0]), float(el.limits[1])]
+            elif isinstance(el, URDFJoint):
+                d = {"urdf": el.name, "type": el.kind, "xyz": [float(v) for v in el.xyz],
+                     "rpy": [float(v) for v in el.rpy]}
+                if el.moving:
+                    d.update({"axis": [float(v) for v in el.axis], "joint": el.joint,
+                              "limits": [float(el.limits[0]), float(el.limits[1])],
+                              "offset": el.offset})
+                d.update({f: getattr(el, f) for f in _CORRECTIONS})
+                if el.group:
+                    d["group"] = el.group
             else:
                 d = {"fixed": el.name, "x": el.x, "y": el.y, "z": el.z,
                      "rx": el.rx, "ry": el.ry, "rz": el.rz}
@@ -50,7 +60,8 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
         "units": "m, rad",
         "arm": model.arm,
         "head": model.head,
-        "fixture": {"name": f.name, "x": f.x, "y": f.y, "z": f.z, "radius": f.radius},
+        "fixture": {"name": f.name, "x": f.x, "y": f.y, "z": f.z, "radius": f.radius,
+                    **({"rx": f.rx, "ry": f.ry, "rz": f.rz} if f.oriented else {})},
         "base_transforms": list(model.base_names),
         "camera_transforms": list(model.camera_names),
         "chains": chains,
@@ -59,6 +70,8 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
     }
     if model.camera is not None:
         out["camera"] = model.camera
+    if model.meta:
+        out["meta"] = dict(model.meta)
     return out
 
 
@@ -141,6 +154,44 @@ def _length_check(doc: _Located, where: tuple, key: str, val: float) -> float:
     return val
 
 
+_CORRECTIONS = ("dx", "dy", "dz", "drx", "dry", "drz")
+
+
+def _vector(doc: _Located, w: tuple, key: str, default) -> tuple[float, float, float]:
+    val = doc.data
+    for p in w:
+        val = val[p]
+    val = val.get(key, default)
+    if (not isinstance(val, list) or len(val) != 3 or
+            not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                    for v in val)):
+        raise doc.error(w + (key,), f"{key} must be three finite numbers, got {val!r}")
+    return tuple(float(v) for v in val)
+
+
+def _urdf_element(doc: _Located, w: tuple, item: dict) -> URDFJoint:
+    xyz = _vector(doc, w, "xyz", [0, 0, 0])
+    for k, v in zip("xyz", xyz):
+        _length_check(doc, w, "xyz", v)
+    rpy = _vector(doc, w, "rpy", [0, 0, 0])
+    for v in rpy:
+        _angle_check(doc, w, "rpy", v)
+    corr = {k: doc.get(w, k, float, 0.0) for k in _CORRECTIONS}
+    limits = item.get("limits", [-math.pi, math.pi])
+    if (not isinstance(limits, list) or len(limits) != 2
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in limits)):
+        raise doc.error(w + ("limits",), f"limits must be [lower, upper], got {limits!r}")
+    try:
+        return URDFJoint(doc.get(w, "urdf", str), xyz=xyz, rpy=rpy,
+                         axis=_vector(doc, w, "axis", [1, 0, 0]),
+                         kind=doc.get(w, "type", str, "fixed"), joint=item.get("joint"),
+                         limits=(float(limits[0]), float(limits[1])),
+                         offset=doc.get(w, "offset", float, 0.0),
+                         group=doc.get(w, "group", str, None), **corr)
+    except ModelError as exc:
+        raise doc.error(w, exc.detail) from None
+
+
 def load_model(path: str | Path) -> RobotModel:
     """Read a model file, validating every field (errors name the file, line and field)."""
     path = str(path)
@@ -193,14 +244,19 @@ def load_model(path: str | Path) -> RobotModel:
                 for k in ("rx", "ry", "rz"):
                     _angle_check(doc, w, k, vals[k])
                 elements.append(FixedTransform(doc.get(w, "fixed", str), **vals))
+            elif "urdf" in item:
+                elements.append(_urdf_element(doc, w, item))
             else:
-                raise doc.error(w, "an element needs a 'dh' or a 'fixed' key")
+                raise doc.error(w, "an element needs a 'dh', 'fixed' or 'urdf' key")
         chains[cname] = ChainSpec(cname, elements)
     fw = ("fixture",)
     doc.get((), "fixture", dict)
     fixture = Fixture(doc.get(fw, "name", str, "fixture"),
                       *(_length_check(doc, fw, k, doc.get(fw, k, float, 0.0)) for k in ("x", "y", "z")),
                       radius=doc.get(fw, "radius", float, 0.035))
+    if "rx" in doc.data["fixture"]:
+        fixture.rx, fixture.ry, fixture.rz = (
+            _angle_check(doc, fw, k, doc.get(fw, k, float)) for k in ("rx", "ry", "rz"))
     ties = []
     for i, t in enumerate(doc.get((), "ties", list, [])):
         w = ("ties", i)
@@ -212,6 +268,7 @@ def load_model(path: str | Path) -> RobotModel:
                           description=doc.get((), "description", str, ""), ties=ties,
                           base_names=tuple(doc.get((), "base_transforms", list, [])),
                           camera_names=tuple(doc.get((), "camera_transforms", list, [])),
-                          camera=doc.get((), "camera", dict, None))
+                          camera=doc.get((), "camera", dict, None),
+                          meta=doc.get((), "meta", dict, {}))
     except ModelError as exc:
         raise ModelError(exc.detail, path=path) from None

@@ -1,0 +1,111 @@
+"""Import a foreign CSV table (e.g. another tool's eye-hand data) as a calibration set.
+
+Columns map to the set's columns by ``mapping`` (set column -> foreign column, e.g.
+``x=x1``); columns already named like the model's joints, or ``x, y, z`` (m) and
+``rx, ry, rz`` (rotation vector, rad, of a pose target), map themselves. A trailing
+comma on every line (an empty last column) is tolerated. Every number is checked; a bad
+cell is reported with its file, line and column.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from viscal.dataset import CalibrationSet
+from viscal.errors import DataError
+from viscal.kinematics.model import RobotModel
+
+POSE = ("rx", "ry", "rz")
+
+
+def parse_mapping(text: str | None) -> dict[str, str]:
+    """``"x=x1,y=y1"`` -> {"x": "x1", "y": "y1"}."""
+    out = {}
+    for item in (text or "").split(","):
+        if not item.strip():
+            continue
+        if "=" not in item:
+            raise DataError(f"--map item {item!r} is not COLUMN=FOREIGN_COLUMN")
+        k, v = (s.strip() for s in item.split("=", 1))
+        out[k] = v
+    return out
+
+
+def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | None = None,
+               robot: str | None = None, orientation: str = "rotvec") -> CalibrationSet:
+    """The foreign table at ``path`` as a calibration set for ``model``.
+
+    ``orientation`` says what the foreign rx, ry, rz columns hold: ``rotvec`` (a rotation
+    vector, rad) or ``rpy`` (roll, pitch, yaw, rad: R = Rz(yaw) Ry(pitch) Rx(roll), as
+    URDF and FIGAROH write them); the set always stores rotation vectors."""
+    if orientation not in ("rotvec", "rpy"):
+        raise DataError(f"orientation must be 'rotvec' or 'rpy', not {orientation!r}")
+    path = str(path)
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
+            rows = list(csv.reader(fh))
+    except OSError as exc:
+        raise DataError(f"cannot read: {exc.strerror or exc}", path=path) from None
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise DataError(f"not a readable CSV file: {exc}", path=path) from None
+    lines = [i + 1 for i, r in enumerate(rows) if r and not r[0].lstrip().startswith("#")]
+    rows = [r for r in rows if r and not r[0].lstrip().startswith("#")]
+    if not rows:
+        raise DataError("empty file", path=path)
+    header = [h.strip() for h in rows[0]]
+    if header and header[-1] == "":
+        header = header[:-1]
+    where = {h: k for k, h in enumerate(header)}
+    mapping = dict(mapping or {})
+    unknown = [k for k in mapping if k not in (*model.joint_names, "x", "y", "z", *POSE)]
+    if unknown:
+        raise DataError(f"--map names {unknown}, which are neither joints of {model.name!r} "
+                        "nor x, y, z, rx, ry, rz", path=path)
+    wanted = [*model.joint_names, "x", "y", "z"]
+    pose = all(mapping.get(k, k) in where for k in POSE)
+    if pose:
+        wanted += list(POSE)
+    cols = {}
+    for name in wanted:
+        src = mapping.get(name, name)
+        if src not in where:
+            hint = f" (map it with --map {name}=COLUMN)"
+            raise DataError(f"missing column {src!r} for {name!r}{hint}", path=path,
+                            line=lines[0], column=src)
+        cols[name] = where[src]
+    data = np.empty((len(rows) - 1, len(wanted)))
+    for i, row in enumerate(rows[1:]):
+        cells = row[:len(header)] if len(row) > len(header) and not any(c.strip() for c in row[len(header):]) else row
+        if len(cells) != len(header):
+            raise DataError(f"{len(cells)} fields, the header has {len(header)}", path=path,
+                            line=lines[i + 1])
+        for j, name in enumerate(wanted):
+            text = cells[cols[name]].strip()
+            try:
+                v = float(text)
+            except ValueError:
+                raise DataError(f"{text!r} is not a number", path=path, line=lines[i + 1],
+                                column=header[cols[name]]) from None
+            if not math.isfinite(v):
+                raise DataError(f"value {text!r} is not finite", path=path, line=lines[i + 1],
+                                column=header[cols[name]])
+            data[i, j] = v
+    nj = len(model.joint_names)
+    quality = None
+    if pose:
+        rot = data[:, nj + 3:nj + 6]
+        if orientation == "rpy":
+            rot = Rotation.from_euler("xyz", rot).as_rotvec()
+        quality = {k: rot[:, m] for m, k in enumerate(POSE)}
+    try:
+        return CalibrationSet.from_arrays(
+            model.joint_names, data[:, :nj], data[:, nj:nj + 3], quality=quality,
+            source=[f"{Path(path).name}:{lines[i + 1]}" for i in range(len(data))],
+            meta={"robot": robot or model.name, "imported-from": Path(path).name})
+    except DataError as exc:
+        raise DataError(exc.detail, path=path, column=exc.column) from None

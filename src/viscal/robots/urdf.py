@@ -1,0 +1,264 @@
+"""URDF robots: import two link paths into a hand-eye model, export a calibrated URDF.
+
+Import (:func:`model_from_urdf`): the chains run from the deepest common ancestor of the
+camera link and the target link (joints above it move both chains alike and cancel out
+of the eye-frame prediction) down to each link, one :class:`URDFJoint` per joint, with
+its ``<origin>``, ``<axis>``, type and ``<limit>``. Parameter groups: the joints' offsets
+are ``offsets``; the origin corrections of the first joint of each chain are ``base``,
+of the fixed joints after the camera chain's last moving joint ``camera``, of the fixed
+joints after the arm chain's last moving joint ``target`` (with the target offset), all
+others ``geometry``. Parsing uses the standard library's ElementTree; meshes are not read.
+
+Export (:func:`export_urdf`): edits the original file's text in place -- only the ``xyz``
+and ``rpy`` attributes of the ``<origin>`` of the joints whose calibration changed (and,
+if asked, a ``<calibration>`` element for the offsets) -- so every other byte, comment and
+attribute survives.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+from viscal.errors import ModelError
+from viscal.fileio import atomic_write_text
+from viscal.kinematics.chain import rotation_matrix
+from viscal.kinematics.elements import ChainSpec, Fixture, FixedTransform, URDFJoint
+from viscal.kinematics.model import RobotModel
+
+
+def _floats(text: str | None, n: int, what: str, path: str, default) -> tuple[float, ...]:
+    if text is None:
+        return tuple(default)
+    try:
+        vals = tuple(float(v) for v in text.split())
+    except ValueError:
+        raise ModelError(f"{what}: {text!r} is not {n} numbers", path=path) from None
+    if len(vals) != n or not all(math.isfinite(v) for v in vals):
+        raise ModelError(f"{what}: {text!r} is not {n} finite numbers", path=path)
+    return vals
+
+
+class URDF:
+    """The kinematic tree of a URDF file: joints by name and by child link."""
+
+    def __init__(self, path: str | Path):
+        self.path = str(path)
+        try:
+            self.text = Path(path).read_text(encoding="utf-8")
+        except OSError as exc:
+            raise ModelError(f"cannot read URDF: {exc.strerror or exc}", path=self.path) from None
+        try:
+            root = ET.fromstring(self.text)
+        except ET.ParseError as exc:
+            raise ModelError(f"not valid XML: {exc}", path=self.path,
+                             line=exc.position[0] if exc.position else None) from None
+        if root.tag != "robot":
+            raise ModelError(f"the root element is <{root.tag}>, not <robot>", path=self.path)
+        self.name = root.get("name", Path(path).stem)
+        self.links = {l.get("name") for l in root.findall("link")}
+        self.joints: dict[str, ET.Element] = {}
+        self.by_child: dict[str, ET.Element] = {}
+        for j in root.findall("joint"):
+            name = j.get("name")
+            parent, child = j.find("parent"), j.find("child")
+            if not name or parent is None or child is None:
+                raise ModelError(f"joint {name!r} needs a name, a <parent> and a <child>",
+                                 path=self.path)
+            self.joints[name] = j
+            self.by_child[child.get("link")] = j
+
+    def lineage(self, link: str) -> list[str]:
+        """Links from the root down to ``link``."""
+        if link not in self.links:
+            raise ModelError(f"no link {link!r} in the URDF (it has {len(self.links)} links)",
+                             path=self.path)
+        out = [link]
+        while out[-1] in self.by_child:
+            out.append(self.by_child[out[-1]].find("parent").get("link"))
+            if len(out) > len(self.links) + 1:
+                raise ModelError("the joint tree has a cycle", path=self.path)
+        return out[::-1]
+
+    def element(self, joint: ET.Element) -> URDFJoint:
+        name = joint.get("name")
+        kind = joint.get("type", "")
+        where = f"joint {name!r}"
+        o = joint.find("origin")
+        xyz = _floats(None if o is None else o.get("xyz"), 3, f"{where} origin xyz", self.path, (0, 0, 0))
+        rpy = _floats(None if o is None else o.get("rpy"), 3, f"{where} origin rpy", self.path, (0, 0, 0))
+        a = joint.find("axis")
+        axis = _floats(None if a is None else a.get("xyz"), 3, f"{where} axis", self.path, (1, 0, 0))
+        lim = joint.find("limit")
+        if kind == "continuous":
+            limits = (-2 * math.pi, 2 * math.pi)
+        elif lim is not None:
+            limits = (float(lim.get("lower", -math.pi)), float(lim.get("upper", math.pi)))
+        else:
+            limits = (-math.pi, math.pi)
+        if kind in ("floating", "planar"):
+            raise ModelError(f"{where}: {kind} joints are not supported in a calibration chain",
+                             path=self.path)
+        try:
+            return URDFJoint(name, xyz=xyz, rpy=rpy, axis=axis, kind=kind,
+                             joint=name if kind != "fixed" else None,
+                             limits=limits if limits[0] < limits[1] else (-math.pi, math.pi))
+        except ModelError as exc:
+            raise ModelError(exc.detail, path=self.path) from None
+
+
+def model_from_urdf(path: str | Path, camera_link: str, target_link: str,
+                    base_link: str | None = None, name: str | None = None,
+                    target_pose: bool = False, arm: str = "arm", head: str = "head") -> RobotModel:
+    """A hand-eye model of the URDF's camera and target chains (see the module doc).
+
+    ``target_pose``: the target's full pose is measured (a chessboard), so the target gets
+    an orientation (``fixture.rx/ry/rz``) besides its position."""
+    urdf = URDF(path)
+    cam, tgt = urdf.lineage(camera_link), urdf.lineage(target_link)
+    common = 0
+    while common < min(len(cam), len(tgt)) and cam[common] == tgt[common]:
+        common += 1
+    if common == 0:
+        raise ModelError(f"links {camera_link!r} and {target_link!r} are not in one tree",
+                         path=urdf.path)
+    ancestor = cam[common - 1]
+    if base_link is not None and base_link not in cam[:common]:
+        raise ModelError(f"base link {base_link!r} is not above both {camera_link!r} and "
+                         f"{target_link!r}", path=urdf.path)
+
+    def chain(links: list[str], role: str) -> list[URDFJoint]:
+        els = [urdf.element(urdf.by_child[l]) for l in links[common:]]
+        if not els:
+            raise ModelError(f"the {role} link is the common ancestor itself: no chain",
+                             path=urdf.path)
+        last_moving = max((k for k, e in enumerate(els) if e.moving), default=-1)
+        for k, e in enumerate(els):
+            if k == 0:
+                e.group = "base"
+            elif k > last_moving:
+                e.group = "camera" if role == "camera" else "target"
+        return els
+
+    fixture = Fixture("fixture", radius=0.035)
+    if target_pose:
+        fixture.rx = fixture.ry = fixture.rz = 0.0
+    model = RobotModel(
+        name=name or f"{urdf.name}:{camera_link}:{target_link}",
+        chains={arm: ChainSpec(arm, chain(tgt, "target")), head: ChainSpec(head, chain(cam, "camera"))},
+        fixture=fixture, arm=arm, head=head,
+        description=f"{urdf.name} from {Path(path).name}: {ancestor} -> {camera_link} (eye), "
+                    f"{ancestor} -> {target_link} (target)",
+        meta={"urdf": str(path), "base_link": ancestor, "camera_link": camera_link,
+              "target_link": target_link})
+    return model
+
+
+# ----- export ------------------------------------------------------------------------------
+
+def _origin_matrix(xyz, rpy) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, 3] = xyz
+    t[:3, :3] = rotation_matrix(2, rpy[2]) @ rotation_matrix(1, rpy[1]) @ rotation_matrix(0, rpy[0])
+    return t
+
+
+def calibrated_origin(el: URDFJoint, fold_offset: bool) -> tuple[tuple, tuple]:
+    """(xyz, rpy) of the joint's origin with its correction (and, with ``fold_offset``,
+    its offset: a rotation about / translation along the axis) folded in."""
+    corr = _origin_matrix((el.dx, el.dy, el.dz), (el.drx, el.dry, el.drz))
+    t = _origin_matrix(el.xyz, el.rpy) @ corr
+    if fold_offset and el.moving and el.offset != 0.0:
+        motion = np.eye(4)
+        axis = np.asarray(el.axis)
+        if el.kind == "prismatic":
+            motion[:3, 3] = axis * el.offset
+        else:
+            k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+            motion[:3, :3] = np.eye(3) + math.sin(el.offset) * k + (1 - math.cos(el.offset)) * k @ k
+        t = t @ motion
+    f = FixedTransform.from_matrix("o", t)
+    return (f.x, f.y, f.z), (f.rx, f.ry, f.rz)
+
+
+def _fmt(v: tuple) -> str:
+    """Exact floats, with round-off below 1e-12 (m or rad) written as 0."""
+    return " ".join(repr(0.0 if abs(x) < 1e-12 else float(x)) for x in v)
+
+
+def export_urdf(model: RobotModel, source: str | Path, out: str | Path,
+                offsets: str = "origin") -> list[str]:
+    """Write ``source`` with ``model``'s calibrated joints to ``out``; returns the joints
+    edited. ``offsets``: 'origin' folds joint offsets into the origins, 'calibration'
+    writes them as ``<calibration rising="offset"/>`` (offset to add to the reading)."""
+    if offsets not in ("origin", "calibration"):
+        raise ModelError(f"offsets must be 'origin' or 'calibration', not {offsets!r}")
+    text = Path(source).read_text(encoding="utf-8")
+    URDF(source)  # validates
+    edited = []
+    for spec in model.chains.values():
+        for el in spec.elements:
+            if not isinstance(el, URDFJoint):
+                continue
+            changed = any(getattr(el, f) != 0.0 for f in ("dx", "dy", "dz", "drx", "dry", "drz"))
+            off = el.moving and el.offset != 0.0
+            if not changed and not off:
+                continue
+            m = re.search(r"<joint\b[^>]*\bname\s*=\s*([\"'])" + re.escape(el.name) + r"\1[^>]*>"
+                          r".*?</joint\s*>", text, flags=re.S)
+            if m is None:
+                raise ModelError(f"joint {el.name!r} of the model is not in the URDF", path=str(source))
+            block = m.group(0)
+            xyz, rpy = calibrated_origin(el, fold_offset=offsets == "origin")
+            if changed or offsets == "origin":
+                block = _set_origin(block, xyz, rpy)
+            if off and offsets == "calibration":
+                block = _set_calibration(block, el.offset)
+            text = text[:m.start()] + block + text[m.end():]
+            edited.append(el.name)
+    atomic_write_text(out, text, ModelError)
+    return edited
+
+
+def _set_attr(tag: str, attr: str, value: str) -> str:
+    pat = re.compile(r"(\b" + attr + r"\s*=\s*)([\"'])(.*?)\2", flags=re.S)
+    if pat.search(tag):
+        return pat.sub(lambda m: m.group(1) + m.group(2) + value + m.group(2), tag, count=1)
+    end = tag.rstrip().endswith("/>")
+    cut = tag.rfind("/>") if end else tag.rfind(">")
+    return tag[:cut].rstrip() + f' {attr}="{value}"' + (" " if end else "") + tag[cut:]
+
+
+def _set_origin(block: str, xyz, rpy) -> str:
+    m = re.search(r"<origin\b[^>]*?/?>", block, flags=re.S)
+    if m is None:
+        head = re.match(r"<joint\b[^>]*>", block, flags=re.S)
+        return (block[:head.end()] + f'\n    <origin xyz="{_fmt(xyz)}" rpy="{_fmt(rpy)}"/>'
+                + block[head.end():])
+    tag = _set_attr(_set_attr(m.group(0), "xyz", _fmt(xyz)), "rpy", _fmt(rpy))
+    return block[:m.start()] + tag + block[m.end():]
+
+
+def _set_calibration(block: str, offset: float) -> str:
+    m = re.search(r"<calibration\b[^>]*?/?>", block, flags=re.S)
+    if m is None:
+        cut = block.rfind("</joint")
+        return block[:cut] + f'  <calibration rising="{offset!r}"/>\n  ' + block[cut:]
+    return block[:m.start()] + _set_attr(m.group(0), "rising", repr(offset)) + block[m.end():]
+
+
+def corrections(model: RobotModel) -> dict:
+    """The calibration as plain data (SI): per joint, its offset and origin correction."""
+    out = {}
+    for spec in model.chains.values():
+        for el in spec.elements:
+            if isinstance(el, URDFJoint):
+                out[el.name] = {"offset": el.offset if el.moving else None,
+                                **{f: getattr(el, f) for f in ("dx", "dy", "dz", "drx", "dry", "drz")}}
+    f = model.fixture
+    out[f.name] = {"x": f.x, "y": f.y, "z": f.z, "rx": f.rx, "ry": f.ry, "rz": f.rz}
+    return out
