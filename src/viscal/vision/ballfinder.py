@@ -193,6 +193,24 @@ def _num(x):
     return x if math.isfinite(x) else None
 
 
+def _solve3(A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """Solve a symmetric 3x3 system by the adjugate (cheaper than LAPACK for one tiny system)."""
+    a00, a01, a02 = A[0]
+    a11, a12, a22 = A[1, 1], A[1, 2], A[2, 2]
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    if not math.isfinite(det) or abs(det) < 1e-300:
+        return None
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    b0, b1, b2 = b
+    return np.array([c00 * b0 + c01 * b1 + c02 * b2, c01 * b0 + c11 * b1 + c12 * b2,
+                     c02 * b0 + c12 * b1 + c22 * b2]) / det
+
+
 def _hemisphere(m: int) -> np.ndarray:
     """``m`` near-uniform unit vectors on the hemisphere ``z > 0`` (Fibonacci lattice)."""
     i = np.arange(m) + 0.5
@@ -391,7 +409,12 @@ class BallFinder:
         if fit is None:
             return {"reason": "poor_fit", "detail": "too few points near the Hough peak to fit",
                     "fit": None, "img": None}
-        img = self._image_check(depth, fit["center"], fit["scale"])
+        if fit["scale"] > self.params.max_noise_ratio:       # fails anyway: skip the image
+            img = {"inlier_ratio": float("nan"), "see_through": float("nan"),
+                   "coverage": float("nan"), "continues": float("nan"), "touches_border": False,
+                   "expected": self.camera.sphere_pixel_count(fit["center"], self.radius)}
+        else:
+            img = self._image_check(depth, fit["center"], fit["scale"])
         reason, detail = self._verdict(on_edge, fit, img, seed)
         return {"reason": reason, "detail": detail, "fit": fit, "img": img}
 
@@ -466,39 +489,52 @@ class BallFinder:
         origin = seed - 0.5 * n * c
         q = (votes + (sub - origin).astype(np.float32)[:, :, None]) * np.float32(1.0 / c)
         ok = np.all((q >= 0) & (q < n), axis=1)                   # (nh, M)
-        qi = q.transpose(0, 2, 1)[ok].astype(np.int64)            # floor: all >= 0 here
-        flat = (qi[:, 0] * n + qi[:, 1]) * n + qi[:, 2]
-        acc = np.bincount(flat, minlength=n ** 3).reshape(n, n, n).astype(np.float32)
-        sm = acc.copy()
+        qi = q.astype(np.int32)                                   # floor where ok (q >= 0)
+        ix, iy, iz = qi[:, 0, :][ok], qi[:, 1, :][ok], qi[:, 2, :][ok]
+        if ix.size == 0:
+            return {"acc": np.zeros((1, 1, 1), np.float32), "origin": origin, "peaks": [],
+                    "M": M, "n": n}
+        # crop the accumulator to the cells that got votes (plus a margin for smoothing)
+        lo = np.array([max(0, int(ix.min()) - 1), max(0, int(iy.min()) - 1),
+                       max(0, int(iz.min()) - 1)])
+        dims = np.array([min(n, int(ix.max()) + 2), min(n, int(iy.max()) + 2),
+                         min(n, int(iz.max()) + 2)]) - lo
+        flat = ((ix - lo[0]) * dims[1] + (iy - lo[1])) * dims[2] + (iz - lo[2])
+        acc = np.bincount(flat, minlength=int(dims.prod())).reshape(tuple(dims))
+        acc = acc.astype(np.float32)
+        sm = acc
         for ax in range(3):                       # separable [1 2 1] / 2 (binomial, centre weight 1)
-            s = 2.0 * sm
+            s = sm.copy()
             sl_lo = [slice(None)] * 3
             sl_hi = [slice(None)] * 3
             sl_lo[ax] = slice(1, None)
             sl_hi[ax] = slice(None, -1)
-            s[tuple(sl_lo)] += sm[tuple(sl_hi)]
-            s[tuple(sl_hi)] += sm[tuple(sl_lo)]
-            sm = s * 0.5
+            s[tuple(sl_lo)] += 0.5 * sm[tuple(sl_hi)]
+            s[tuple(sl_hi)] += 0.5 * sm[tuple(sl_lo)]
+            sm = s
         # peaks: non-maximum suppression within the exclusion radius, strongest first
         e = int(math.ceil((P.exclusion_radius if P.exclusion_radius is not None else r) / c))
         work = sm.copy()
         peaks = []
+        shape = sm.shape
         for _ in range(max(1, P.max_peaks)):
-            w = np.unravel_index(int(np.argmax(work)), work.shape)
+            w = np.unravel_index(int(np.argmax(work)), shape)
             v = float(work[w])
             if v <= 0:
                 break
-            lo = [max(0, w[k] - 1) for k in range(3)]
-            hi = [min(n, w[k] + 2) for k in range(3)]
-            blk = acc[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
-            gi = np.mgrid[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]].reshape(3, -1).T
+            bl = [max(0, w[k] - 1) for k in range(3)]
+            bh = [min(shape[k], w[k] + 2) for k in range(3)]
+            blk = acc[bl[0]:bh[0], bl[1]:bh[1], bl[2]:bh[2]]
+            gi = np.mgrid[bl[0]:bh[0], bl[1]:bh[1], bl[2]:bh[2]].reshape(3, -1).T
             wts = blk.reshape(-1)
             cell = (wts @ gi) / wts.sum() if wts.sum() > 0 else np.array(w, float)
-            center = origin + (cell + 0.5) * c                # sub-cell: vote-weighted mean
-            on_edge = any(wk <= 0 or wk >= n - 1 for wk in w)
+            center = origin + (cell + lo + 0.5) * c          # sub-cell: vote-weighted mean
+            g = [int(w[k] + lo[k]) for k in range(3)]          # global cell index
+            on_edge = any(gk <= 0 or gk >= n - 1 for gk in g)
             peaks.append((tuple(int(x) for x in w), v, center, on_edge))
             work[max(0, w[0] - e):w[0] + e + 1, max(0, w[1] - e):w[1] + e + 1,
                  max(0, w[2] - e):w[2] + e + 1] = 0
+        origin = origin + lo * c                               # of the cropped accumulator
         return {"acc": sm, "origin": origin, "peaks": peaks, "M": M, "n": n}
 
     def _weights(self, rays: np.ndarray, inv_sig2: np.ndarray, nrm: np.ndarray) -> np.ndarray:
@@ -526,33 +562,41 @@ class BallFinder:
                  iterations: int, abort: bool,
                  tol: float = 1e-6) -> tuple[np.ndarray | None, float, int, bool]:
         """Weighted Gauss-Newton on ``sum w (|p - c| - r)^2`` with inliers re-selected every
-        iteration (first by ``band0`` in metres if given, then ``inlier_sigma * scale``)."""
+        iteration (first by ``band0`` in metres if given, then ``inlier_sigma * scale``, and
+        on the silhouette). Written for few numpy calls per iteration: it runs per peak."""
         P, r = self.params, self.radius
         rays, inv_sig2 = self._prep(pts)
+        floor2 = P.grazing_floor ** 2
+        k = P.inlier_sigma
+        slack = P.silhouette_px * pts[:, 2] / self.camera.fx
         it = 0
         for it in range(1, iterations + 1):
             diff = pts - c
-            dist = np.linalg.norm(diff, axis=1)
-            nrm = diff / np.maximum(dist, 1e-12)[:, None]
+            dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
             e = dist - r
-            w = self._weights(rays, inv_sig2, nrm)
+            cos = np.einsum("ij,ij->i", diff, rays) / dist
+            w = inv_sig2 / np.maximum(cos * cos, floor2)
             if it == 1 and band0 is not None:
                 inl = np.abs(e) < band0
             else:
-                inl = np.abs(e) * np.sqrt(w) < P.inlier_sigma * scale
-                inl &= self._on_silhouette(rays, pts, c)
-            if inl.sum() < 6:
+                t = rays @ c
+                lim = r + slack
+                inl = (e * e * w < (k * scale) ** 2) & (float(c @ c) - t * t < lim * lim)
+            m = int(np.count_nonzero(inl))
+            if m < 6:
                 return None, scale, it, False
-            J = -nrm[inl]
-            Wi = w[inl]
-            try:
-                delta = -np.linalg.solve(J.T @ (J * Wi[:, None]), J.T @ (Wi * e[inl]))
-            except np.linalg.LinAlgError:
+            nrm = diff[inl] / dist[inl, None]
+            wi = w[inl]
+            Jw = nrm * wi[:, None]
+            delta = _solve3(Jw.T @ nrm, Jw.T @ e[inl])     # J = -nrm: delta = (J'WJ)^-1 J'W e
+            if delta is None:
                 return None, scale, it, False
             c = c + delta
-            ui = (np.linalg.norm(pts[inl] - c, axis=1) - r) * np.sqrt(Wi)
-            scale = max(1.4826 * float(np.median(np.abs(ui))), 0.5)   # MAD about the fit
-            if float(np.linalg.norm(delta)) < tol:
+            # robust scale of the normalised residuals at the new centre (MAD about the fit)
+            di = pts[inl] - c
+            ui = np.abs(np.sqrt(np.einsum("ij,ij->i", di, di)) - r) * np.sqrt(wi)
+            scale = max(1.4826 * float(np.partition(ui, m // 2)[m // 2]), 0.5)
+            if float(delta @ delta) < tol * tol:
                 return c, scale, it, True
             if abort and it >= 3 and scale > 2.5 * P.max_noise_ratio:
                 break                                   # clearly not our sphere: stop early
@@ -576,11 +620,14 @@ class BallFinder:
                                                 tol=1e-5 if sub is not cand else 1e-6)
         if c is None:
             return None
-        if sub is not cand and scale <= 1.5 * P.max_noise_ratio:
-            c2, scale2, it2, converged = self._iterate(cand, c, None, scale, 4, False)
-            if c2 is None:
-                return None
-            c, scale, it = c2, scale2, it + it2
+        if sub is not cand:
+            if scale <= 1.5 * P.max_noise_ratio:
+                c2, scale2, it2, converged = self._iterate(cand, c, None, scale, 4, False)
+                if c2 is None:
+                    return None
+                c, scale, it = c2, scale2, it + it2
+            else:
+                cand = sub                              # will fail the noise check: stay cheap
         # final quantities at c, on all candidates
         rays, inv_sig2 = self._prep(cand)
         diff = cand - c
