@@ -75,8 +75,8 @@ def register(sub) -> None:
     p.add_argument("--teleop", action="store_true",
                    help="simulator: someone else moves the robot (for the live page)")
     p.add_argument("--fps", type=float, default=20.0, help="live view frame-rate cap")
-    p.add_argument("--live-scale", type=float, default=0.5,
-                   help="live view render resolution, fraction of the camera's (default 0.5)")
+    p.add_argument("--live-scale", type=float, default=0.375,
+                   help="live view render resolution, fraction of the camera's (default 0.375)")
     p.set_defaults(func=run_serve)
 
 

@@ -33,6 +33,7 @@ import base64
 import hmac
 import ipaddress
 import json
+import threading
 import time
 from importlib import resources
 from pathlib import Path
@@ -71,6 +72,8 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
                max_fps: float = 20.0) -> Starlette:
     """The application for ``session``. ``token``: required on every state-changing request
     when set. ``loopback_only``: refuse requests whose Host header is not loopback."""
+
+    closing = threading.Event()  # set by Server on exit: the event streams end
 
     def authorised(request: Request) -> JSONResponse | None:
         if request.headers.get("content-type", "").split(";")[0].strip() != "application/json":
@@ -157,7 +160,7 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
             session.live_client(+1)
             try:
                 n = 0
-                while True:
+                while not closing.is_set():
                     t0 = time.perf_counter()
                     try:
                         jpeg, info = await run_in_threadpool(session.live_frame)
@@ -178,7 +181,7 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
     async def events_stream(request: Request):
         async def events():
             last = None
-            while True:
+            while not closing.is_set():
                 now = (session.set_version, session.model_version)
                 if now != last:
                     last = now
@@ -272,6 +275,7 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
         Route("/api/calibrate", calibrate, methods=["POST"]),
     ]
     app = Starlette(routes=routes)
+    app.state.closing = closing
     if loopback_only:
         from starlette.middleware.trustedhost import TrustedHostMiddleware
         app.add_middleware(TrustedHostMiddleware, allowed_hosts=["127.0.0.1", "localhost", "[::1]", "::1"])
@@ -304,6 +308,7 @@ class Server:
         config = uvicorn.Config(app, log_level="warning", lifespan="off",
                                 timeout_graceful_shutdown=1)
         self.server = uvicorn.Server(config)
+        self.app = app
         self._thread = None
 
     def __enter__(self):
@@ -320,6 +325,10 @@ class Server:
         return self
 
     def __exit__(self, *exc):
+        closing = getattr(getattr(self.app, "state", None), "closing", None)
+        if closing is not None:
+            closing.set()
+            time.sleep(0.3)  # the event streams see it and end
         self.server.should_exit = True
         self._thread.join(timeout=10)
         self._sock.close()

@@ -104,9 +104,9 @@ class Session:
     data: str | None = None
     updated: RobotModel | None = None
     configs: str | None = None
-    live_scale: float = 0.5          # preview render resolution (fraction of the camera's)
+    live_scale: float = 0.375        # preview render resolution (fraction of the camera's)
     display_scale: float = 0.75      # size of each half of the split view
-    detect_share: float = 0.35       # at most this fraction of wall time in the live BallFinder
+    detect_share: float = 0.25       # at most this fraction of wall time in the live BallFinder
     realtime: bool = True            # the simulator's clock follows the wall clock
     seed_error: float = 0.25
     lock: threading.RLock = field(default_factory=threading.RLock)
