@@ -23,6 +23,8 @@ _COMMAND_MODULES = [
     "viscal.robots.cli",
     "viscal.plan.cli",
     "viscal.vision.cli",
+    "viscal.ui.cli",
+    "viscal.report.cli",
 ]
 
 

@@ -12,6 +12,7 @@ from viscal.calibrate.evaluate import distances, stats
 from viscal.calibrate.selection import MODES, read_selection_file, select
 from viscal.dataset import read_set, train_test_split
 from viscal.errors import CalibrationError, ModelError
+from viscal.report.html import add_report_option, write_report
 from viscal.report.summary import result_dict, result_text
 from viscal.report.tables import error_line
 from viscal.robots import load_model, load_robot, save_model
@@ -64,6 +65,8 @@ def run_calibrate(args) -> int:
         tb, ta = _test_stats(model, res.model, test)
     if args.output:
         save_model(res.model, args.output)
+    if args.report:
+        write_report(res, data, args.report, data_path=args.data, test=None if test is None else (tb, ta))
     if args.json:
         out = result_dict(res, tb, ta)
         out["output"] = args.output
@@ -120,6 +123,7 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the holdout split and restarts")
     p.add_argument("-o", "--output", help="write the calibrated model (YAML) here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_report_option(p)
     p.set_defaults(func=run_calibrate)
 
     e = sub.add_parser("evaluate", help="distance errors of a model on a calibration set")
