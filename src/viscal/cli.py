@@ -22,6 +22,7 @@ _COMMAND_MODULES = [
     "viscal.calibrate.cli",
     "viscal.robots.cli",
     "viscal.plan.cli",
+    "viscal.study.cli",
     "viscal.vision.cli",
     "viscal.ui.cli",
     "viscal.report.cli",

@@ -1,0 +1,140 @@
+"""The measurement study: trials, resumable results, process pool and Dask, report."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from viscal.errors import DataError
+from viscal.study import StudySpec, Task, run_study, run_task
+from viscal.study.report import n_for, write_report
+from viscal.study.runner import RESULTS, ResultsFile
+
+SMALL = dict(modes=("daily", "full"), ns=(12, 24), reps=1, n_candidates=300, n_test=30)
+
+
+def _by_key(results):
+    return {r["key"]: r for r in results}
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    out = tmp_path_factory.mktemp("serial")
+    spec = StudySpec(**SMALL)
+    return spec, run_study(spec, out, jobs=1), out
+
+
+def test_trial_records_errors_against_truth_and_planned_beats_random_here():
+    common = dict(mode="full", noise=0.01, n=24, rep=0, n_candidates=300, n_test=30)
+    r = run_task(Task(strategy="random", **common))
+    p = run_task(Task(strategy="planned", **common))
+    for x in (r, p):
+        assert x["status"] == "ok", x.get("error")
+        assert 0 < x["err_mean"] < 0.05 and x["err_rms"] >= x["err_mean"]
+        assert x["heldout_mean"] > x["err_mean"] * 0.5
+    assert p["predicted_rms"] < r["predicted_rms"]
+
+
+def test_infeasible_trial_is_recorded_not_raised():
+    r = run_task(Task("complete", 0.01, "random", 5, 0, n_candidates=300, n_test=30))
+    assert r["status"] == "failed" and "equations" in r["error"]
+
+
+def test_serial_study_writes_every_result_and_a_report(serial):
+    spec, results, out = serial
+    assert len(results) == len(spec.tasks()) == 8
+    assert all(r["status"] == "ok" for r in results)
+    rep = write_report(spec, results, out)
+    for name in ("summary.csv", "needed.csv", "ratio.csv", "report.md"):
+        assert (out / name).stat().st_size > 0
+    assert "| 12 |" in rep["text"] and "## full, noise 1 cm per axis" in rep["text"]
+    rows = {(r["mode"], r["strategy"], r["n"]): r for r in rep["summary"]}
+    assert rows[("full", "random", 24)]["err_median"] < rows[("full", "random", 12)]["err_median"] * 2
+
+
+def test_interrupted_study_resumes_without_repeating(tmp_path, serial):
+    spec, reference, _ = serial
+    first = run_study(spec, tmp_path, jobs=1, limit=3)
+    assert len(first) == 3
+    # a kill in the middle of a write leaves a partial line: it is cut off and redone
+    with open(tmp_path / RESULTS, "a") as fh:
+        fh.write('{"key": "daily|0.01|random|12|0", "stat')
+    done = run_study(spec, tmp_path, jobs=1)
+    lines = (tmp_path / RESULTS).read_text().splitlines()
+    assert len(lines) == 8 and len({json.loads(x)["key"] for x in lines}) == 8
+    ref = _by_key(reference)
+    for r in done:  # deterministic: the same numbers as the uninterrupted run
+        assert r["err_mean"] == pytest.approx(ref[r["key"]]["err_mean"], rel=1e-9)
+
+
+def test_a_folder_of_another_study_is_refused(tmp_path):
+    run_study(StudySpec(**{**SMALL, "modes": ("daily",), "ns": (12,)}), tmp_path, jobs=1)
+    with pytest.raises(DataError, match="seed"):
+        run_study(StudySpec(**{**SMALL, "modes": ("daily",), "ns": (12,), "seed": 5}), tmp_path, jobs=1)
+
+
+def test_corrupt_result_line_is_a_located_error(tmp_path):
+    (tmp_path / RESULTS).write_text('{"key": "a"}\nnot json\n{"key": "b"}\n')
+    with pytest.raises(DataError, match="line 2"):
+        ResultsFile(tmp_path).read()
+
+
+def test_process_pool_gives_the_serial_results(tmp_path, serial):
+    spec, reference, _ = serial
+    got = run_study(spec, tmp_path, jobs=2)
+    ref = _by_key(reference)
+    assert set(_by_key(got)) == set(ref)
+    for r in got:
+        assert r["err_mean"] == pytest.approx(ref[r["key"]]["err_mean"], rel=1e-9)
+
+
+def test_dask_local_cluster_gives_the_serial_results(tmp_path, serial):
+    distributed = pytest.importorskip("distributed")
+    spec, reference, _ = serial
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, silence_logs=50) as cluster:
+        got = run_study(spec, tmp_path, scheduler=cluster.scheduler_address)
+    ref = _by_key(reference)
+    assert set(_by_key(got)) == set(ref)
+    for r in got:
+        assert r["err_mean"] == pytest.approx(ref[r["key"]]["err_mean"], rel=1e-9)
+
+
+def test_unreachable_scheduler_is_a_one_line_error(tmp_path, capsys):
+    pytest.importorskip("distributed")
+    from viscal.cli import main
+    code = main(["study", "--modes", "daily", "-n", "12", "--reps", "1", "--candidates", "300",
+                 "--test", "30", "--scheduler", "tcp://127.0.0.1:9", "-q", "-o", str(tmp_path)])
+    assert code == 2
+    assert "Dask scheduler" in capsys.readouterr().err
+
+
+def test_cli_in_a_fresh_interpreter_with_a_process_pool(tmp_path):
+    """The console entry point as __main__, two worker processes, then --report-only."""
+    args = [sys.executable, "-m", "viscal.cli", "study", "--modes", "daily", "-n", "12",
+            "--reps", "1", "--candidates", "300", "--test", "30", "-j", "2", "-q", "-o", str(tmp_path)]
+    done = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "## daily, noise 1 cm per axis" in done.stdout
+    again = subprocess.run([sys.executable, "-m", "viscal.cli", "study", "--report-only", "-o",
+                            str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert again.returncode == 0 and "2 results" in again.stdout
+    bad = subprocess.run([sys.executable, "-m", "viscal.cli", "study", "--noise", "1", "-o",
+                          str(tmp_path / "x")], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(0.01, 1.0), st.floats(0.3, 1.2), st.floats(0.0, 1.0))
+def test_n_for_is_exact_on_a_power_law(c, power, where):
+    ns = np.array([10, 20, 40, 80, 160], float)
+    err = c * ns ** -power
+    target_n = float(np.exp(np.log(10) + where * (np.log(160) - np.log(10))))
+    assert n_for(ns, err, c * target_n ** -power) == pytest.approx(target_n, rel=1e-6)
+    assert math.isnan(n_for(ns, err, err[-1] * 0.5))
