@@ -94,7 +94,8 @@ def test_complete_mode_names_what_points_cannot_identify(robot):
     # 9 revolute joints, point measurements: 4R + 3 = 39 identifiable parameters
     assert res.n_free == 39
     assert "not identifiable" in held["neck_base.x"]
-    assert {"arm.wrist_yaw.d", "arm.wrist_yaw.a", "fixture.y"} <= set(held)
+    assert {"arm.wrist_yaw.d", "arm.wrist_yaw.a", "arm.wrist_yaw.alpha"} <= set(held)
+    assert "neck.roll.theta" in held                 # a passive roll = the camera mounting
     for p in res.parameters:
         if p.name in held:
             assert p.value == p.prior and math.isnan(p.sigma)

@@ -1,8 +1,8 @@
 """Identifiability: which free parameters the data can determine, and how well.
 
 The identification Jacobian J (3N, F) is scaled to unit column norms (so angles and
-lengths compare), then its columns are taken in priority order (offsets, fixture,
-camera, geometry, base; model order within a group) by a QR / Gram-Schmidt pass: a column
+lengths compare), then its columns are taken in priority order (fixture, camera,
+offsets, geometry, base; model order within a group) by a QR / Gram-Schmidt pass: a column
 whose component outside the span of the columns kept so far is below ``tol`` is
 structurally unidentifiable -- some combination of the kept parameters has the same
 effect on every measurement -- and is held at its prior value. Its reason names the kept

@@ -31,8 +31,11 @@ from viscal.kinematics.model import RobotModel
 
 MODES = ("daily", "full", "complete", "custom")
 GROUPS = ("offsets", "geometry", "base", "camera", "target")
-# When parameters are confounded, the one earlier in this order is kept (estimated).
-PRIORITY = {"offsets": 0, "target": 1, "camera": 2, "geometry": 3, "base": 4}
+# When parameters are confounded, the one earlier in this order is kept (estimated): the
+# target's and the camera's mounting are unknown nuisances with a large prior uncertainty,
+# joint offsets are small encoder errors, so a joint offset that acts exactly like a
+# rotation of the target (or camera) mounting is the one held at its prior.
+PRIORITY = {"target": 0, "camera": 1, "offsets": 2, "geometry": 3, "base": 4}
 
 
 @dataclass
