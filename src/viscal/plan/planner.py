@@ -183,8 +183,10 @@ class Plan:
 
 
 def plan(model: RobotModel, mode: str, n: int, options: PlanOptions | None = None,
-         candidates: CandidateSet | None = None, selection: Selection | None = None) -> Plan:
-    """Plan ``n`` configurations for a ``mode`` calibration of ``model``."""
+         candidates: CandidateSet | None = None, selection: Selection | None = None,
+         blocks: Blocks | None = None) -> Plan:
+    """Plan ``n`` configurations for a ``mode`` calibration of ``model``. ``candidates``
+    and their ``blocks`` (:func:`identifiable_blocks`) may be given to reuse them."""
     o = options or PlanOptions()
     times: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -194,7 +196,7 @@ def plan(model: RobotModel, mode: str, n: int, options: PlanOptions | None = Non
     times["candidates"] = time.perf_counter() - t0
     t = time.perf_counter()
     sel = selection or select(model, mode)
-    bl = identifiable_blocks(model, sel, candidates.q)
+    bl = blocks if blocks is not None else identifiable_blocks(model, sel, candidates.q)
     f = len(bl.selection)
     if f == 0:
         raise CalibrationError(f"no parameter of a {mode} calibration is identifiable from "
