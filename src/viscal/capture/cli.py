@@ -131,6 +131,26 @@ def run_import_csv(args) -> int:
     return 0
 
 
+def run_ingest(args) -> int:
+    from viscal.capture.ingest import ingest_bag
+    from viscal.vision.camera import load_camera
+    model = load_model(args.initial) if args.initial else load_robot(args.robot)
+    stereo = tuple(args.stereo_topics.split(",")) if args.stereo_topics else None
+    if stereo is not None and len(stereo) != 2:
+        raise RobotError("--stereo-topics takes LEFT,RIGHT")
+    rep = ingest_bag(args.bag, model, args.output, joint_topic=args.joint_topic,
+                     depth_topic=args.depth_topic, cloud_topic=args.cloud_topic,
+                     stereo_topics=stereo, info_topic=args.info_topic,
+                     camera=load_camera(args.camera) if args.camera else None,
+                     baseline=args.baseline, still_speed=args.still_speed, settle=args.settle,
+                     seed_error=args.seed_error, resume=args.resume)
+    print(f"{rep.joint_messages} joint messages, {rep.still_periods} still periods -> "
+          f"{rep.samples} samples ({rep.valid} valid) in {args.output}")
+    for s in rep.skipped:
+        print(f"  skipped: {s}")
+    return 0
+
+
 def _robot_args(p):
     p.add_argument("--robot", required=True, help=f"robot backend: {BACKENDS}")
     p.add_argument("--model", help="model that seeds the BallFinder (default: the robot's nominal)")
@@ -174,6 +194,24 @@ def register(sub) -> None:
                    help="what the foreign rx, ry, rz columns hold (default: rotation vector)")
     i.add_argument("-o", "--output", required=True, help="calibration set (CSV)")
     i.set_defaults(func=run_import_csv)
+
+    b = sub.add_parser("ingest", help="a ROS 1 / ROS 2 bag as a calibration set")
+    b.add_argument("bag", help="ROS 1 .bag file or ROS 2 bag folder")
+    b.add_argument("--robot", required=True, help="built-in robot name or model file")
+    b.add_argument("--initial", help="model file that seeds the BallFinder (e.g. a calibration)")
+    b.add_argument("--camera", help="camera file (default: the bag's CameraInfo topic)")
+    b.add_argument("--joint-topic", help="sensor_msgs/JointState topic (default: any)")
+    b.add_argument("--depth-topic", help="depth sensor_msgs/Image topic (32FC1 or 16UC1)")
+    b.add_argument("--cloud-topic", help="organised sensor_msgs/PointCloud2 topic")
+    b.add_argument("--stereo-topics", help="LEFT,RIGHT rectified mono8 image topics")
+    b.add_argument("--info-topic", help="sensor_msgs/CameraInfo topic")
+    b.add_argument("--baseline", type=float, help="stereo baseline, m")
+    b.add_argument("--still-speed", type=float, default=0.01, help="rad/s below which joints are still")
+    b.add_argument("--settle", type=float, default=0.5, help="s a still period must last")
+    b.add_argument("--seed-error", type=float, default=0.25, help="BallFinder search radius, m")
+    b.add_argument("--resume", action="store_true")
+    b.add_argument("-o", "--output", required=True, help="calibration set (CSV)")
+    b.set_defaults(func=run_ingest)
 
     g = sub.add_parser("configs", help="prerecorded configuration sets")
     gs = g.add_subparsers(dest="configs_command", metavar="ACTION", required=True)

@@ -2,8 +2,8 @@
 moves it, and log a sample whenever it holds still somewhere new.
 
 The joints are polled every ``poll`` s. The robot is *still* when every joint's speed
-(difference of successive readings over their time difference) stays below
-``still_speed`` rad/s for ``settle`` s; then, once per still period, the fixture is
+(difference to the reading at least ``lag`` s earlier over their time difference, so that
+encoder noise does not read as motion) stays below ``still_speed`` rad/s for ``settle`` s; then, once per still period, the fixture is
 measured and the sample appended at once (fsynced) -- unless the configuration is within
 ``min_separation`` rad (largest joint difference) of one already logged. The callback
 gets every poll, for a live view of the current calibration's error.
@@ -11,6 +11,7 @@ gets every poll, for a live view of the current calibration's error.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -35,7 +36,8 @@ class ObserveState(Progress):
 
 def observe(driver: RobotDriver, model: RobotModel, path: str, finder: BallFinder,
             duration: float, *, poll: float = 0.1, still_speed: float = 0.01,
-            settle: float = 1.0, min_separation: float = 0.1, resume: bool = False,
+            settle: float = 1.0, min_separation: float = 0.1, lag: float = 0.3,
+            resume: bool = False,
             meta: dict | None = None,
             on_poll: Callable[[ObserveState], None] | None = None) -> ObserveState:
     """Watch ``driver`` for ``duration`` s (robot clock) and log still configurations."""
@@ -46,16 +48,19 @@ def observe(driver: RobotDriver, model: RobotModel, path: str, finder: BallFinde
         state.logged = list(read_set(path, model.joint_names).joints)
         state.done = len(writer)
     t_end = driver.now() + duration
-    prev = driver.read_joints()
+    history = deque([driver.read_joints()])
     still_since: float | None = None
     measured_this_stop = False
     with writer:
         while driver.now() < t_end:
             driver.sleep(poll)
             cur = driver.read_joints()
-            dt = max(cur.stamp - prev.stamp, 1e-9)
-            speed = float(np.max(np.abs(cur.positions - prev.positions))) / dt
-            prev = cur
+            while len(history) > 1 and cur.stamp - history[1].stamp >= lag:
+                history.popleft()
+            ref = history[0]
+            dt = max(cur.stamp - ref.stamp, 1e-9)
+            speed = float(np.max(np.abs(cur.positions - ref.positions))) / dt
+            history.append(cur)
             state.current = _model_order(driver, model, cur.positions)
             if speed > still_speed:
                 still_since, measured_this_stop, state.moving = None, False, True
