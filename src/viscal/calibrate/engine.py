@@ -284,7 +284,7 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
     sel = selection or select(model, mode)
     ids = np.arange(len(q)) if sample_ids is None else np.asarray(sample_ids)
     n_eq = data.width * len(q)
-    if n_eq < len(sel):
+    if n_eq < len(sel) and mode != "complete":
         raise CalibrationError(f"{len(q)} samples give {n_eq} equations, fewer than the "
                                f"{len(sel)} parameters of a {mode} calibration")
     prior = model.values.copy()
@@ -296,6 +296,11 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
     kept, dependent = identify.identifiable(prob.jacobian(x_prior), sel.free, sel.priority())
     held = {d.name: d.reason() for d in dependent}
     cur = sel.restrict([sel.free[k] for k in kept])
+    if n_eq <= len(cur):
+        # complete mode: its parameter count is what the data can identify, but a fit that
+        # merely interpolates the samples says nothing about its errors
+        raise CalibrationError(f"{len(q)} samples give {n_eq} equations, no more than the "
+                               f"{len(cur)} identifiable parameters of a {mode} calibration")
 
     def run(current: Selection, x_start: np.ndarray, mask: np.ndarray):
         p = _Problem(model, current, base, data)
