@@ -224,19 +224,14 @@ class Box:
         ob = R.T @ (o - self.center)
         Db = D @ R
         h = self.half_extents
+        # slabs: a ray parallel to one (Db = 0, inv = +-inf) gets (-inf, inf) inside it and
+        # an empty (+-inf, +-inf) interval outside, so no special case is needed
         with np.errstate(divide="ignore", invalid="ignore"):
             inv = 1.0 / Db
             t1 = (-h - ob) * inv
             t2 = (h - ob) * inv
-        lo = np.fmin(t1, t2)
-        hi = np.fmax(t1, t2)
-        # rays parallel to a slab: inside the slab -> (-inf, inf), outside -> miss
-        par = Db == 0
-        inside = np.abs(ob) <= h
-        lo = np.where(par, np.where(inside, -np.inf, np.inf), lo)
-        hi = np.where(par, np.where(inside, np.inf, -np.inf), hi)
-        tmin = lo.max(axis=1)
-        tmax = hi.min(axis=1)
+        tmin = np.fmin(t1, t2).max(axis=1)
+        tmax = np.fmax(t1, t2).min(axis=1)
         t = np.where(tmin > _EPS, tmin, tmax)
         return np.where((tmax >= tmin) & (t > _EPS), t, np.inf)
 
