@@ -8,8 +8,8 @@
    configurations measured the same day.
 3. IV-B: a new day (power cycle: new joint offsets), 150 configurations, error with the
    full calibration, then a daily calibration started from it (Table III's counterpart).
-4. IV-C: another day, 150 configurations; a daily calibration on the first half (Table
-   IV's counterpart), errors on both halves.
+4. IV-C: as in the paper, IV-B's 150 configurations in halves: a daily calibration on the
+   first half (Table IV's counterpart), errors on both halves.
 
 With ``--kinematic`` the measurements come from the kinematic simulator instead (true
 fixture centre plus Gaussian noise of ``--noise`` m per axis): seconds instead of a
@@ -164,15 +164,15 @@ def run_demo(args) -> int:
     print(f"  paper: {PAPER['IV-B before']} cm before, {PAPER['IV-B after']} cm after (training set)")
     results["IV-B"] = result_dict(daily)
 
-    print("\n=== IV-C: another day, daily calibration on 75, tested on the other 75 ===\n")
-    day2 = src.set(2, 150, 4, out / "day2.csv", full.model, "IV-C")
-    first, second = day2.subset(np.arange(75)), day2.subset(np.arange(75, len(day2)))
+    print("\n=== IV-C: the same day's 150 configurations in halves: daily on the first 75, "
+          "tested on the other 75 ===\n")
+    first, second = day1.subset(np.arange(75)), day1.subset(np.arange(75, len(day1)))
     print(f"first half: {_valid_note(first)}; second half: {_valid_note(second)}\n")
     split = calibrate_set(full.model, first, "daily")
-    save_model(split.model, out / "daily-day2.yaml")
+    save_model(split.model, out / "daily-day1-first-half.yaml")
     print(result_text(split, "TABLE IV. D-H PARAMETERS AFTER DAILY CALIBRATION",
                       _err(full.model, second), _err(split.model, second), src.note))
-    print(error_line("  after, vs simulated truth (held-out)", _truth_err(split.model, src.truth(2), second)))
+    print(error_line("  after, vs simulated truth (held-out)", _truth_err(split.model, src.truth(1), second)))
     print(f"  paper: {PAPER['IV-C before']} cm before, {PAPER['IV-C train']} cm training, "
           f"{PAPER['IV-C test']} cm held-out")
     results["IV-C"] = result_dict(split, _err(full.model, second), _err(split.model, second))
