@@ -89,12 +89,13 @@ class BallFinderParams:
     noise: DepthNoiseModel = DepthNoiseModel()
     inlier_sigma: float = 3.0             # inlier band in robust sigmas
     grazing_floor: float = 0.2            # floor of |cos(incidence)| in the weights
-    silhouette_px: float = 0.5            # inliers' rays must pass within r + this (px)
-    max_iterations: int = 15
+    silhouette_px: float = 0.0            # inliers' rays must pass within r + this (px)
+    fit_edges: bool = True                # fit pixels next to jumps / missing data too
+    max_iterations: int = 8
     max_fit_points: int = 600             # random subset for the first iterations
     min_points: int = 30                  # inliers, absolute
-    min_coverage: float = 0.15            # inliers / expected pixels at the fitted centre
-    radius_tolerance: float = 0.1         # |r_free - r| <= max(this * r, 4 sigma_r)
+    min_coverage: float = 0.25            # on-sphere share of the sphere image's interior
+    radius_tolerance: float = 0.15        # |r_free - r| <= max(this * r, 4 sigma_r)
     max_noise_ratio: float = 1.6          # residual RMS / expected noise (normalised)
     min_inlier_ratio: float = 0.8         # on-sphere / unoccluded pixels of the sphere image
     max_continuation: float = 0.25        # ring pixels continuing the surface at the outline
@@ -305,7 +306,7 @@ class BallFinder:
 
         # ---- 3. contiguous-area test (regions split at depth jumps)
         t0 = time.perf_counter()
-        keep, n_region = self._regions(Z, near, seed, n_exp)
+        keep, n_region, edge = self._regions(Z, near, seed, n_exp)
         res.n_region = n_region
         timings["regions"] = (time.perf_counter() - t0) * 1e3
         if n_region == 0:
@@ -316,6 +317,8 @@ class BallFinder:
         # ---- 4. Sphere-Hough transform
         t0 = time.perf_counter()
         pts = np.stack([X[keep], Y[keep], Z[keep]], axis=1)
+        fit_sel = keep & ~edge if not P.fit_edges else keep
+        fit_pts = np.stack([X[fit_sel], Y[fit_sel], Z[fit_sel]], axis=1)
         rng = np.random.default_rng(P.rng_seed)
         hough = self._hough(pts, seed, n_exp, rng)
         timings["hough"] = (time.perf_counter() - t0) * 1e3
@@ -342,7 +345,7 @@ class BallFinder:
                 break
             if v < P.min_peak_votes:
                 break
-            evals[i] = self._evaluate(depth, pts, c_h, on_edge, seed)
+            evals[i] = self._evaluate(depth, fit_pts, c_h, on_edge, seed)
             if chosen is None and evals[i]["reason"] is None:
                 chosen = i
         timings["refine"] = (time.perf_counter() - t0) * 1e3
@@ -427,7 +430,7 @@ class BallFinder:
         return res
 
     def _regions(self, Z: np.ndarray, near: np.ndarray, seed: np.ndarray,
-                 n_exp: float) -> tuple[np.ndarray, int]:
+                 n_exp: float) -> tuple[np.ndarray, int, np.ndarray]:
         import cv2
 
         P = self.params
@@ -443,14 +446,27 @@ class BallFinder:
         cut[1:, :] |= dy > jump
         cut[:-1, :] |= dy < -jump
         mask = near & ~cut
+        # pixels next to a jump (either side) or to a pixel without data: the limb, where
+        # stereo loses or mixes depth; they vote but are not fitted
+        edge = cut.copy()
+        with np.errstate(invalid="ignore"):
+            edge[:, :-1] |= dx > jump
+            edge[:, 1:] |= dx < -jump
+            edge[:-1, :] |= dy > jump
+            edge[1:, :] |= dy < -jump
+        hole = ~np.isfinite(Z)
+        edge[:, 1:] |= hole[:, :-1]
+        edge[:, :-1] |= hole[:, 1:]
+        edge[1:, :] |= hole[:-1, :]
+        edge[:-1, :] |= hole[1:, :]
         n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=4)
         min_size = max(P.min_points, P.min_region_fraction * n_exp)
         big = stats[:, cv2.CC_STAT_AREA] >= min_size
         big[0] = False
         if not big[1:].any():
-            return np.zeros_like(near), 0
+            return np.zeros_like(near), 0, edge
         keep = big[lab]
-        return keep, int(keep.sum())
+        return keep, int(keep.sum()), edge
 
     def _hough(self, pts: np.ndarray, seed: np.ndarray, n_exp: float,
                rng: np.random.Generator) -> dict:
@@ -525,9 +541,14 @@ class BallFinder:
             bl = [max(0, w[k] - 1) for k in range(3)]
             bh = [min(shape[k], w[k] + 2) for k in range(3)]
             blk = acc[bl[0]:bh[0], bl[1]:bh[1], bl[2]:bh[2]]
-            gi = np.mgrid[bl[0]:bh[0], bl[1]:bh[1], bl[2]:bh[2]].reshape(3, -1).T
-            wts = blk.reshape(-1)
-            cell = (wts @ gi) / wts.sum() if wts.sum() > 0 else np.array(w, float)
+            tot = float(blk.sum())
+            if tot > 0:                                       # vote-weighted mean cell
+                cell = np.array([
+                    float(blk.sum(axis=(1, 2)) @ np.arange(bl[0], bh[0])),
+                    float(blk.sum(axis=(0, 2)) @ np.arange(bl[1], bh[1])),
+                    float(blk.sum(axis=(0, 1)) @ np.arange(bl[2], bh[2]))]) / tot
+            else:
+                cell = np.array(w, float)
             center = origin + (cell + lo + 0.5) * c          # sub-cell: vote-weighted mean
             g = [int(w[k] + lo[k]) for k in range(3)]          # global cell index
             on_edge = any(gk <= 0 or gk >= n - 1 for gk in g)
@@ -598,7 +619,7 @@ class BallFinder:
             scale = max(1.4826 * float(np.partition(ui, m // 2)[m // 2]), 0.5)
             if float(delta @ delta) < tol * tol:
                 return c, scale, it, True
-            if abort and it >= 3 and scale > 2.5 * P.max_noise_ratio:
+            if abort and it >= 3 and scale > 2.0 * P.max_noise_ratio:
                 break                                   # clearly not our sphere: stop early
         return c, scale, it, False
 
@@ -617,11 +638,11 @@ class BallFinder:
             rng = rng if rng is not None else np.random.default_rng(P.rng_seed)
             sub = cand[rng.choice(cand.shape[0], P.max_fit_points, replace=False)]
         c, scale, it, converged = self._iterate(sub, c, band0, 1.0, P.max_iterations, True,
-                                                tol=1e-5 if sub is not cand else 1e-6)
+                                                tol=3e-5 if sub is not cand else 1e-6)
         if c is None:
             return None
         if sub is not cand:
-            if scale <= 1.5 * P.max_noise_ratio:
+            if scale <= 1.3 * P.max_noise_ratio:
                 c2, scale2, it2, converged = self._iterate(cand, c, None, scale, 4, False)
                 if c2 is None:
                     return None
@@ -650,7 +671,12 @@ class BallFinder:
             cov = np.full((3, 3), np.nan)
         rms = float(np.sqrt(np.mean(e[inl] ** 2)))
         if np.sqrt(s2) <= P.max_noise_ratio:
-            rf, rs = self._free_radius(cand[inl], c, Wi)
+            pin, win_ = cand[inl], Wi
+            if nin > 2 * P.max_fit_points:             # the radius check needs no more
+                pick = (rng if rng is not None else np.random.default_rng(P.rng_seed)).choice(
+                    nin, 2 * P.max_fit_points, replace=False)
+                pin, win_ = pin[pick], win_[pick]
+            rf, rs = self._free_radius(pin, c, win_)
         else:
             rf, rs = float("nan"), float("nan")         # fails the noise check anyway
         return {"center": c, "n": nin, "rms": rms, "scale": float(np.sqrt(s2)), "cov": cov,
@@ -664,7 +690,7 @@ class BallFinder:
         rho = self.radius
         A = None
         e = None
-        for _ in range(8):
+        for _ in range(6):
             diff = pts - c
             dist = np.linalg.norm(diff, axis=1)
             nrm = diff / np.maximum(dist, 1e-12)[:, None]
@@ -718,9 +744,16 @@ class BallFinder:
         interior = hit & (cosg >= 0.3)
         H, W = cam.shape
         bp = P.border_px
-        vv, uu = np.mgrid[v0:v1, u0:u1]
-        edge = (uu < bp) | (uu >= W - bp) | (vv < bp) | (vv >= H - bp)
-        out["touches_border"] = bool((hit & edge).any())
+        touches = False                                # any hit within bp px of the edge
+        if u0 < bp:
+            touches |= bool(hit[:, :bp - u0].any())
+        if v0 < bp:
+            touches |= bool(hit[:bp - v0, :].any())
+        if u1 > W - bp:
+            touches |= bool(hit[:, W - bp - u0:].any())
+        if v1 > H - bp:
+            touches |= bool(hit[H - bp - v0:, :].any())
+        out["touches_border"] = touches
         out["in_image"] = True
         zm = depth[v0:v1, u0:u1].astype(np.float64)
         finite = np.isfinite(zm) & (zm > 0)
@@ -781,10 +814,10 @@ class BallFinder:
         if img["touches_border"]:
             return "near_border", f"the fitted sphere's image is within {P.border_px} px of " \
                                   "the image edge"
-        need = max(P.min_points, P.min_coverage * img["expected"])
-        if fit["n"] < need:
-            return "region_too_small", (f"{fit['n']} inlier points, need {need:.0f} "
-                                        f"(expected {img['expected']:.0f} px)")
+        if fit["n"] < P.min_points or not img["coverage"] >= P.min_coverage:
+            return "region_too_small", (f"{fit['n']} inlier points covering "
+                                        f"{100 * img['coverage']:.0f}% of the sphere's image "
+                                        f"(need {P.min_points} and {100 * P.min_coverage:.0f}%)")
         return None, "ok"
 
 
