@@ -129,3 +129,25 @@ def test_installed_command_end_to_end(files):
     assert bad.returncode == 2
     lines = bad.stderr.strip().splitlines()
     assert len(lines) == 1 and "camera is 320x240" in lines[0] and "Traceback" not in bad.stderr
+
+
+def test_intensity_of_the_wrong_size(files, capsys):
+    cv2.imwrite(str(files / "small.png"), np.zeros((240, 320), np.uint8))
+    rc = main(["find-ball", str(files / "depth.png"), "--camera", str(files / "cam.yaml"),
+               seed_arg(), "--radius", "0.035", "--debug", str(files / "x.png"),
+               "--intensity", str(files / "small.png")])
+    assert rc == 2 and "camera is 640x480" in capsys.readouterr().err
+
+
+def test_debug_view_of_a_run_that_stopped_early(files):
+    from viscal.vision.ballfinder import BallFinder
+    from viscal.vision.debug import debug_image
+    from viscal.vision.depth import read_depth
+
+    depth = read_depth(files / "depth.png")
+    res = BallFinder(CAM, 0.035).find(depth, [0.0, -1.0, 0.5], debug=True)
+    assert res.reason == "no_points" and res.debug is None
+    img = debug_image(depth, CAM, res)
+    assert img.shape[0] == 480 and img.dtype == np.uint8
+    intensity = np.full((480, 640), 128, np.uint8)
+    assert debug_image(depth, CAM, res, intensity=intensity).shape == img.shape
