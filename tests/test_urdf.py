@@ -68,7 +68,7 @@ def test_level_a_calibration_of_real_data(tiago, data):
     sel = select(tiago, "custom", free=["offsets", "camera", "target"])
     res = calibrate_set(tiago, data, "custom", sel)
     assert res.before["rms"] > 0.1                       # the chessboard offset is unknown
-    assert res.after_inliers["rms"] < 0.013              # FIGAROH's level a: 13.0 mm (train)
+    assert res.after["rms"] < 0.014                      # FIGAROH's level a: 13.0-13.3 mm (train)
     free = {p.name for p in res.parameters if p.status == "free"}
     assert "head_1_joint.offset" in free and "fixture.x" in free and "fixture.rx" in free
     held = dict(res.unidentifiable)

@@ -117,9 +117,9 @@ def register(sub) -> None:
     p.add_argument("--solver", choices=SOLVERS, default="lm")
     p.add_argument("--loss", choices=LOSSES, default="linear")
     p.add_argument("--no-reject", action="store_true", help="keep gross outliers")
-    p.add_argument("--reject-k", type=float, default=4.5,
+    p.add_argument("--reject-k", type=float, default=8.0,
                    help="outlier threshold: residual distance in robust per-axis standard "
-                        "deviations (default 4.5)")
+                        "deviations (default 8)")
     p.add_argument("--seed", type=int, default=0, help="seed of the holdout split and restarts")
     p.add_argument("-o", "--output", help="write the calibrated model (YAML) here")
     p.add_argument("--json", action="store_true", help="print one JSON object")

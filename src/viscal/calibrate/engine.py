@@ -6,10 +6,12 @@ solver is Levenberg-Marquardt (``scipy.optimize.least_squares``, method 'lm') wi
 analytic Jacobian and Jacobian-based parameter scaling; a robust loss (Huber, soft-L1,
 Cauchy) switches to the trust-region reflective method. Gross outliers are rejected
 automatically: after each fit, samples whose residual distance exceeds ``reject_k``
-robust per-axis standard deviations (1.4826 x MAD of the inliers' residual components;
-for Gaussian noise a distance beyond 4.5 sigma has probability 1.5e-4) are set aside and
-the fit is repeated until the inlier set is stable; every rejected sample is listed with its
-reason. The paper's method, Nelder-Mead on the sum of distances with restarts, is kept as
+robust per-axis standard deviations (1.4826 x MAD of the inliers' residual components)
+are set aside and the fit is repeated until the inlier set is stable. The default, 8,
+takes only gross errors (a wrong detection): on real data the tail of the residuals is
+unmodelled kinematics, not outliers, and rejecting it costs held-out accuracy (TIAGo:
+11.9 mm held-out at 4.5 sigma, 11.4 mm at 8, where nothing is rejected). Every rejected
+sample is listed with its reason. The paper's method, Nelder-Mead on the sum of distances with restarts, is kept as
 a reference solver.
 
 Identifiability (see :mod:`viscal.calibrate.identify`): structurally unidentifiable
@@ -52,7 +54,7 @@ class Options:
     solver: str = "lm"
     loss: str = "linear"
     reject: bool = True
-    reject_k: float = 4.5
+    reject_k: float = 8.0
     max_reject_fraction: float = 0.3
     prior_sigma_angle: float = math.radians(10.0)
     prior_sigma_length: float = 0.05

@@ -9,7 +9,7 @@ import numpy as np
 from viscal.calibrate.engine import CalibrationResult
 from viscal.calibrate.evaluate import stats
 from viscal.kinematics.elements import ANGLE, DHJoint
-from viscal.report.tables import dh_table, error_line, other_parameters
+from viscal.report.tables import dh_table, error_line, other_parameters, urdf_table
 
 
 def _clean(v):
@@ -57,12 +57,14 @@ def result_text(res: CalibrationResult, title: str, test_before: dict | None = N
     parameters, what could not be identified, rejected samples."""
     sig = {p.name: p.sigma for p in res.parameters if p.free}
     estimated = {p.name for p in res.parameters if p.free}
-    out = [dh_table(res.model, f"{title}. ANGLES ARE IN DEGREES AND LENGTHS IN CM.", sig,
-                    only=("theta",) if res.mode == "daily" else None)]
+    out = [t for t in (dh_table(res.model, f"{title}. ANGLES ARE IN DEGREES AND LENGTHS IN CM.",
+                                sig, only=("theta",) if res.mode == "daily" else None),
+                       urdf_table(res.model, f"{title}: URDF JOINTS (CM, DEG).", sig)) if t]
     others = [n for n in estimated if not _is_dh(res, n)]
     if others:
-        out += ["", "Other estimated parameters (cm, deg):",
-                other_parameters(res.model, others, sig)]
+        listed = other_parameters(res.model, others, sig, skip_urdf=True)
+        if listed:
+            out += ["", "Other estimated parameters (cm, deg):", listed]
     out += ["", f"Errors ({res.mode} calibration, {res.solver}, loss {res.loss}"
                 f"{', ' + noise_note if noise_note else ''}):",
             error_line("  before, training samples", res.before),

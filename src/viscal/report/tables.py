@@ -41,6 +41,8 @@ def dh_table(model: RobotModel, title: str, sigmas: dict[str, float] | None = No
     parameter name) adds a ± row under each parameter row; ``only`` limits the rows
     (e.g. ``("theta",)`` for a daily calibration, as in Tables III and IV)."""
     cols = dh_columns(model)
+    if not cols:
+        return ""
     head_w = 12
     lines = [title, ""]
     names = [c[1] for c in cols]
@@ -72,12 +74,14 @@ def dh_table(model: RobotModel, title: str, sigmas: dict[str, float] | None = No
 
 
 def other_parameters(model: RobotModel, names: list[str] | None = None,
-                     sigmas: dict[str, float] | None = None) -> str:
-    """Non-DH parameters (base transforms, camera mounting, fixture) in cm and degrees."""
+                     sigmas: dict[str, float] | None = None, skip_urdf: bool = False) -> str:
+    """Non-DH parameters (base transforms, camera mounting, fixture, and unless
+    ``skip_urdf`` URDF joint parameters) in cm and degrees."""
+    from viscal.kinematics.elements import URDFJoint
     rows = []
     for info, v in zip(model.infos, model.values):
-        if info.chain is not None and info.field in ("theta", "d", "a", "alpha", "beta") and \
-                isinstance(_element(model, info.chain, info.element), DHJoint):
+        el = _element(model, info.chain, info.element) if info.chain is not None else None
+        if isinstance(el, DHJoint) or (skip_urdf and isinstance(el, URDFJoint)):
             continue
         if names is not None and info.name not in names:
             continue
@@ -98,3 +102,36 @@ def error_line(label: str, st: dict) -> str:
         return f"{label:<34} (no samples)"
     return (f"{label:<34} mean {st['mean'] * 100:6.2f} cm   median {st['median'] * 100:6.2f}   "
             f"rms {st['rms'] * 100:6.2f}   max {st['max'] * 100:6.2f}   (n = {st['n']})")
+
+
+def urdf_table(model: RobotModel, title: str, sigmas: dict[str, float] | None = None) -> str:
+    """URDF joints, one row each: offset (deg, or cm for prismatic joints) and origin
+    correction (cm, deg), with ± sigma where estimated; given ``sigmas``, only the joints
+    with an estimated parameter. Empty for models without (such) URDF joints."""
+    from viscal.kinematics.elements import URDFJoint
+    rows = []
+    fields = ("offset", "dx", "dy", "dz", "drx", "dry", "drz")
+    for cname in (model.arm, model.head):
+        for el in model.chains[cname].elements:
+            if not isinstance(el, URDFJoint):
+                continue
+            names = [f"{el.name}.{f}" for f in fields]
+            if sigmas is not None and not any(np.isfinite(sigmas.get(n, np.nan)) for n in names):
+                continue
+            cells = []
+            for f in fields:
+                name = f"{el.name}.{f}"
+                if name not in model.index:
+                    cells.append(f"{'-':>16}")
+                    continue
+                kind = model.infos[model.index[name]].kind
+                v = _display(kind, model.value(name))
+                s = (sigmas or {}).get(name, float("nan"))
+                cell = f"{v:.3f}" + (f"±{_display(kind, s):.3f}" if np.isfinite(s) else "")
+                cells.append(f"{cell:>16}")
+            rows.append(f"  {el.name:<26}" + "".join(cells))
+    if not rows:
+        return ""
+    head = f"  {'joint':<26}" + "".join(f"{h:>16}" for h in (
+        "offset (deg)", "dx (cm)", "dy (cm)", "dz (cm)", "drx (deg)", "dry (deg)", "drz (deg)"))
+    return "\n".join([title, "", head, *rows])

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from viscal.report.tables import dh_table, other_parameters
+from viscal.report.tables import dh_table, other_parameters, urdf_table
 from viscal.robots import load_robot, save_model
 
 
@@ -10,10 +10,13 @@ def run_show(args) -> int:
     m = load_robot(args.model)
     print(f"{m.name}: {m.description}" if m.description else m.name)
     print()
-    print(dh_table(m, "D-H PARAMETERS. ANGLES ARE IN DEGREES AND LENGTHS IN CM."))
-    print()
+    for table in (dh_table(m, "D-H PARAMETERS. ANGLES ARE IN DEGREES AND LENGTHS IN CM."),
+                  urdf_table(m, "URDF JOINTS: OFFSETS AND ORIGIN CORRECTIONS (CM, DEG).")):
+        if table:
+            print(table)
+            print()
     print("Fixed transforms and fixture (cm, deg):")
-    print(other_parameters(m))
+    print(other_parameters(m, skip_urdf=True))
     print(f"  fixture radius {m.fixture.radius * 100:.2f} cm")
     print()
     print("Joints (limits in deg): " + ", ".join(
