@@ -64,7 +64,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--folds", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--levels", default=",".join(LEVELS))
+    ap.add_argument("--levels", default="a,b,a6,b6", help=f"of {', '.join(LEVELS)}")
     args = ap.parse_args()
     model = model_from_urdf(DATA / "tiago_hey5.urdf", "xtion_rgb_optical_frame",
                             "hand_tool_link", target_pose=True)
