@@ -140,3 +140,37 @@ def test_bad_urdf_and_csv_inputs(tmp_path, tiago):
     with pytest.raises(DataError, match="'oops' is not a number") as e:
         import_csv(csv, tiago, {"x": "x1", "y": "y1", "z": "z1"})
     assert e.value.line == 2 and e.value.column == "z1"
+
+
+def test_convert_urdf_to_dh_and_dh_to_urdf(tiago, tmp_path):
+    from viscal.robots import load_robot
+    from viscal.robots.convert import dh_from_urdf, urdf_from_dh
+    q = np.random.default_rng(3).uniform(-1.5, 1.5, (30, 9))
+    dh = dh_from_urdf(tiago)                     # checks itself; check again independently
+    a, b = tiago.predict(q, orientation=True), dh.predict(q, orientation=True)
+    np.testing.assert_allclose(b.points, a.points, atol=1e-9)
+    np.testing.assert_allclose(b.rotations, a.rotations, atol=1e-9)
+    rows = [e for e in dh.chains[dh.arm].elements if e.__class__.__name__ == "DHJoint"]
+    assert len(rows) == 7 and all(abs(abs(r.alpha) - np.pi / 2) < 1e-9 or r.alpha == 0 for r in rows)
+    ra = load_robot("robonaut-a")
+    (tmp_path / "ra.urdf").write_text(urdf_from_dh(ra))
+    back = model_from_urdf(tmp_path / "ra.urdf", "neck_camera", "arm_target")
+    np.testing.assert_allclose(back.predict(q).points, ra.predict(q).points, atol=1e-12)
+
+
+def test_cli_model_convert(tmp_path):
+    import subprocess
+    import sys
+    viscal = str(Path(sys.executable).with_name("viscal"))
+    r = subprocess.run([viscal, "model", "convert", "robonaut-b", "--to", "urdf", "-o",
+                        tmp_path / "b.urdf"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "from-urdf" in r.stdout
+    r = subprocess.run([viscal, "model", "from-urdf", tmp_path / "b.urdf", "--camera-link",
+                        "neck_camera", "--target-link", "arm_target", "-o", tmp_path / "b.yaml"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([viscal, "model", "convert", tmp_path / "b.yaml", "--to", "dh", "-o",
+                        tmp_path / "b-dh.yaml"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "θ_j (deg)" in r.stdout and "(checked)" in r.stdout

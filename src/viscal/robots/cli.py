@@ -63,6 +63,23 @@ def run_to_urdf(args) -> int:
     return 0
 
 
+def run_convert(args) -> int:
+    from viscal.fileio import atomic_write_text
+    from viscal.robots.convert import dh_from_urdf, urdf_from_dh
+    m = load_robot(args.model)
+    if args.to == "dh":
+        out = dh_from_urdf(m)
+        save_model(out, args.output)
+        print(dh_table(out, f"D-H PARAMETERS OF {m.name} (standard DH). ANGLES ARE IN DEGREES AND "
+                            "LENGTHS IN CM."))
+        print(f"\nthe same kinematics as {m.name} (checked) -> {args.output}")
+    else:
+        atomic_write_text(args.output, urdf_from_dh(m))
+        print(f"URDF of {m.name} -> {args.output}; back with: viscal model from-urdf {args.output} "
+              f"--camera-link {m.head}_camera --target-link {m.arm}_target")
+    return 0
+
+
 def register(sub) -> None:
     p = sub.add_parser("model", help="show or export a robot model")
     msub = p.add_subparsers(dest="model_command", metavar="ACTION", required=True)
@@ -84,6 +101,11 @@ def register(sub) -> None:
     u.add_argument("--name", help="model name")
     u.add_argument("-o", "--output", required=True, help="model file (YAML)")
     u.set_defaults(func=run_from_urdf)
+    c = msub.add_parser("convert", help="a URDF-joint model as standard DH, or a DH model as URDF")
+    c.add_argument("model", help="built-in robot name or model file")
+    c.add_argument("--to", choices=("dh", "urdf"), required=True)
+    c.add_argument("-o", "--output", required=True, help="model file (--to dh) or URDF (--to urdf)")
+    c.set_defaults(func=run_convert)
     t = msub.add_parser("to-urdf", help="write a calibrated URDF model back into its URDF file")
     t.add_argument("model", help="calibrated model file (from viscal calibrate -o)")
     t.add_argument("--urdf", help="the original URDF (default: the one the model came from)")
