@@ -20,7 +20,9 @@ from collections import Counter
 
 import numpy as np
 
-from common import CAM, R, finder, frames, machine
+from dataclasses import replace
+
+from common import CAM, NOISE, R, finder, frames, machine
 
 
 def outline_inside(c: np.ndarray, margin: int = 2) -> bool:
@@ -37,6 +39,8 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--visible", type=float, default=0.5)
+    ap.add_argument("--correlated", type=float, default=0.0,
+                    help="share of the disparity noise variance that is spatially correlated")
     args = ap.parse_args()
     f = finder()
     n_vis = n_ok_vis = 0
@@ -45,9 +49,11 @@ def main() -> None:
     reasons_all: Counter = Counter()
     valid_all = 0
     errs = []
+    large = []
     by_vis = Counter()
     ok_by_vis = Counter()
-    for i, depth, truth, scene, seed in frames(args.frames, args.seed):
+    noise = replace(NOISE, correlated_fraction=args.correlated)
+    for i, depth, truth, scene, seed in frames(args.frames, args.seed, noise=noise):
         res = f.find(depth, seed)
         c = scene.fixture_center
         err = float(np.linalg.norm(res.center - c)) if res.valid else float("nan")
@@ -59,6 +65,10 @@ def main() -> None:
             errs.append(err)
             if err > 0.02:
                 wrong_valid.append((i, err, res.detail))
+            if err > 0.003:
+                large.append((i, round(err * 1e3, 2), round(truth.visible_fraction, 2),
+                              round(float(c[2]), 2), res.rank, round(res.noise_ratio, 2),
+                              round(res.coverage, 2)))
             ok_by_vis[bucket] += err < 0.01
         reasons_all[res.reason or "valid"] += 1
         if visible:
@@ -68,7 +78,8 @@ def main() -> None:
             if not good:
                 reasons_vis[res.reason or f"valid but {err * 1e3:.1f} mm off"] += 1
     errs = np.array(errs)
-    print(f"# robustness: {args.frames} frames, seed {args.seed}; {machine()}")
+    print(f"# robustness: {args.frames} frames, seed {args.seed}, correlated noise share "
+          f"{args.correlated:g}; {machine()}")
     print(f"- frames with the fixture visible (>= {args.visible:.0%} of its pixels with data, "
           f"outline inside the image): {n_vis}")
     print(f"- valid and correct (< 1 cm) among them: {n_ok_vis} = {100 * n_ok_vis / n_vis:.2f} %")
@@ -79,6 +90,11 @@ def main() -> None:
     print(f"- all frames by result: {dict(reasons_all)}")
     print("- valid-and-correct by visible fraction: " + ", ".join(
         f"{k:.1f}-{k + 0.1:.1f}: {ok_by_vis[k]}/{by_vis[k]}" for k in sorted(by_vis)))
+    errs_mm = 1e3 * errs
+    print(f"- valid centres off by > 3 mm: {(errs_mm > 3).sum()}, > 5 mm: {(errs_mm > 5).sum()}, "
+          f"> 1 cm: {(errs_mm > 10).sum()}")
+    for w in large:
+        print("  > 3 mm (frame, mm, visible, z, rank, noise ratio, coverage):", w)
     for w in wrong_valid:
         print("  WRONG", w)
 

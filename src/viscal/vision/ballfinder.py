@@ -318,7 +318,7 @@ class BallFinder:
         t0 = time.perf_counter()
         pts = np.stack([X[keep], Y[keep], Z[keep]], axis=1)
         fit_sel = keep & ~edge if not P.fit_edges else keep
-        fit_pts = np.stack([X[fit_sel], Y[fit_sel], Z[fit_sel]], axis=1)
+        grid = (X, Y, Z, fit_sel, u0, v0)          # the fit reads only each peak's window
         rng = np.random.default_rng(P.rng_seed)
         hough = self._hough(pts, seed, n_exp, rng)
         timings["hough"] = (time.perf_counter() - t0) * 1e3
@@ -345,7 +345,7 @@ class BallFinder:
                 break
             if v < P.min_peak_votes:
                 break
-            evals[i] = self._evaluate(depth, fit_pts, c_h, on_edge, seed)
+            evals[i] = self._evaluate(depth, grid, c_h, on_edge, seed)
             if chosen is None and evals[i]["reason"] is None:
                 chosen = i
         timings["refine"] = (time.perf_counter() - t0) * 1e3
@@ -619,7 +619,8 @@ class BallFinder:
             scale = max(1.4826 * float(np.partition(ui, m // 2)[m // 2]), 0.5)
             if float(delta @ delta) < tol * tol:
                 return c, scale, it, True
-            if abort and it >= 3 and scale > 2.0 * P.max_noise_ratio:
+            if abort and ((it >= 3 and scale > 1.5 * P.max_noise_ratio)
+                          or (it >= 5 and scale > 1.15 * P.max_noise_ratio)):
                 break                                   # clearly not our sphere: stop early
         return c, scale, it, False
 
@@ -629,6 +630,17 @@ class BallFinder:
         c = np.array(c0, dtype=float)
         band0 = 1.5 * P.cell_size + P.inlier_sigma * float(P.noise.sigma(c[2]))
         # candidates: points not far from the peak's sphere (the centre moves < a cell or two)
+        if isinstance(pts, tuple):                     # (X, Y, Z, mask, u0, v0) window arrays
+            X, Y, Z, sel, gu, gv = pts
+            win = self.camera.sphere_window(c, r + band0 + P.cell_size, pad=1)
+            if win is None:
+                return None
+            a0, b0 = max(win[0] - gu, 0), max(win[1] - gv, 0)
+            a1, b1 = min(win[2] - gu, X.shape[1]), min(win[3] - gv, X.shape[0])
+            if a0 >= a1 or b0 >= b1:
+                return None
+            m = sel[b0:b1, a0:a1]
+            pts = np.stack([X[b0:b1, a0:a1][m], Y[b0:b1, a0:a1][m], Z[b0:b1, a0:a1][m]], axis=1)
         dist = np.linalg.norm(pts - c, axis=1)
         cand = pts[np.abs(dist - r) < band0 + P.cell_size]
         if cand.shape[0] < max(P.min_points // 2, 6):
@@ -638,7 +650,7 @@ class BallFinder:
             rng = rng if rng is not None else np.random.default_rng(P.rng_seed)
             sub = cand[rng.choice(cand.shape[0], P.max_fit_points, replace=False)]
         c, scale, it, converged = self._iterate(sub, c, band0, 1.0, P.max_iterations, True,
-                                                tol=3e-5 if sub is not cand else 1e-6)
+                                                tol=1e-4 if sub is not cand else 1e-6)
         if c is None:
             return None
         if sub is not cand:
