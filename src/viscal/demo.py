@@ -129,6 +129,19 @@ def _valid_note(cs) -> str:
         f" ({n_bad} detections rejected by the BallFinder)" if n_bad else "")
 
 
+def _reports(out: Path, items) -> None:
+    """HTML reports of the three calibrations, when the report extra (matplotlib) is there."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        print("(HTML reports skipped: pip install 'viscal[report]' for them)")
+        return
+    from viscal.report.html import write_report
+    for name, res, cs, test in items:
+        write_report(res, cs, out / name, test=test)
+    print(f"HTML reports: {', '.join(str(out / name / 'report.html') for name, *_ in items)}")
+
+
 def run_demo(args) -> int:
     t0 = time.perf_counter()
     out = Path(args.output)
@@ -177,6 +190,11 @@ def run_demo(args) -> int:
           f"{PAPER['IV-C test']} cm held-out")
     results["IV-C"] = result_dict(split, _err(full.model, second), _err(split.model, second))
 
+    print()
+    _reports(out, [("report-IV-A-full", full, train, (_err(nominal, test0), _err(full.model, test0))),
+                   ("report-IV-B-daily", daily, day1, None),
+                   ("report-IV-C-daily", split, first, (_err(full.model, second),
+                                                          _err(split.model, second)))])
     rows = [("IV-A nominal, training", full.before["mean"], PAPER["IV-A before"]),
             ("IV-A full, training", full.after["mean"], PAPER["IV-A after"]),
             ("IV-A full, held-out", _err(full.model, test0)["mean"], None),
