@@ -165,3 +165,15 @@ def test_visual_demo_end_to_end(tmp_path):
     assert s["IV-A full, held-out"] < 0.01                     # calibrated to below 1 cm
     assert s["IV-B before daily, training"] > 3 * s["IV-B daily, training"]
     assert s["IV-C daily, held-out"] < 1.5 * s["IV-C daily, training"] + 0.002
+
+
+def test_resume_refuses_another_configuration_list(tmp_path, configs):
+    from viscal.errors import DataError
+    path = tmp_path / "set.csv"
+    model = load_robot("robonaut-a")
+    finder = BallFinder(SimRobot().camera, model.fixture.radius, seed_error=0.25)
+    with pytest.raises(RobotError):
+        collect(SimRobot(fail_after_frames=2), model, configs, str(path), finder)
+    with pytest.raises(DataError, match="other configurations"):
+        collect(SimRobot(), model, configs[::-1], str(path), finder, resume=True)
+    assert len(read_set(path)) == 2

@@ -58,7 +58,20 @@ def test_non_number_and_missing_fields(tmp_path):
     with pytest.raises(ModelError, match="unsupported model schema version 7"):
         load_model(p)
     p = _broken(tmp_path, "chains:", "chainz:")
-    with pytest.raises(ModelError, match="missing field 'chains'"):
+    with pytest.raises(ModelError, match="unknown field 'chainz'"):
+        load_model(p)
+
+
+def test_typos_and_implausible_values_are_refused(tmp_path):
+    p = _broken(tmp_path, "    d: 0.3048", "    dd: 0.3048")   # would silently read d = 0
+    with pytest.raises(ModelError, match="unknown field 'dd'") as e:
+        load_model(p)
+    assert e.value.line == _line_of(p, "dd: 0.3048")
+    p = _broken(tmp_path, "radius: 0.035", "radius: 35")
+    with pytest.raises(ModelError, match="not in"):
+        load_model(p)
+    p = _broken(tmp_path, "limits: [-2.9670597283903604, 2.9670597283903604]", "limits: [-170, 170]")
+    with pytest.raises(ModelError, match="looks like degrees"):
         load_model(p)
 
 

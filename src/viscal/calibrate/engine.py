@@ -69,6 +69,10 @@ class Options:
             raise CalibrationError(f"unknown solver {self.solver!r} ({', '.join(SOLVERS)})")
         if self.loss not in LOSSES:
             raise CalibrationError(f"unknown loss {self.loss!r} ({', '.join(LOSSES)})")
+        if not self.reject_k > 0:
+            raise CalibrationError(f"the outlier threshold must be positive, got {self.reject_k}")
+        if not 0 <= self.max_reject_fraction < 1:
+            raise CalibrationError("max_reject_fraction must be in [0, 1)")
         if self.solver == "nelder-mead" and self.loss != "linear":
             raise CalibrationError("the Nelder-Mead reference solver minimises the sum of "
                                    "distances; it takes no robust loss")

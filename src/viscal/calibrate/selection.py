@@ -89,8 +89,8 @@ class Selection:
                 for n in self.free]
 
 
-def _is_right_angle_or_zero(v: float) -> bool:
-    return abs(np.remainder(v + np.pi / 4, np.pi / 2) - np.pi / 4) < 1e-9
+def _is_right_angle_or_zero(v: float, tol: float = np.radians(1.0)) -> bool:
+    return abs(np.remainder(v + np.pi / 4, np.pi / 2) - np.pi / 4) < tol
 
 
 def parse_tie(text: str, model: RobotModel) -> Tie:
@@ -134,15 +134,20 @@ def select(model: RobotModel, mode: str, free: list[str] | None = None,
     """The parameters a ``mode`` calibration estimates on ``model``."""
     if mode not in MODES:
         raise CalibrationError(f"unknown calibration mode {mode!r} ({', '.join(MODES)})")
+    if mode != "custom" and (free or ties):
+        raise CalibrationError(f"free parameters and ties are chosen by --mode {mode}; "
+                               "give them with --mode custom")
     tie_list: list[Tie] = []
     if mode == "daily":
         names = [i.name for i in model.infos if i.group == "offsets"]
     elif mode == "full":
+        # designed zeros and right angles stay fixed; a calibrated model (--initial) whose
+        # values moved a little off them (< 1 mm, < 1 deg) frees the same parameters
         names = []
         for i, v in zip(model.infos, model.values):
             if i.group == "offsets":
                 names.append(i.name)
-            elif i.group == "geometry" and i.field in ("d", "a") and v != 0.0:
+            elif i.group == "geometry" and i.field in ("d", "a") and abs(v) >= 1e-3:
                 names.append(i.name)
             elif i.group == "geometry" and i.field in ("alpha", "beta") and not _is_right_angle_or_zero(v):
                 names.append(i.name)

@@ -11,6 +11,7 @@ the first configuration not yet in the file.
 
 from __future__ import annotations
 
+import hashlib
 import sys
 import time
 from dataclasses import dataclass, field
@@ -88,8 +89,14 @@ def collect(driver: RobotDriver, model: RobotModel, configs: np.ndarray, path: s
     """Drive ``driver`` through ``configs`` (N, J) rad (in ``driver.joint_names`` order) and
     log a sample per configuration into the calibration set at ``path``."""
     configs = np.asarray(configs, dtype=float)
-    meta = {"robot": model.name, **(meta or {})}
+    digest = hashlib.sha256(np.ascontiguousarray(configs).tobytes()).hexdigest()[:16]
+    meta = {"robot": model.name, **(meta or {}), "configs-sha256": digest}
     writer = SetWriter(path, model.joint_names, meta, quality_names=QUALITY, resume=resume)
+    if resume and len(writer) and writer.meta.get("configs-sha256", digest) != digest:
+        writer.close()
+        raise DataError("resuming with other configurations than the collection was started "
+                        "with (configs-sha256 differs): give the same configuration list",
+                        path=path)
     prog = Progress(done=len(writer), total=len(configs))
     if prog.done > len(configs):
         writer.close()

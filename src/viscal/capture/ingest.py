@@ -48,9 +48,11 @@ def _reader(path: str):
     if not p.exists():
         raise DataError("no such bag file or folder", path=path)
     try:
-        return AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+        reader = AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+        reader.open()
     except Exception as exc:  # rosbags raises its own types for unreadable bags
         raise DataError(f"not a readable ROS bag: {exc}", path=path) from None
+    return reader
 
 
 def _stamp(msg, t_ns: int) -> float:
@@ -154,100 +156,113 @@ def ingest_bag(path: str, model: RobotModel, out: str, *, joint_topic: str | Non
                resume: bool = False) -> IngestReport:
     """Read the bag at ``path`` and write the calibration set ``out`` (see the module doc)."""
     path = str(path)
-    with _reader(path) as reader:
-        by_type: dict[str, list] = {}
-        for c in reader.connections:
-            by_type.setdefault(c.msgtype, []).append(c)
+    reader = _reader(path)
+    try:
+        return _ingest(reader, path, model, out, joint_topic, depth_topic, cloud_topic,
+                       stereo_topics, info_topic, camera, baseline, still_speed, settle,
+                       seed_error, resume)
+    finally:
+        reader.close()
 
-        def pick(msgtype, topic, what):
-            conns = by_type.get(msgtype, [])
-            if topic is not None:
-                conns = [c for c in conns if c.topic == topic]
-                if not conns:
-                    raise DataError(f"no {msgtype} topic {topic!r} in the bag", path=path)
-            return conns
 
-        jconns = pick(JOINTS, joint_topic, "joints")
-        if not jconns:
-            raise DataError("the bag has no sensor_msgs/JointState topic", path=path)
-        names = model.joint_names
-        stamps, rows = [], []
-        for conn, t, raw in reader.messages(connections=jconns):
-            msg = reader.deserialize(raw, conn.msgtype)
-            where = {n: k for k, n in enumerate(msg.name)}
-            if not all(n in where for n in names):
-                continue  # e.g. a gripper's own JointState
-            pos = np.asarray(msg.position, dtype=float)
-            rows.append([pos[where[n]] for n in names])
-            stamps.append(_stamp(msg, t))
-        if not rows:
-            missing = names
-            raise DataError(f"no JointState message names all of the model's joints {missing}",
+def _ingest(reader, path, model, out, joint_topic, depth_topic, cloud_topic, stereo_topics,
+            info_topic, camera, baseline, still_speed, settle, seed_error, resume):
+    by_type: dict[str, list] = {}
+    for c in reader.connections:
+        by_type.setdefault(c.msgtype, []).append(c)
+
+    def pick(msgtype, topic, what):
+        conns = by_type.get(msgtype, [])
+        if topic is not None:
+            conns = [c for c in conns if c.topic == topic]
+            if not conns:
+                raise DataError(f"no {msgtype} topic {topic!r} in the bag", path=path)
+        return conns
+
+    jconns = pick(JOINTS, joint_topic, "joints")
+    if not jconns:
+        raise DataError("the bag has no sensor_msgs/JointState topic", path=path)
+    names = model.joint_names
+    stamps, rows = [], []
+    for conn, t, raw in reader.messages(connections=jconns):
+        msg = reader.deserialize(raw, conn.msgtype)
+        where = {n: k for k, n in enumerate(msg.name)}
+        if not all(n in where for n in names):
+            continue  # e.g. a gripper's own JointState
+        pos = np.asarray(msg.position, dtype=float)
+        if len(pos) != len(msg.name):
+            raise DataError(f"a JointState message on {conn.topic} has {len(msg.name)} names "
+                            f"but {len(pos)} positions", path=path)
+        rows.append([pos[where[n]] for n in names])
+        stamps.append(_stamp(msg, t))
+    if not rows:
+        missing = names
+        raise DataError(f"no JointState message names all of the model's joints {missing}",
+                        path=path)
+    order = np.argsort(stamps)
+    stamps_a, q = np.asarray(stamps)[order], np.asarray(rows)[order]
+    if not np.isfinite(q).all():
+        raise DataError("a JointState message holds a non-finite position", path=path)
+
+    if camera is None:
+        iconns = pick(INFO, info_topic, "camera info")
+        if not iconns:
+            raise DataError("no camera: give a camera file or record a CameraInfo topic",
                             path=path)
-        order = np.argsort(stamps)
-        stamps_a, q = np.asarray(stamps)[order], np.asarray(rows)[order]
-        if not np.isfinite(q).all():
-            raise DataError("a JointState message holds a non-finite position", path=path)
+        conn, t, raw = next(reader.messages(connections=iconns[:1]))
+        info = reader.deserialize(raw, conn.msgtype)
+        camera, base = from_camera_info(info.k, info.d, info.r, info.p, info.width, info.height)
+        baseline = baseline or base
+    if stereo_topics:
+        kind, conns = "stereo", [pick(IMAGE, t, "stereo")[0] for t in stereo_topics]
+        if baseline is None:
+            raise DataError("stereo pairs need the baseline (from the right CameraInfo or "
+                            "--baseline)", path=path)
+    elif cloud_topic or (not depth_topic and by_type.get(CLOUD) and not by_type.get(IMAGE)):
+        kind, conns = "cloud", pick(CLOUD, cloud_topic, "cloud")[:1]
+    else:
+        kind, conns = "depth", pick(IMAGE, depth_topic, "depth")[:1]
+    if not conns:
+        raise DataError("the bag has no depth image, point cloud or stereo pair", path=path)
+    frames: dict[str, list] = {c.topic: [] for c in conns}
+    for conn, t, raw in reader.messages(connections=conns):
+        msg = reader.deserialize(raw, conn.msgtype)
+        frames[conn.topic].append((_stamp(msg, t), msg))
 
-        if camera is None:
-            iconns = pick(INFO, info_topic, "camera info")
-            if not iconns:
-                raise DataError("no camera: give a camera file or record a CameraInfo topic",
-                                path=path)
-            conn, t, raw = next(reader.messages(connections=iconns[:1]))
-            info = reader.deserialize(raw, conn.msgtype)
-            camera, base = from_camera_info(info.k, info.d, info.r, info.p, info.width, info.height)
-            baseline = baseline or base
-        if stereo_topics:
-            kind, conns = "stereo", [pick(IMAGE, t, "stereo")[0] for t in stereo_topics]
-            if baseline is None:
-                raise DataError("stereo pairs need the baseline (from the right CameraInfo or "
-                                "--baseline)", path=path)
-        elif cloud_topic or (not depth_topic and by_type.get(CLOUD) and not by_type.get(IMAGE)):
-            kind, conns = "cloud", pick(CLOUD, cloud_topic, "cloud")[:1]
-        else:
-            kind, conns = "depth", pick(IMAGE, depth_topic, "depth")[:1]
-        if not conns:
-            raise DataError("the bag has no depth image, point cloud or stereo pair", path=path)
-        frames: dict[str, list] = {c.topic: [] for c in conns}
-        for conn, t, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
-            frames[conn.topic].append((_stamp(msg, t), msg))
-
-        finder = BallFinder(camera, model.fixture.radius, seed_error=seed_error)
-        periods = still_periods(stamps_a, q, still_speed, settle)
-        writer = SetWriter(out, names, {"robot": model.name, "capture": "bag",
-                                        "bag": Path(path).name}, quality_names=QUALITY,
-                           resume=resume)
-        skipped: list[str] = []
-        n_valid = 0
-        first = frames[conns[0].topic]
-        with writer:
-            for k, (t0, t1, idx) in enumerate(periods):
-                if k < len(writer):
-                    continue  # already ingested (resume)
-                cand = [(s, m) for s, m in first if t0 + settle <= s <= t1]
-                if not cand:
-                    skipped.append(f"still period {t0:.2f}-{t1:.2f} s has no camera frame")
-                    writer.append(np.median(q[idx], axis=0), None, valid=False,
-                                  reason="no camera frame in the still period", stamp=t0,
-                                  source=f"bag {Path(path).name} still {t0:.3f}-{t1:.3f}")
-                    continue
-                stamp, msg = cand[0]
-                if kind == "depth":
-                    depth = depth_from_image(msg, path)
-                elif kind == "cloud":
-                    depth = depth_from_cloud(msg, camera, path)
-                else:
-                    from viscal.vision.depth import stereo_depth
-                    right = min(frames[conns[1].topic], key=lambda sm: abs(sm[0] - stamp))[1]
-                    depth = stereo_depth(_mono(msg, path), _mono(right, path),
-                                         StereoRig(camera, baseline))
-                qk = np.median(q[idx], axis=0)
-                res = finder.find(depth, model.predict(qk[None]).points[0])
-                writer.append(qk, res.center if res.valid else None, valid=bool(res.valid),
-                              reason="" if res.valid else f"{res.reason}: {res.detail}",
-                              stamp=stamp, source=f"bag {Path(path).name} {conns[0].topic} @ {stamp:.3f}",
-                              quality=res.quality())
-                n_valid += bool(res.valid)
-        return IngestReport(len(stamps_a), len(periods), len(periods), n_valid, skipped)
+    finder = BallFinder(camera, model.fixture.radius, seed_error=seed_error)
+    periods = still_periods(stamps_a, q, still_speed, settle)
+    writer = SetWriter(out, names, {"robot": model.name, "capture": "bag",
+                                    "bag": Path(path).name}, quality_names=QUALITY,
+                       resume=resume)
+    skipped: list[str] = []
+    n_valid = 0
+    first = frames[conns[0].topic]
+    with writer:
+        for k, (t0, t1, idx) in enumerate(periods):
+            if k < len(writer):
+                continue  # already ingested (resume)
+            cand = [(s, m) for s, m in first if t0 + settle <= s <= t1]
+            if not cand:
+                skipped.append(f"still period {t0:.2f}-{t1:.2f} s has no camera frame")
+                writer.append(np.median(q[idx], axis=0), None, valid=False,
+                              reason="no camera frame in the still period", stamp=t0,
+                              source=f"bag {Path(path).name} still {t0:.3f}-{t1:.3f}")
+                continue
+            stamp, msg = cand[0]
+            if kind == "depth":
+                depth = depth_from_image(msg, path)
+            elif kind == "cloud":
+                depth = depth_from_cloud(msg, camera, path)
+            else:
+                from viscal.vision.depth import stereo_depth
+                right = min(frames[conns[1].topic], key=lambda sm: abs(sm[0] - stamp))[1]
+                depth = stereo_depth(_mono(msg, path), _mono(right, path),
+                                     StereoRig(camera, baseline))
+            qk = np.median(q[idx], axis=0)
+            res = finder.find(depth, model.predict(qk[None]).points[0])
+            writer.append(qk, res.center if res.valid else None, valid=bool(res.valid),
+                          reason="" if res.valid else f"{res.reason}: {res.detail}",
+                          stamp=stamp, source=f"bag {Path(path).name} {conns[0].topic} @ {stamp:.3f}",
+                          quality=res.quality())
+            n_valid += bool(res.valid)
+    return IngestReport(len(stamps_a), len(periods), len(periods), n_valid, skipped)

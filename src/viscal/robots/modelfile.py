@@ -119,6 +119,17 @@ class _Located:
         field = ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in where).replace(".[", "[")
         return ModelError(message, path=self.path, line=line, column=field or None)
 
+    def only(self, where: tuple, allowed) -> None:
+        """Refuse keys a mapping may not have: a typo (``dd: 0.3`` for ``d``) must not
+        silently leave a parameter at its default."""
+        obj = self.data
+        for p in where:
+            obj = obj[p]
+        for key in obj:
+            if key not in allowed:
+                raise self.error(where + (key,), f"unknown field {key!r} (expected one of "
+                                                 f"{', '.join(sorted(allowed))})")
+
     def get(self, where: tuple, key: str, kind: type | tuple, default=...):
         obj = self.data
         for p in where:
@@ -157,6 +168,28 @@ def _length_check(doc: _Located, where: tuple, key: str, val: float) -> float:
 _CORRECTIONS = ("dx", "dy", "dz", "drx", "dry", "drz")
 
 
+_TOP = {"viscal-model", "name", "description", "units", "arm", "head", "fixture",
+        "base_transforms", "camera_transforms", "chains", "ties", "camera", "meta"}
+_DH = {"dh", "convention", "theta", "d", "a", "alpha", "beta", "joint", "type", "limits"}
+_FIXED = {"fixed", "x", "y", "z", "rx", "ry", "rz"}
+_URDF = {"urdf", "type", "xyz", "rpy", "axis", "joint", "limits", "offset", "group",
+         "dx", "dy", "dz", "drx", "dry", "drz"}
+_FIXTURE = {"name", "x", "y", "z", "radius", "rx", "ry", "rz"}
+_TIE = {"follower", "leader", "factor"}
+
+
+def _limits(doc: _Located, w: tuple, item: dict, angular: bool) -> tuple[float, float]:
+    limits = item.get("limits", [-math.pi, math.pi])
+    if (not isinstance(limits, list) or len(limits) != 2
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                       for v in limits)):
+        raise doc.error(w + ("limits",), f"limits must be [lower, upper] (finite), got {limits!r}")
+    lo, hi = float(limits[0]), float(limits[1])
+    for v in (lo, hi):
+        (_angle_check if angular else _length_check)(doc, w, "limits", v)
+    return lo, hi
+
+
 def _vector(doc: _Located, w: tuple, key: str, default) -> tuple[float, float, float]:
     val = doc.data
     for p in w:
@@ -176,16 +209,17 @@ def _urdf_element(doc: _Located, w: tuple, item: dict) -> URDFJoint:
     rpy = _vector(doc, w, "rpy", [0, 0, 0])
     for v in rpy:
         _angle_check(doc, w, "rpy", v)
+    doc.only(w, _URDF)
     corr = {k: doc.get(w, k, float, 0.0) for k in _CORRECTIONS}
-    limits = item.get("limits", [-math.pi, math.pi])
-    if (not isinstance(limits, list) or len(limits) != 2
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in limits)):
-        raise doc.error(w + ("limits",), f"limits must be [lower, upper], got {limits!r}")
+    kind = doc.get(w, "type", str, "fixed")
+    limits = _limits(doc, w, item, angular=kind != "prismatic")
+    joint = item.get("joint")
+    if joint is not None and not isinstance(joint, str):
+        raise doc.error(w + ("joint",), f"joint must be a name or null, got {joint!r}")
     try:
         return URDFJoint(doc.get(w, "urdf", str), xyz=xyz, rpy=rpy,
                          axis=_vector(doc, w, "axis", [1, 0, 0]),
-                         kind=doc.get(w, "type", str, "fixed"), joint=item.get("joint"),
-                         limits=(float(limits[0]), float(limits[1])),
+                         kind=kind, joint=joint, limits=limits,
                          offset=doc.get(w, "offset", float, 0.0),
                          group=doc.get(w, "group", str, None), **corr)
     except ModelError as exc:
@@ -202,6 +236,7 @@ def load_model(path: str | Path) -> RobotModel:
     doc = _Located(text, path)
     if not isinstance(doc.data, dict):
         raise doc.error((), "a model file is a YAML mapping")
+    doc.only((), _TOP)
     version = doc.get((), "viscal-model", int)
     if version != SCHEMA:
         raise doc.error(("viscal-model",), f"unsupported model schema version {version} "
@@ -218,6 +253,7 @@ def load_model(path: str | Path) -> RobotModel:
             if not isinstance(item, dict):
                 raise doc.error(w, "an element is a mapping with 'dh' or 'fixed'")
             if "dh" in item:
+                doc.only(w, _DH)
                 ang = {k: _angle_check(doc, w, k, doc.get(w, k, float, 0.0)) for k in ("theta", "alpha")}
                 lens = {k: _length_check(doc, w, k, doc.get(w, k, float, 0.0)) for k in ("d", "a")}
                 beta = item.get("beta")
@@ -226,18 +262,16 @@ def load_model(path: str | Path) -> RobotModel:
                 joint = item.get("joint")
                 if joint is not None and not isinstance(joint, str):
                     raise doc.error(w + ("joint",), f"joint must be a name or null, got {joint!r}")
-                limits = item.get("limits", [-math.pi, math.pi])
-                if (not isinstance(limits, list) or len(limits) != 2
-                        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in limits)):
-                    raise doc.error(w + ("limits",), f"limits must be [lower, upper], got {limits!r}")
+                limits = _limits(doc, w, item, angular=item.get("type", "revolute") != "prismatic")
                 try:
                     elements.append(DHJoint(doc.get(w, "dh", str), beta=beta,
                                             convention=doc.get(w, "convention", str, "standard"),
                                             joint=joint, kind=doc.get(w, "type", str, "revolute"),
-                                            limits=(float(limits[0]), float(limits[1])), **ang, **lens))
+                                            limits=limits, **ang, **lens))
                 except ModelError as exc:
                     raise doc.error(w, exc.detail) from None
             elif "fixed" in item:
+                doc.only(w, _FIXED)
                 vals = {k: doc.get(w, k, float, 0.0) for k in ("x", "y", "z", "rx", "ry", "rz")}
                 for k in ("x", "y", "z"):
                     _length_check(doc, w, k, vals[k])
@@ -251,15 +285,20 @@ def load_model(path: str | Path) -> RobotModel:
         chains[cname] = ChainSpec(cname, elements)
     fw = ("fixture",)
     doc.get((), "fixture", dict)
+    doc.only(fw, _FIXTURE)
     fixture = Fixture(doc.get(fw, "name", str, "fixture"),
                       *(_length_check(doc, fw, k, doc.get(fw, k, float, 0.0)) for k in ("x", "y", "z")),
                       radius=doc.get(fw, "radius", float, 0.035))
+    if not 0 < fixture.radius <= 1.0:
+        raise doc.error(fw + ("radius",), f"fixture radius {fixture.radius} m is not in (0, 1] m "
+                                          "(metres, not millimetres)")
     if "rx" in doc.data["fixture"]:
         fixture.rx, fixture.ry, fixture.rz = (
             _angle_check(doc, fw, k, doc.get(fw, k, float)) for k in ("rx", "ry", "rz"))
     ties = []
     for i, t in enumerate(doc.get((), "ties", list, [])):
         w = ("ties", i)
+        doc.only(w, _TIE)
         ties.append(Tie(doc.get(w, "follower", str), doc.get(w, "leader", str),
                         doc.get(w, "factor", float, 1.0)))
     try:
