@@ -78,23 +78,31 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
             raise DataError(f"missing column {src!r} for {name!r}{hint}", path=path,
                             line=lines[0], column=src)
         cols[name] = where[src]
-    data = np.empty((len(rows) - 1, len(wanted)))
+    body = []
     for i, row in enumerate(rows[1:]):
         cells = row[:len(header)] if len(row) > len(header) and not any(c.strip() for c in row[len(header):]) else row
         if len(cells) != len(header):
             raise DataError(f"{len(cells)} fields, the header has {len(header)}", path=path,
                             line=lines[i + 1])
-        for j, name in enumerate(wanted):
-            text = cells[cols[name]].strip()
-            try:
-                v = float(text)
-            except ValueError:
-                raise DataError(f"{text!r} is not a number", path=path, line=lines[i + 1],
-                                column=header[cols[name]]) from None
-            if not math.isfinite(v):
-                raise DataError(f"value {text!r} is not finite", path=path, line=lines[i + 1],
-                                column=header[cols[name]])
-            data[i, j] = v
+        body.append(cells)
+    table = np.array(body, dtype=object).reshape(len(body), len(header))
+    data = np.empty((len(body), len(wanted)))
+    for j, name in enumerate(wanted):
+        column = table[:, cols[name]]
+        try:
+            data[:, j] = np.char.strip(column.astype(str)).astype(float)
+        except ValueError:  # find the bad cell only when the column does not convert
+            for i, text in enumerate(column):
+                try:
+                    float(text)
+                except ValueError:
+                    raise DataError(f"{text.strip()!r} is not a number", path=path,
+                                    line=lines[i + 1], column=header[cols[name]]) from None
+        bad = ~np.isfinite(data[:, j])
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise DataError(f"value {column[i].strip()!r} is not finite", path=path,
+                            line=lines[i + 1], column=header[cols[name]])
     nj = len(model.joint_names)
     quality = None
     if pose:

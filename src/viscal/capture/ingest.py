@@ -134,17 +134,10 @@ def still_periods(stamps: np.ndarray, q: np.ndarray, still_speed: float,
     if len(stamps) < 2:
         return []
     still = joint_speed(stamps, q, lag) <= still_speed
-    out, k = [], 0
-    while k < len(still):
-        if not still[k]:
-            k += 1
-            continue
-        j = k
-        while j + 1 < len(still) and still[j + 1]:
-            j += 1
-        if stamps[j] - stamps[k] >= settle:
-            out.append((float(stamps[k]), float(stamps[j]), np.arange(k, j + 1)))
-        k = j + 1
+    edges = np.diff(np.concatenate([[0], still.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    out = [(float(stamps[a]), float(stamps[b]), np.arange(a, b + 1))
+           for a, b in zip(starts, ends) if stamps[b] - stamps[a] >= settle]
     return out
 
 
