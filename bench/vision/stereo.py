@@ -4,7 +4,8 @@
 Honest about the matcher: SGBM's disparity is not the white noise of the depth renderer; it
 pixel-locks (sub-pixel estimates pulled towards integers), fattens foreground edges and fills
 holes. The finder's noise model is set from a disparity sigma (``--sigma-d``) and the measured
-SGBM error on the fixture's pixels is reported beside the centre errors.
+SGBM error on the fixture's pixels is reported beside the centre errors. SGBM fattens
+foreground edges, so the continuation ring starts 3.5 px outside the outline (``--ring``).
 
     .venv/bin/python bench/vision/stereo.py --frames 100
 """
@@ -31,14 +32,19 @@ def main() -> None:
     ap.add_argument("--sigma-d", type=float, default=0.25,
                     help="disparity noise (px) assumed by the finder for SGBM depth")
     ap.add_argument("--mode", default="sgbm")
+    ap.add_argument("--ring", type=float, nargs=2, default=(3.5, 7.0),
+                    help="ring (px outside the outline) of the continuation check; SGBM fattens "
+                         "foreground edges by about half its block, so it starts farther out "
+                         "than the finder's default (1.5, 5)")
     args = ap.parse_args()
     rig = StereoRig(CAM, NOISE.baseline)
     params = SGBMParams(num_disparities=96, block_size=5, mode=args.mode)
     model = DepthNoiseModel.from_stereo(CAM.fx, rig.baseline, args.sigma_d)
-    finder = BallFinder(CAM, R, noise=model)
+    finder = BallFinder(CAM, R, noise=model, ring_px=tuple(args.ring))
     rng = np.random.default_rng(args.seed)
     t_sgbm, errs, dz, reasons, dpx = [], [], [], Counter(), []
-    n_vis = 0
+    n_vis = ok_vis = 0
+    vis_reasons: Counter = Counter()
     for i in range(args.frames):
         scene = random_scene(rng, CAM, fixture_radius=R)
         left, right, truth = render_stereo_pair(scene, rig, rng)
@@ -51,22 +57,29 @@ def main() -> None:
         if ok.sum() > 20:
             d_err = rig.depth_to_disparity(depth[ok]) - rig.depth_to_disparity(truth.depth[ok])
             dpx.append(np.median(np.abs(d_err)) * 1.4826)
-        if truth.visible_fraction >= 0.5:
-            n_vis += 1
         res = finder.find(depth, seed)
         reasons[res.reason or "valid"] += 1
+        if truth.visible_fraction >= 0.5:
+            n_vis += 1
+            ok_vis += bool(res.valid and np.linalg.norm(res.center - scene.fixture_center) < 0.01)
+            if not res.valid:
+                vis_reasons[res.detail.split(" (")[0][:60] if res.reason == "poor_fit"
+                            else res.reason] += 1
         if res.valid:
             e = res.center - scene.fixture_center
             errs.append(np.linalg.norm(e))
             dz.append(e[2])
     errs = np.array(errs) * 1e3
     print(f"# stereo path: {args.frames} frames, SGBM {params.mode} {params.num_disparities} "
-          f"disparities block {params.block_size}; finder assumes sigma_d = {args.sigma_d} px; "
+          f"disparities block {params.block_size}; finder assumes sigma_d = {args.sigma_d} px, "
+          f"ring_px = {tuple(args.ring)}; "
           f"{machine()}")
     print(f"- SGBM time per 640x480 pair: median {1e3 * np.median(t_sgbm):.1f} ms")
     print(f"- SGBM disparity error on fixture pixels (robust sigma per frame): median "
           f"{np.median(dpx):.3f} px")
-    print(f"- frames with >= 50 % of the fixture visible: {n_vis}; results: {dict(reasons)}")
+    print(f"- frames with >= 50 % of the fixture visible: {n_vis}; valid and < 1 cm among them: "
+          f"{ok_vis}; all frames by result: {dict(reasons)}")
+    print(f"- visible but not valid, by reason: {dict(vis_reasons)}")
     if len(errs):
         print(f"- valid centres: {len(errs)}; error vs ground truth: median {np.median(errs):.2f} "
               f"mm, p90 {np.percentile(errs, 90):.2f} mm, max {errs.max():.2f} mm; mean z error "

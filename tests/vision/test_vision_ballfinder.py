@@ -199,3 +199,11 @@ def test_params_are_validated_and_overridable():
     with pytest.raises(VisionError):
         BallFinder(CAM, R, seed_error=-1.0)
     assert math.isclose(MODEL.sigma(1.0), 0.1 / (525 * 0.07))
+
+
+def test_fitting_without_edge_pixels_still_finds_the_ball():
+    c = np.array([0.02, 0.03, 0.8])
+    res = BallFinder(CAM, R, noise=MODEL, fit_edges=False).find(
+        render(Scene(c, R, floor=WALL)), c + [0.05, 0.0, 0.05])
+    assert res.valid, res.detail
+    assert np.linalg.norm(res.center - c) < 1.5e-3

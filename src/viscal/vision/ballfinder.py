@@ -447,18 +447,20 @@ class BallFinder:
         cut[:-1, :] |= dy < -jump
         mask = near & ~cut
         # pixels next to a jump (either side) or to a pixel without data: the limb, where
-        # stereo loses or mixes depth; they vote but are not fitted
-        edge = cut.copy()
-        with np.errstate(invalid="ignore"):
-            edge[:, :-1] |= dx > jump
-            edge[:, 1:] |= dx < -jump
-            edge[:-1, :] |= dy > jump
-            edge[1:, :] |= dy < -jump
-        hole = ~np.isfinite(Z)
-        edge[:, 1:] |= hole[:, :-1]
-        edge[:, :-1] |= hole[:, 1:]
-        edge[1:, :] |= hole[:-1, :]
-        edge[:-1, :] |= hole[1:, :]
+        # stereo loses or mixes depth; with fit_edges=False they vote but are not fitted
+        edge = np.zeros_like(near)
+        if not P.fit_edges:
+            edge |= cut
+            with np.errstate(invalid="ignore"):
+                edge[:, :-1] |= dx > jump
+                edge[:, 1:] |= dx < -jump
+                edge[:-1, :] |= dy > jump
+                edge[1:, :] |= dy < -jump
+            hole = ~np.isfinite(Z)
+            edge[:, 1:] |= hole[:, :-1]
+            edge[:, :-1] |= hole[:, 1:]
+            edge[1:, :] |= hole[:-1, :]
+            edge[:-1, :] |= hole[1:, :]
         n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=4)
         min_size = max(P.min_points, P.min_region_fraction * n_exp)
         big = stats[:, cv2.CC_STAT_AREA] >= min_size
