@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from viscal.capture.configs import read_configs
 from viscal.cli import main
@@ -35,6 +35,10 @@ def pool(model):
 # ----- geometry ------------------------------------------------------------------------------
 @settings(max_examples=60, deadline=None)
 @given(vec, vec, vec, vec, st.booleans())
+# a segment shorter than 1e-6 m used to count as the point p1, losing its other end
+@example(np.array([0.0, 0.0, 1.192092896e-07]), np.zeros(3), np.zeros(3), np.zeros(3), False)
+@example(np.zeros(3), np.array([1e-8, 0.0, 0.0]), np.array([1e-8, 1.0, 0.0]),
+         np.array([1e-8, -1.0, 0.0]), False)
 def test_segment_distance_matches_dense_sampling(p1, q1, p2, q2, degenerate):
     if degenerate:
         q2 = p2.copy()  # a point against a segment
@@ -228,3 +232,37 @@ def test_cli_plan_bad_input_is_one_line_exit_2(tmp_path, capsys):
     assert len(err) == 1 and "at least" in err[0]
     assert not out.exists()
     assert main(["plan", "-n", "20", "--noise", "-1", "-o", str(out)]) == 2
+
+
+def test_cli_max_facing_is_in_radians(tmp_path, capsys, monkeypatch):
+    import viscal.plan.cli as plan_cli
+    from viscal.errors import CalibrationError
+
+    seen = []
+
+    def stop(model, mode, n, opts, selection=None):
+        seen.append(opts.workspace.max_facing)
+        raise CalibrationError("stopped after the options")
+    monkeypatch.setattr(plan_cli, "plan", stop)
+    out = str(tmp_path / "plan.yaml")
+    assert main(["plan", "-n", "12", "--max-facing", "1.2", "-o", out]) == 2
+    assert main(["plan", "-n", "12", "-o", out]) == 2
+    assert seen == [1.2, pytest.approx(math.pi / 2)]
+    capsys.readouterr()
+    for bad in ("90", "0", "-1", "nan"):
+        assert main(["plan", "-n", "12", "--max-facing", bad, "-o", out]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--max-facing" in err[0] and "rad" in err[0], err
+    assert main(["plan", "-n", "12", "--max-facing", "90", "-o", out]) == 2
+    assert "degrees?" in capsys.readouterr().err
+    assert len(seen) == 2
+
+
+def test_printed_sigma_unit_follows_the_parameter_kind(model):
+    from viscal.plan.cli import sigma_text
+
+    # angles whose names do not end in theta/alpha/beta are still degrees
+    for name in ("arm_base.rx", "eye_mount.rz", "arm.wrist_pitch.theta"):
+        assert sigma_text(model, name, math.radians(0.5)) == f"{name} 0.5 deg"
+    for name in ("arm_base.x", "arm.shoulder_roll.d"):
+        assert sigma_text(model, name, 0.002) == f"{name} 0.2 cm"

@@ -138,3 +138,60 @@ def test_n_for_is_exact_on_a_power_law(c, power, where):
     target_n = float(np.exp(np.log(10) + where * (np.log(160) - np.log(10))))
     assert n_for(ns, err, c * target_n ** -power) == pytest.approx(target_n, rel=1e-6)
     assert math.isnan(n_for(ns, err, err[-1] * 0.5))
+
+
+@pytest.mark.parametrize("kw,flag", [({"jobs": -2}, "--jobs"), ({"limit": -1}, "--limit")])
+def test_negative_jobs_or_limit_is_refused(tmp_path, kw, flag):
+    from viscal.errors import ViscalError
+    with pytest.raises(ViscalError, match=flag):
+        run_study(StudySpec(**SMALL), tmp_path / "s", **kw)
+    assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("args,flag", [(["-j", "-2"], "--jobs"), (["--limit", "-1"], "--limit")])
+def test_cli_negative_jobs_or_limit_is_one_line_exit_2(tmp_path, capsys, args, flag):
+    from viscal.cli import main
+    out = tmp_path / "s"
+    assert main(["study", "--modes", "daily", "-n", "12", "--reps", "1", "--candidates", "300",
+                 "--test", "30", "-q", "-o", str(out), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and flag in err[0]
+    assert not (out / RESULTS).exists()
+
+
+def test_too_few_configurations_for_a_mode_are_refused_up_front(tmp_path, capsys):
+    from viscal.cli import main
+    from viscal.errors import CalibrationError
+    from viscal.study.runner import check_feasible
+
+    spec = StudySpec(modes=("daily", "full"), ns=(3, 12), reps=1, n_candidates=300, n_test=30)
+    with pytest.raises(CalibrationError, match="full calibration of 20 parameters needs at least 7"):
+        run_study(spec, tmp_path / "s", jobs=1)
+    assert not (tmp_path / "s" / RESULTS).exists()
+    check_feasible(StudySpec(modes=("daily", "full"), ns=(7,), n_candidates=300))
+    with pytest.raises(CalibrationError, match="daily calibration of 10 parameters needs at least 4"):
+        check_feasible(StudySpec(modes=("daily",), ns=(3,), n_candidates=300))
+    # complete: what is identifiable only the data know; its tasks fail one by one
+    check_feasible(StudySpec(modes=("complete",), ns=(3,), n_candidates=300))
+    assert main(["study", "--modes", "full", "-n", "3", "-o", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "at least 7" in err[0]
+
+
+def test_figure_is_written_atomically(serial, tmp_path, monkeypatch):
+    pytest.importorskip("matplotlib")
+    import viscal.study.report as report
+
+    spec, results, _ = serial
+    writes = []
+    real = report.atomic_write_bytes
+
+    def spy(path, data, error=None):
+        writes.append((str(path), data[:8]))
+        real(path, data, error)
+    monkeypatch.setattr(report, "atomic_write_bytes", spy)
+    rep = write_report(spec, results, tmp_path)
+    png = str(tmp_path / "error_vs_n.png")
+    assert rep["plot"] and writes == [(png, b"\x89PNG\r\n\x1a\n")]
+    assert (tmp_path / "error_vs_n.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]

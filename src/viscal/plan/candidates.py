@@ -9,9 +9,9 @@ these hold (every check batched over the candidates):
   0.35-1.2 m), and in front of the chest;
 * **facing** -- the ball faces the camera: the angle between the fixture's offset from the
   hand frame (the direction the ball stands off the hand, ``R_hand P_e``) and the direction
-  from the ball to the eye is at most ``max_facing`` (default 90 deg: the camera sees the
-  ball's outer half, the hand and the mount behind the ball's centre); beyond it the camera
-  looks at the ball past the hand that carries it, which then covers part of it;
+  from the ball to the eye is at most ``max_facing`` (rad; default pi/2, 90 deg: the camera
+  sees the ball's outer half, the hand and the mount behind the ball's centre); beyond it
+  the camera looks at the ball past the hand that carries it, which then covers part of it;
 * **not occluded** -- the line of sight from the eye to the ball (ending one ball radius
   short of its centre) clears every arm capsule;
 * **no collision** -- the arm's capsules from ``body_check_from`` on (the links past the
@@ -43,7 +43,6 @@ from viscal.kinematics.model import RobotModel
 from viscal.plan.geometry import Capsule, chain_points, segment_distance
 from viscal.sim.truth import View
 
-DEG = math.pi / 180
 CHECKS = ("view", "facing", "occlusion", "collision")
 
 
@@ -59,7 +58,7 @@ class Workspace:
 
     margin: float = 0.05
     view: View = field(default_factory=View)
-    max_facing: float = 90 * DEG
+    max_facing: float = math.pi / 2
     link_radius: float = 0.05
     hand_radius: float = 0.04
     head_radius: float = 0.10
@@ -74,7 +73,7 @@ class Workspace:
         if self.margin < 0:
             raise CalibrationError(f"joint-limit margin must be >= 0 rad, got {self.margin}")
         if not 0 < self.max_facing <= math.pi:
-            raise CalibrationError(f"max facing angle must be in (0, pi] rad, got {self.max_facing}")
+            raise CalibrationError(f"max facing angle must be in (0, pi] rad, got {self.max_facing:g}")
 
 
 @dataclass

@@ -9,12 +9,24 @@ import sys
 from viscal.calibrate.selection import select
 from viscal.capture.configs import write_configs
 from viscal.errors import CalibrationError
+from viscal.kinematics.elements import ANGLE
 from viscal.plan.candidates import Workspace
 from viscal.plan.design import CRITERIA
 from viscal.plan.planner import PlanOptions, plan
 from viscal.robots import load_robot
 
-DEG = math.pi / 180
+
+def sigma_text(model, name: str, sigma: float) -> str:
+    """A parameter's sigma for people: degrees for an angle, cm for a length (by the
+    parameter's unit kind, not its name: ``*.rx``, ``drx``, offsets are angles too)."""
+    if model.infos[model.index[name]].kind == ANGLE:
+        return f"{name} {math.degrees(sigma):.3g} deg"
+    return f"{name} {sigma * 100:.3g} cm"
+
+
+def _sigma_scale(model, name: str) -> float:
+    """What counts as a comparable error: 1 deg for an angle, 1 cm for a length."""
+    return math.radians(1.0) if model.infos[model.index[name]].kind == ANGLE else 0.01
 
 
 def run_plan(args) -> int:
@@ -31,7 +43,12 @@ def run_plan(args) -> int:
         if len(speeds) != len(model.joint_names) or min(speeds) <= 0:
             raise CalibrationError(f"--speeds needs {len(model.joint_names)} positive speeds "
                                    f"(rad/s) in the order {', '.join(model.joint_names)}")
-    ws = Workspace(margin=args.margin, max_facing=args.max_facing * DEG)
+    if not 0 < args.max_facing <= math.pi:  # also refuses NaN
+        hint = (" (degrees? give radians, e.g. 1.5708 for 90 deg)"
+                if math.pi < args.max_facing <= 180 else "")
+        raise CalibrationError(f"--max-facing must be an angle in (0, pi] rad, got "
+                               f"{args.max_facing:g}{hint}")
+    ws = Workspace(margin=args.margin, max_facing=args.max_facing)
     opts = PlanOptions(criterion=args.criterion, n_candidates=args.candidates, seed=args.seed,
                        noise=args.noise, max_excursion=args.excursion, order=not args.no_order,
                        speeds=speeds, workspace=ws)
@@ -57,10 +74,8 @@ def run_plan(args) -> int:
     print(f"  predicted at noise {opts.noise * 100:g} cm per axis: error vs truth {pr.rms_error * 100:.2f} cm "
           f"RMS, held-out mean distance {pr.heldout_mean * 100:.2f} cm "
           f"(random {len(p.q)} of the same candidates: {rp.rms_error * 100:.2f} / {rp.heldout_mean * 100:.2f} cm)")
-    worst = sorted(pr.sigma.items(), key=lambda kv: -kv[1] / (DEG if kv[0].endswith(("theta", "alpha", "beta")) else 0.01))[:3]
-    print("  largest sigma: " + ", ".join(
-        f"{n} {v / DEG:.3g} deg" if n.endswith(("theta", "alpha", "beta")) else f"{n} {v * 100:.3g} cm"
-        for n, v in worst))
+    worst = sorted(pr.sigma.items(), key=lambda kv: -kv[1] / _sigma_scale(model, kv[0]))[:3]
+    print("  largest sigma: " + ", ".join(sigma_text(model, n, v) for n, v in worst))
     for n, why in p.held.items():
         print(f"  held: {n}: {why}")
     print(f"  motion: {p.motion_selected:.1f} -> {p.motion_ordered:.1f} rad of largest-joint travel "
@@ -84,8 +99,9 @@ def register(sub) -> None:
     p.add_argument("--noise", type=float, default=0.01,
                    help="measurement noise for the prediction, m per axis")
     p.add_argument("--margin", type=float, default=0.05, help="joint-limit margin, rad")
-    p.add_argument("--max-facing", type=float, default=90.0,
-                   help="largest angle between the fixture's stand-off and the eye, degrees")
+    p.add_argument("--max-facing", type=float, default=math.pi / 2,
+                   help="largest angle between the fixture's stand-off and the eye, rad "
+                        "(in (0, pi], default pi/2)")
     p.add_argument("--excursion", type=int, default=3, help="largest DETMAX excursion")
     p.add_argument("--speeds", help="joint speeds for ordering, rad/s, comma-separated")
     p.add_argument("--no-order", action="store_true", help="keep the selection order")

@@ -18,7 +18,7 @@ import numpy as np
 
 from viscal.kinematics.model import RobotModel
 
-_EPS = 1e-12
+_EPS = 1e-12  # relative threshold below which two segments count as parallel
 
 
 def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
@@ -37,16 +37,21 @@ def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndar
     a, e, f, c, b = np.broadcast_arrays(a, e, f, c, b)
     denom = a * e - b * b
     with np.errstate(divide="ignore", invalid="ignore"):
+        # a segment is a point only when its length is exactly zero: a short segment (a
+        # squared length below any threshold) is still solved as a segment, so its far end
+        # is not lost (the divisions below stay within [0, 1] after clipping)
+        seg1, seg2 = a > 0, e > 0
+        a_ = np.where(seg1, a, 1.0)
+        e_ = np.where(seg2, e, 1.0)
         # s on segment 1 for the closest points of the two infinite lines (0 if parallel)
-        s = np.where(denom > _EPS * np.maximum(a * e, _EPS), (b * f - c * e) / denom, 0.0)
-        s = np.where(a > _EPS, np.clip(s, 0.0, 1.0), 0.0)
+        s = np.where(denom > _EPS * a * e, (b * f - c * e) / denom, 0.0)
+        s = np.where(seg1, np.clip(s, 0.0, 1.0), 0.0)
         # segment 2 a point: the closest point of segment 1 to it
-        s = np.where((e <= _EPS) & (a > _EPS), np.clip(-c / np.where(a > _EPS, a, 1.0), 0.0, 1.0), s)
-        t = np.where(e > _EPS, (b * s + f) / np.where(e > _EPS, e, 1.0), 0.0)
+        s = np.where(~seg2 & seg1, np.clip(-c / a_, 0.0, 1.0), s)
+        t = np.where(seg2, (b * s + f) / e_, 0.0)
         # t outside [0, 1]: clamp it and recompute s for that end of segment 2
         t_c = np.clip(t, 0.0, 1.0)
-        s = np.where((t != t_c) & (a > _EPS), np.clip((t_c * b - c) / np.where(a > _EPS, a, 1.0),
-                                                       0.0, 1.0), s)
+        s = np.where((t != t_c) & seg1, np.clip((t_c * b - c) / a_, 0.0, 1.0), s)
         t = t_c
     c1 = p1 + s[..., None] * d1
     c2 = p2 + t[..., None] * d2

@@ -80,9 +80,10 @@ def register(sub) -> None:
     p.add_argument("--criterion", default="D", type=str.upper, help="planner criterion: D, O3, O5, I")
     p.add_argument("--accuracy", default="0.03,0.02,0.01,0.007,0.005",
                    help="accuracies for the 'configurations needed' table, m")
-    p.add_argument("-j", "--jobs", type=int, help="local worker processes (default: all cores)")
+    p.add_argument("-j", "--jobs", type=int,
+                   help="local worker processes (default or 0: all cores; 1: in this process)")
     p.add_argument("--scheduler", help="address of a Dask distributed scheduler (HOST:PORT)")
-    p.add_argument("--limit", type=int, help="run at most this many new tasks")
+    p.add_argument("--limit", type=int, help="run at most this many new tasks (>= 0)")
     p.add_argument("--report-only", action="store_true", help="only rewrite the report")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     p.add_argument("-o", "--output", required=True, help="study folder (results, report)")

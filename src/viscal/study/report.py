@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from viscal.fileio import atomic_write_text
+from viscal.fileio import atomic_write_bytes, atomic_write_text
 from viscal.errors import DataError
 from viscal.study.spec import StudySpec
 
@@ -196,8 +196,12 @@ def plot(rows, path: Path) -> bool:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, format="png", dpi=110)
+    finally:
+        plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue(), DataError)
     return True
 
 

@@ -29,7 +29,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Callable, Iterable
 
-from viscal.errors import DataError, ViscalError
+from viscal.errors import CalibrationError, DataError, ViscalError
 from viscal.fileio import atomic_write_text
 from viscal.study.spec import FIXED, StudySpec, Task
 from viscal.study.trial import run_task
@@ -94,6 +94,31 @@ def _check_settings(folder: Path, spec: StudySpec) -> None:
     atomic_write_text(path, json.dumps(spec.to_dict(), indent=2) + "\n", DataError)
 
 
+def check_feasible(spec: StudySpec) -> None:
+    """Refuse up front a study with an N too small for a mode, as ``viscal plan`` does:
+    ``daily`` and ``full`` need 3N >= their parameter count (each configuration gives 3
+    equations). ``complete`` estimates only what the data identify, which only the data
+    know, so it is left to fail per task (recorded as ``failed``)."""
+    from viscal.calibrate.selection import select
+    from viscal.robots import load_robot
+
+    small = min(spec.ns)
+    model = None
+    short = []
+    for mode in spec.modes:
+        if mode == "complete":
+            continue
+        if model is None:
+            model = load_robot(spec.robot)
+        f = len(select(model, mode))
+        need = -(-f // 3)
+        if small < need:
+            short.append(f"a {mode} calibration of {f} parameters needs at least {need}")
+    if short:
+        raise CalibrationError(f"-n {small}: {'; '.join(short)} configurations "
+                               "(3 equations each)")
+
+
 def pending_tasks(spec: StudySpec, done: Iterable[str]) -> list[Task]:
     seen = set(done)
     return [t for t in spec.tasks() if t.key not in seen]
@@ -103,7 +128,13 @@ def run_study(spec: StudySpec, out: str | Path, jobs: int | None = None,
               scheduler: str | None = None, limit: int | None = None,
               progress: Callable[[dict, int, int], None] | None = None) -> list[dict]:
     """Run every task of ``spec`` not yet in ``out``; return all results of the spec's tasks.
-    ``limit`` stops after that many new tasks (for tests and trial runs)."""
+    ``limit`` stops after that many new tasks (for tests and trial runs); ``jobs`` 0 or
+    None uses every core."""
+    if jobs is not None and jobs < 0:
+        raise ViscalError(f"-j/--jobs must be >= 0 (0 = all cores), got {jobs}")
+    if limit is not None and limit < 0:
+        raise ViscalError(f"--limit must be >= 0, got {limit}")
+    check_feasible(spec)
     folder = Path(out)
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -123,14 +154,12 @@ def run_study(spec: StudySpec, out: str | Path, jobs: int | None = None,
                 progress(rec, k, total)
 
         payload = [t.to_dict() for t in todo]
-        if not payload:
-            pass
-        elif scheduler:
+        if scheduler and payload:
             _run_dask(scheduler, payload, record)
         elif jobs == 1:
             for k, p in enumerate(payload, start=1):
                 record(run_task(p), k)
-        else:
+        elif payload:
             workers = jobs or os.cpu_count() or 1
             with ProcessPoolExecutor(max_workers=workers) as pool:
                 futures = [pool.submit(run_task, p) for p in payload]

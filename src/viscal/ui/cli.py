@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import sys
+import math
 
 from viscal.errors import ViscalError
 
@@ -15,18 +15,20 @@ def run_serve(args) -> int:
         raise ViscalError("the web pages need the 'ui' extra: pip install 'viscal[ui]'") from None
     from viscal.capture.cli import open_robot
     from viscal.robots import load_model, load_robot
-    from viscal.ui.server import Server, check_bind, create_app, is_loopback
+    from viscal.ui.server import Server, check_bind, create_app, http_url, is_loopback
     from viscal.ui.session import Session
 
     check_bind(args.host, args.token)
     if not 1 <= args.port <= 65535 and args.port != 0:
         raise ViscalError(f"--port must be in 1..65535, got {args.port}")
+    if not (math.isfinite(args.fps) and args.fps > 0):
+        raise ViscalError(f"--fps must be a positive frame rate (frames/s), got {args.fps}")
+    if not 0.1 <= args.live_scale <= 1.0:
+        raise ViscalError(f"--live-scale must be in [0.1, 1], got {args.live_scale}")
     driver = open_robot(args.robot, args.sim_seed, args.day)
     name = args.robot.partition(":")[2]
     previous = load_model(args.initial) if args.initial else load_robot(name)
     updated = load_model(args.updated) if args.updated else None
-    if not 0.1 <= args.live_scale <= 1.0:
-        raise ViscalError(f"--live-scale must be in [0.1, 1], got {args.live_scale}")
     session = Session(driver, previous, data=args.data, updated=updated, configs=args.configs,
                       live_scale=args.live_scale)
     if args.teleop and hasattr(driver, "start_teleop"):
@@ -37,9 +39,12 @@ def run_serve(args) -> int:
         driver.start_teleop(sample_configurations(previous, 200, rng), speed=0.3, dwell=2.0)
     app = create_app(session, token=args.token, loopback_only=is_loopback(args.host),
                      max_fps=args.fps)
-    server = Server(app, args.host, args.port)
-    host = f"[{args.host}]" if ":" in args.host else args.host
-    url = f"http://{host}:{server.port}/live"
+    try:
+        server = Server(app, args.host, args.port)
+    except ViscalError:
+        session.close()
+        raise
+    url = http_url(args.host, server.port, "/live")
     if args.token:
         url += f"?token={args.token}"
     print(f"viscal serve: {url}  (pages /live /summary /review; Ctrl-C stops)", flush=True)
@@ -74,11 +79,8 @@ def register(sub) -> None:
     p.add_argument("--day", type=int, default=0, help="simulator: the power cycle")
     p.add_argument("--teleop", action="store_true",
                    help="simulator: someone else moves the robot (for the live page)")
-    p.add_argument("--fps", type=float, default=20.0, help="live view frame-rate cap")
+    p.add_argument("--fps", type=float, default=20.0,
+                   help="live view frame-rate cap, frames/s (> 0, default 20)")
     p.add_argument("--live-scale", type=float, default=0.375,
                    help="live view render resolution, fraction of the camera's (default 0.375)")
     p.set_defaults(func=run_serve)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(0)

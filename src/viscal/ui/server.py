@@ -63,6 +63,18 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def host_port(host: str, port: int) -> str:
+    """``host:port``, with an IPv6 address in brackets (``[::1]:8765``)."""
+    if ":" in host and not host.startswith("["):
+        host = f"[{host}]"
+    return f"{host}:{port}"
+
+
+def http_url(host: str, port: int, path: str = "") -> str:
+    """``http://host:port/path``, with an IPv6 address in brackets."""
+    return f"http://{host_port(host, port)}{path}"
+
+
 def _error(exc: Exception) -> JSONResponse:
     status = 409 if isinstance(exc, (ConflictError, RobotError)) else 400
     return JSONResponse({"error": str(exc)}, status_code=status)
@@ -73,6 +85,8 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
     """The application for ``session``. ``token``: required on every state-changing request
     when set. ``loopback_only``: refuse requests whose Host header is not loopback."""
 
+    if not max_fps > 0:  # also refuses NaN
+        raise ViscalError(f"the live frame-rate cap must be positive (frames/s), got {max_fps}")
     closing = threading.Event()  # set by Server on exit: the event streams end
 
     def authorised(request: Request) -> JSONResponse | None:
@@ -247,7 +261,7 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
 
     @post
     async def start_collect(request, data):
-        return session.start_collection(bool(data.get("resume", False)))
+        return await run_in_threadpool(session.start_collection, bool(data.get("resume", False)))
 
     @post
     async def calibrate(request, data):
@@ -300,11 +314,16 @@ class Server:
         import uvicorn
 
         self._sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET)
-        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self._sock.bind((host, port))
+        try:
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            self._sock.bind((host.strip("[]"), port))
+        except OSError as exc:
+            self._sock.close()
+            raise ViscalError(f"cannot listen on {host_port(host, port)}: "
+                              f"{exc.strerror or exc}") from None
         self.port = self._sock.getsockname()[1]
         self.host = host
-        self.url = f"http://{host}:{self.port}"
+        self.url = http_url(host, self.port)
         config = uvicorn.Config(app, log_level="warning", lifespan="off",
                                 timeout_graceful_shutdown=1)
         self.server = uvicorn.Server(config)

@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import math
 import os
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -33,6 +33,7 @@ from viscal.ui.render import Overlay, depth_to_bgr, encode_jpeg, preview_camera,
 from viscal.vision.ballfinder import BallFinder, BallResult
 
 MOVED = 2e-3  # rad: a joint change beyond this makes an older measurement stale
+RNG_SEED = 12345  # the live renders' noise: one generator per use, from (seed, counter)
 
 
 class ConflictError(ViscalError):
@@ -126,7 +127,8 @@ class Session:
         self.job = Job()
         self.last_result = None
         self._wall = time.monotonic()
-        self._rng = np.random.default_rng(12345)
+        self._rng_lock = threading.Lock()
+        self._rng_count = 0
         self._stop = threading.Event()
         self._live_clients = 0
         self._live_cv = threading.Condition()
@@ -147,6 +149,25 @@ class Session:
         with self._live_cv:
             self._live_clients = max(0, self._live_clients + delta)
             self._live_cv.notify_all()
+
+    def _new_rng(self) -> np.random.Generator:
+        """A generator of its own for one render (a Generator is not thread-safe, and the
+        detector thread and the request workers render at the same time)."""
+        with self._rng_lock:
+            self._rng_count += 1
+            count = self._rng_count
+        return np.random.default_rng([RNG_SEED, count])
+
+    def _no_job(self) -> None:
+        """Refuse while a collection runs (call it under :attr:`lock`, together with
+        whatever touches the set, so a collection cannot start in between)."""
+        if self.job.running:
+            raise ConflictError("a collection is running; wait for it to finish")
+
+    def _check_index(self, cs, index: int) -> None:
+        if not 0 <= index < len(cs):
+            raise DataError(f"sample {index} does not exist (the set has {len(cs)})",
+                            path=self.data)
 
     # ----- robot -----------------------------------------------------------------------
     def _tick(self) -> None:
@@ -188,21 +209,19 @@ class Session:
 
     def move(self, target: dict | list) -> dict:
         """Command the robot (checked by the driver) to a configuration (rad)."""
-        if self.job.running:
-            raise ConflictError("a collection is running; wait for it to finish")
         if isinstance(target, dict):
             q = target
         else:
             q = np.asarray(target, dtype=float)
         with self.lock:
+            self._no_job()
             self._tick()
             self.driver.command(q)
         return {"moving": True}
 
     def move_to_sample(self, index: int) -> dict:
         cs = self.read()
-        if not 0 <= index < len(cs):
-            raise DataError(f"sample {index} does not exist (the set has {len(cs)})", path=self.data)
+        self._check_index(cs, index)
         target = dict(zip(cs.joint_names, cs.joints[index]))
         if not all(np.isfinite(v) for v in target.values()):
             raise DataError(f"sample {index} has no joint angles", path=self.data)
@@ -239,11 +258,9 @@ class Session:
             else:
                 frame = self.driver.grab_frame()
         if self.simulated:
-            depth, _ = render_depth(scene, self.driver.camera, self._rng, noise)
+            depth, _ = render_depth(scene, self.driver.camera, self._new_rng(), noise)
         else:
-            depth = frame.depth
-            if depth is None:
-                raise RobotError("the robot's frames have no depth map")
+            depth = _depth_of(frame)
         seed = self.previous.predict(q[None]).points[0]
         res = self.finder.find(depth, seed)
         return Detection(res, q, time.monotonic(), time.perf_counter() - t0)
@@ -256,10 +273,11 @@ class Session:
         upd = self.updated.predict(q[None]).points[0]
         if self.simulated:
             from viscal.sim.scene import render_depth
-            depth, _ = render_depth(scene, self.preview, self._rng, None)
+            depth, _ = render_depth(scene, self.preview, self._new_rng(), None)
         else:
             with self.lock:
-                depth = self.driver.grab_frame().depth
+                frame = self.driver.grab_frame()
+            depth = _depth_of(frame)
         base = depth_to_bgr(depth, float(prev[2]))
         det = self.detection
         measured, stale, reason, age = None, False, "no measurement yet", None
@@ -291,9 +309,8 @@ class Session:
     def log_sample(self) -> dict:
         """GenVisCalData's "log": measure now (full resolution) and append to the set."""
         path = self._need_data()
-        if self.job.running:
-            raise ConflictError("a collection is running; wait for it to finish")
         with self.lock:
+            self._no_job()
             self._tick()
             q, stamp, frame, res = measure(self.robot, self.previous, self.finder)
             with SetWriter(path, self.previous.joint_names, {"robot": self.previous.name},
@@ -349,12 +366,12 @@ class Session:
             upd[ok] = self.updated.predict(q[ok]).points
         e_prev = np.linalg.norm(prev - cs.measured, axis=1)
         e_upd = np.linalg.norm(upd - cs.measured, axis=1)
-        px = lambda p: _vec(cam.project(p)) if np.all(np.isfinite(p)) and p[2] > 0 else None  # noqa: E731
+        m_px, p_px, u_px = (_pixels(cam, p) for p in (cs.measured, prev, upd))
         for i in range(len(cs)):
             info["samples"].append({
                 "index": i, "valid": bool(cs.valid[i]), "reason": cs.reason[i],
-                "measured_px": px(cs.measured[i]), "previous_px": px(prev[i]),
-                "updated_px": px(upd[i]), "error_previous": _num(e_prev[i]),
+                "measured_px": m_px[i], "previous_px": p_px[i],
+                "updated_px": u_px[i], "error_previous": _num(e_prev[i]),
                 "error_updated": _num(e_upd[i])})
         v = cs.valid & np.isfinite(e_prev)
         info.update(n=len(cs), n_valid=int(cs.valid.sum()),
@@ -365,8 +382,7 @@ class Session:
     def sample(self, index: int) -> dict:
         """RoboVisCal: one sample's numbers (SI)."""
         cs = self.read()
-        if not 0 <= index < len(cs):
-            raise DataError(f"sample {index} does not exist (the set has {len(cs)})", path=self.data)
+        self._check_index(cs, index)
         q = cs.joint_matrix(self.previous.joint_names)[index]
         has_q = bool(np.all(np.isfinite(q)))
         prev = self.previous.predict(q[None]).points[0] if has_q else np.full(3, np.nan)
@@ -398,7 +414,7 @@ class Session:
             qd = np.array([q[where[n]] for n in self.driver.joint_names])
             with self.lock:
                 scene = self.driver.scene(qd)
-            depth, _ = render_depth(scene, self.preview, self._rng, None)
+            depth, _ = render_depth(scene, self.preview, self._new_rng(), None)
             base = depth_to_bgr(depth, s["previous"][2] if s["previous"] else None)
             note = "image re-rendered by the simulator at this sample's joint angles"
         else:
@@ -419,34 +435,38 @@ class Session:
 
     def set_valid(self, index: int, valid: bool, reason: str = "") -> dict:
         """Mark a sample invalid (with a reason) or valid again; the file is rewritten
-        atomically and keeps every sample."""
-        if self.job.running:
-            raise ConflictError("a collection is running; wait for it to finish")
-        cs = self.read()
-        if not 0 <= index < len(cs):
-            raise DataError(f"sample {index} does not exist (the set has {len(cs)})", path=self.data)
-        if valid and not np.all(np.isfinite(cs.measured[index])):
-            raise DataError(f"sample {index} has no measurement; re-measure it instead",
-                            path=self.data)
+        atomically and keeps every sample.
+
+        The check for a collection, the read, the rewrite and the cache update hold
+        :attr:`lock`, as every other writer of the set does (logging, re-measuring, starting
+        a collection), so no appended row is lost to the rewrite. The cached set is changed
+        only after the file was written: a failed write leaves the pages showing the disk."""
         reason = " ".join(str(reason).split())[:200]
-        cs.valid[index] = bool(valid)
-        cs.reason[index] = "" if valid else (f"marked invalid in review: {reason}" if reason
-                                             else "marked invalid in review")
-        write_set(self.data, cs)
-        self._changed()
-        return self.sample(index)
+        with self.lock:
+            self._no_job()
+            cached = self.read()
+            cs = cached.subset(np.arange(len(cached)))  # a copy: the cache stays as on disk
+            self._check_index(cs, index)
+            if valid and not np.all(np.isfinite(cs.measured[index])):
+                raise DataError(f"sample {index} has no measurement; re-measure it instead",
+                                path=self.data)
+            cs.valid[index] = bool(valid)
+            cs.reason[index] = "" if valid else (f"marked invalid in review: {reason}" if reason
+                                                 else "marked invalid in review")
+            write_set(self.data, cs)
+            self._changed()
+            return self.sample(index)
 
     def remeasure(self, index: int) -> dict:
         """RoboVisCal: drive to the sample's configuration, measure again, replace it."""
-        if self.job.running:
-            raise ConflictError("a collection is running; wait for it to finish")
         path = self._need_data()
         with self.lock:
+            self._no_job()
             self._tick()
             res = remeasure(self.robot, self.previous, path, index, self.finder)
             q, _ = self._joints()
+            self._changed()
         self.detection = Detection(res, q, time.monotonic(), 0.0)
-        self._changed()
         return self.sample(index)
 
     # ----- jobs ------------------------------------------------------------------------
@@ -454,19 +474,17 @@ class Session:
         """SumVisCal: drive through the configurations and (re)measure every one into the
         set, in the background; progress in :attr:`job`."""
         path = self._need_data()
-        if self.job.running:
-            raise ConflictError("a collection is already running")
         from viscal.demo import shipped_configs_path
         cfg = self.configs or str(shipped_configs_path())
         configs, _ = read_configs(cfg, self.driver.joint_names)
-        if os.path.exists(path) and not resume:
-            backup = f"{path}.{time.strftime('%Y%m%d-%H%M%S')}.bak"
-            os.replace(path, backup)
-            msg = f"previous set kept as {backup}"
-        else:
+        with self.lock:
+            self._no_job()
             msg = ""
-        self.job = Job("collect", True, 0, len(configs), message=msg, started=time.time())
-        self._changed()
+            if os.path.exists(path) and not resume:
+                backup = _backup(path)
+                msg = f"previous set kept as {backup}"
+            self.job = Job("collect", True, 0, len(configs), message=msg, started=time.time())
+            self._changed()
 
         def on_sample(p: Progress) -> None:
             self.job.done, self.job.valid = p.done, p.valid
@@ -482,9 +500,10 @@ class Session:
             except (ViscalError, OSError) as exc:
                 self.job.error = str(exc)
             finally:
-                self.job.running = False
-                self.job.finished = time.time()
-                self._changed()
+                with self.lock:  # the set writer is closed: others may touch the set again
+                    self.job.running = False
+                    self.job.finished = time.time()
+                    self._changed()
         threading.Thread(target=run, name="viscal-collect", daemon=True).start()
         return self.job.as_dict()
 
@@ -494,9 +513,9 @@ class Session:
         from viscal.calibrate.engine import calibrate_set
         from viscal.report.summary import result_dict
 
-        if self.job.running:
-            raise ConflictError("a collection is running; wait for it to finish")
-        cs = self.read()
+        with self.lock:
+            self._no_job()
+            cs = self.read()
         res = calibrate_set(self.previous, cs, mode)
         self.updated = res.model
         self.last_result = (res, cs)
@@ -521,5 +540,40 @@ class Session:
                 "model_version": self.model_version, "updated_note": self.updated_note}
 
 
-def default_data_path(path: str | None) -> str | None:
-    return str(Path(path)) if path else None
+def _depth_of(frame) -> np.ndarray:
+    """The depth map of a real robot's frame; a clear RobotError when it has none."""
+    if frame.depth is None:
+        raise RobotError("the robot's frames have no depth map (the live view and the "
+                         "BallFinder need one)")
+    return frame.depth
+
+
+def _pixels(cam, points: np.ndarray) -> list:
+    """Pixel positions of (N, 3) eye-frame points in one projection; None for a point that
+    is not finite or not in front of the camera."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    ok = np.all(np.isfinite(points), axis=1)
+    ok[ok] = points[ok, 2] > 0
+    out: list = [None] * len(points)
+    if ok.any():
+        uv = np.asarray(cam.project(points[ok]), dtype=float).reshape(-1, 2)
+        for i, p in zip(np.flatnonzero(ok), uv):
+            out[i] = _vec(p)
+    return out
+
+
+def _backup(path: str) -> str:
+    """Move the set at ``path`` aside under a new unique name in its folder
+    (``SET.csv.<time>.<random>.bak``) and return that name."""
+    folder, name = os.path.split(os.path.abspath(path))
+    backup = None
+    try:
+        fd, backup = tempfile.mkstemp(prefix=f"{name}.{time.strftime('%Y%m%d-%H%M%S')}.",
+                                      suffix=".bak", dir=folder)
+        os.close(fd)
+        os.replace(path, backup)
+    except OSError as exc:
+        if backup is not None and os.path.exists(backup) and os.path.exists(path):
+            os.unlink(backup)  # the empty placeholder; the set itself did not move
+        raise DataError(f"cannot keep the previous set: {exc.strerror or exc}", path=path) from None
+    return backup
