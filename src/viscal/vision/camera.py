@@ -566,23 +566,10 @@ def load_stereo_rig(path: str | Path, *, baseline: float | None = None) -> Stere
 
 
 def save_camera(path: str | Path, camera: PinholeCamera, *, baseline: float | None = None) -> None:
-    """Write our camera YAML (atomically: a temporary file renamed over ``path``)."""
-    import os
-    import tempfile
-
+    """Write our camera YAML atomically (temporary file, fsync, rename)."""
     import yaml
 
-    p = Path(path)
+    from viscal.fileio import atomic_write_text
     text = ("# viscal camera: pinhole intrinsics in px, image size in px, baseline in m\n"
             + yaml.safe_dump(camera_to_dict(camera, baseline), sort_keys=False))
-    fd, tmp = tempfile.mkstemp(prefix=p.name + ".", suffix=".tmp", dir=p.parent or ".")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    atomic_write_text(path, text, VisionError)

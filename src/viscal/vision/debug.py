@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from viscal.errors import VisionError
+from viscal.fileio import atomic_write_bytes
 from viscal.vision.ballfinder import BallResult
 from viscal.vision.camera import PinholeCamera
 
@@ -161,5 +162,7 @@ def write_debug_png(path: str | Path, depth: np.ndarray, camera: PinholeCamera,
         raise VisionError("the debug image must be a .png file", path=str(path))
     if p.parent and not p.parent.exists():
         raise VisionError("the debug image's folder does not exist", path=str(path))
-    if not cv2.imwrite(str(p), img):
-        raise VisionError("cannot write the debug image", path=str(path))
+    ok, png = cv2.imencode(".png", img)
+    if not ok:
+        raise VisionError("cannot encode the debug image", path=str(path))
+    atomic_write_bytes(p, png.tobytes(), VisionError)

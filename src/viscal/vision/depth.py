@@ -11,14 +11,14 @@ On disk:
 
 from __future__ import annotations
 
-import os
-import tempfile
+import io
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from viscal.errors import VisionError
+from viscal.fileio import atomic_write_bytes
 from viscal.vision.camera import PinholeCamera, StereoRig
 
 __all__ = ["read_depth", "write_depth", "normalize_depth", "SGBMParams", "compute_disparity",
@@ -99,30 +99,24 @@ def write_depth(path: str | Path, depth: np.ndarray, *, depth_scale: float = 0.0
     z = np.asarray(depth, dtype=np.float64)
     if z.ndim != 2:
         raise VisionError(f"a depth map must be 2-D, got shape {z.shape}", path=str(path))
-    fd, tmp = tempfile.mkstemp(prefix=p.name + ".", suffix=ext, dir=p.parent if str(p.parent) else ".")
-    os.close(fd)
-    try:
-        if ext in _PNG:
-            units = np.where(np.isfinite(z) & (z > 0), np.rint(z / depth_scale), 0)
-            if units.max(initial=0) > 65535:
-                raise VisionError(f"depth beyond {65535 * depth_scale:g} m does not fit 16UC1",
-                                  path=str(path))
-            ok = cv2.imwrite(tmp, units.astype(np.uint16))
-        elif ext in _TIFF:
-            ok = cv2.imwrite(tmp, z.astype(np.float32))
-        elif ext in _NPY:
-            with open(tmp, "wb") as fh:
-                np.save(fh, z.astype(np.float32))
-            ok = True
-        else:
-            raise VisionError(f"unknown depth format {ext!r} (.png, .npy, .tif, .tiff)",
+    if ext in _PNG:
+        units = np.where(np.isfinite(z) & (z > 0), np.rint(z / depth_scale), 0)
+        if units.max(initial=0) > 65535:
+            raise VisionError(f"depth beyond {65535 * depth_scale:g} m does not fit 16UC1",
                               path=str(path))
-        if not ok:
-            raise VisionError("cannot write depth image", path=str(path))
-        os.replace(tmp, p)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        ok, buf = cv2.imencode(".png", units.astype(np.uint16))
+    elif ext in _TIFF:
+        ok, buf = cv2.imencode(".tiff", z.astype(np.float32))
+    elif ext in _NPY:
+        fh = io.BytesIO()
+        np.save(fh, z.astype(np.float32))
+        ok, buf = True, np.frombuffer(fh.getvalue(), dtype=np.uint8)
+    else:
+        raise VisionError(f"unknown depth format {ext!r} (.png, .npy, .tif, .tiff)",
+                          path=str(path))
+    if not ok:
+        raise VisionError("cannot encode the depth image", path=str(path))
+    atomic_write_bytes(p, buf.tobytes(), VisionError)
 
 
 def read_image(path: str | Path, camera: PinholeCamera | None = None) -> np.ndarray:
