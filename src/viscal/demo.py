@@ -198,13 +198,20 @@ def run_demo(args) -> int:
     rows = [("IV-A nominal, training", full.before["mean"], PAPER["IV-A before"]),
             ("IV-A full, training", full.after["mean"], PAPER["IV-A after"]),
             ("IV-A full, held-out", _err(full.model, test0)["mean"], None),
+            ("IV-A true model, held-out (floor)", _err(src.truth(0), test0)["mean"], None),
             ("IV-B before daily, training", daily.before["mean"], PAPER["IV-B before"]),
             ("IV-B daily, training", daily.after["mean"], PAPER["IV-B after"]),
             ("IV-C daily, training", split.after["mean"], PAPER["IV-C train"]),
-            ("IV-C daily, held-out", _err(split.model, second)["mean"], PAPER["IV-C test"])]
+            ("IV-C daily, held-out", _err(split.model, second)["mean"], PAPER["IV-C test"]),
+            ("IV-C true model, held-out (floor)", _err(src.truth(1), second)["mean"], None)]
     lines = [f"=== Summary (mean distance error, cm; {src.note}) ===",
-             f"  {'experiment':<30}{'viscal':>8}{'paper':>8}"]
-    lines += [f"  {label:<30}{v * 100:8.2f}{'' if p is None else f'{p:8.2f}'}" for label, v, p in rows]
+             f"  {'experiment':<36}{'viscal':>8}{'paper':>8}"]
+    lines += [f"  {label:<36}{v * 100:8.2f}{'' if p is None else f'{p:8.2f}'}" for label, v, p in rows]
+    lines.append("  (floor: the simulated truth's own error on the same measurements, i.e. the "
+                 "measurement noise;\n   full held-out / floor = "
+                 f"{_err(full.model, test0)['mean'] / _err(src.truth(0), test0)['mean']:.3f}, "
+                 f"IV-C daily held-out / floor = "
+                 f"{_err(split.model, second)['mean'] / _err(src.truth(1), second)['mean']:.3f})")
     seconds = time.perf_counter() - t0
     if src.breakdown():
         lines.append(f"\nCollection time: {src.breakdown()}")
