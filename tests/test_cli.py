@@ -141,7 +141,7 @@ def test_kinematic_demo_reports_honest_numbers(tmp_path):
         assert needle in r.stdout
     assert (tmp_path / "demo" / "full.yaml").exists()
     summary = r.stdout.split("=== Summary")[1]
-    vals = {l[:38].strip(): float(l[38:46]) for l in summary.splitlines()[2:11]}
+    vals = {l[:38].strip(): float(l[38:46]) for l in summary.splitlines()[2:13]}
     assert vals["IV-A nominal, training"] > 8
     assert vals["IV-A full, held-out"] < 1.1 * 1.596 * 1.0 + 0.2
     assert vals["IV-C daily, held-out"] < 2.0
