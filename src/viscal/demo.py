@@ -195,32 +195,30 @@ def run_demo(args) -> int:
                    ("report-IV-B-daily", daily, day1, None),
                    ("report-IV-C-daily", split, first, (_err(full.model, second),
                                                           _err(split.model, second)))])
-    best_full = calibrate_set(src.truth(0), train, "full")
-    best_daily = calibrate_set(src.truth(1), first, "daily")
+    complete = calibrate_set(nominal, train, "complete")
     rows = [("IV-A nominal, training", full.before["mean"], PAPER["IV-A before"]),
             ("IV-A full, training", full.after["mean"], PAPER["IV-A after"]),
             ("IV-A full, held-out", _err(full.model, test0)["mean"], None),
+            ("IV-A complete, held-out", _err(complete.model, test0)["mean"], None),
             ("IV-A true model, held-out (floor)", _err(src.truth(0), test0)["mean"], None),
-            ("IV-A full from the truth, held-out", _err(best_full.model, test0)["mean"], None),
             ("IV-B before daily, training", daily.before["mean"], PAPER["IV-B before"]),
             ("IV-B daily, training", daily.after["mean"], PAPER["IV-B after"]),
             ("IV-C daily, training", split.after["mean"], PAPER["IV-C train"]),
             ("IV-C daily, held-out", _err(split.model, second)["mean"], PAPER["IV-C test"]),
-            ("IV-C true model, held-out (floor)", _err(src.truth(1), second)["mean"], None),
-            ("IV-C daily from the truth, held-out", _err(best_daily.model, second)["mean"], None)]
+            ("IV-C true model, held-out (floor)", _err(src.truth(1), second)["mean"], None)]
     lines = [f"=== Summary (mean distance error, cm; {src.note}) ===",
              f"  {'experiment':<36}{'viscal':>8}{'paper':>8}"]
     lines += [f"  {label:<36}{v * 100:8.2f}{'' if p is None else f'{p:8.2f}'}" for label, v, p in rows]
     ratio = lambda m, ref, cs: _err(m, cs)["mean"] / _err(ref, cs)["mean"]  # noqa: E731
     lines.append(
         "  floor: the simulated truth's own error on the same measurements (the measurement\n"
-        "  noise); 'from the truth': the same calibration started at the true parameters, the\n"
-        "  best that mode can do, since the simulated robot also has errors (1 mm, 0.1 deg in\n"
-        "  DH alphas, base and camera mounting) that no full or daily calibration can absorb.\n"
-        f"  held-out / floor: full {ratio(full.model, src.truth(0), test0):.3f}, daily "
-        f"{ratio(split.model, src.truth(1), second):.3f}; held-out / from the truth: full "
-        f"{ratio(full.model, best_full.model, test0):.3f}, daily "
-        f"{ratio(split.model, best_daily.model, second):.3f}")
+        "  noise). The simulated robot also has as-built errors (1 mm, 0.1 deg in the DH alphas,\n"
+        "  base transforms and camera mounting) that a full or daily calibration, as the paper\n"
+        "  defines them, cannot absorb; a complete calibration can, at the price of more\n"
+        "  parameters (39 for 67 samples: with noisy samples it pays in variance instead).\n"
+        f"  held-out / floor: full {ratio(full.model, src.truth(0), test0):.3f}, complete "
+        f"{ratio(complete.model, src.truth(0), test0):.3f}, daily (IV-C) "
+        f"{ratio(split.model, src.truth(1), second):.3f}")
     seconds = time.perf_counter() - t0
     if src.breakdown():
         lines.append(f"\nCollection time: {src.breakdown()}")
