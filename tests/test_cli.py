@@ -140,8 +140,8 @@ def test_kinematic_demo_reports_honest_numbers(tmp_path):
                    "vs simulated truth"):
         assert needle in r.stdout
     assert (tmp_path / "demo" / "full.yaml").exists()
-    summary = r.stdout.split("=== Summary")[1]
-    vals = {l[:38].strip(): float(l[38:46]) for l in summary.splitlines()[2:13]}
+    res = json.loads((tmp_path / "demo" / "results.json").read_text())
+    vals = {row["experiment"]: row["viscal_m"] * 100 for row in res["summary"]}
     assert vals["IV-A nominal, training"] > 8
     assert vals["IV-A full, held-out"] < 1.1 * 1.596 * 1.0 + 0.2
     assert vals["IV-C daily, held-out"] < 2.0
