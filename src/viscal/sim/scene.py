@@ -125,6 +125,11 @@ class Capsule:
         c = 0.5 * (self.p0 + self.p1)
         return c, 0.5 * float(np.linalg.norm(self.p1 - self.p0)) + self.radius
 
+    def hull(self) -> np.ndarray:
+        """Points whose convex hull contains the capsule: the cubes around its end spheres."""
+        cube = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+        return np.concatenate([self.p0 + self.radius * cube, self.p1 + self.radius * cube])
+
     def intersect(self, o, D):
         L = float(np.linalg.norm(self.p1 - self.p0))
         t = np.minimum(Sphere(self.p0, self.radius).intersect(o, D),
@@ -218,6 +223,11 @@ class Box:
 
     def bound(self):
         return self.center, float(np.linalg.norm(self.half_extents))
+
+    def hull(self) -> np.ndarray:
+        """Points whose convex hull contains the box: its 8 corners."""
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+        return self.center + (signs * self.half_extents) @ self.rotation.T
 
     def intersect(self, o, D):
         R = self.rotation
@@ -345,6 +355,27 @@ class Scene:
                      tuple(map(mv, self.occluders)))
 
 
+def _window(solid, camera: PinholeCamera, origin: np.ndarray, pad: int = 2):
+    """Pixel window (u0, v0, u1, v1) that contains the solid's image, or None: from the
+    projected convex-hull points where a solid has them and they are all in front of the
+    camera (a box or a capsule seen at an angle covers far less than its bounding
+    sphere), else from the bounding sphere; the whole image for unbounded solids."""
+    b = solid.bound()
+    if b is None:
+        return (0, 0, camera.width, camera.height)
+    hull = getattr(solid, "hull", None)
+    if hull is not None and not camera.distortion:
+        pts = hull() - origin
+        if (pts[:, 2] > 1e-3).all():
+            uv = camera.project(pts)
+            u0 = max(0, int(math.floor(uv[:, 0].min())) - pad)
+            v0 = max(0, int(math.floor(uv[:, 1].min())) - pad)
+            u1 = min(camera.width, int(math.ceil(uv[:, 0].max())) + pad + 1)
+            v1 = min(camera.height, int(math.ceil(uv[:, 1].max())) + pad + 1)
+            return (u0, v0, u1, v1) if u0 < u1 and v0 < v1 else None
+    return camera.sphere_window(b[0] - origin, b[1], pad=pad)
+
+
 def _cast(solids, camera: PinholeCamera, origin: np.ndarray, want_normals: bool = False):
     """z-buffer of the scene seen from a camera with the given optical centre (eye frame).
 
@@ -357,13 +388,9 @@ def _cast(solids, camera: PinholeCamera, origin: np.ndarray, want_normals: bool 
     label = np.zeros((H, W), np.uint8)
     index = np.full((H, W), -1, np.int32)
     for i, (lab, solid) in enumerate(solids):
-        b = solid.bound()
-        if b is None:
-            win = (0, 0, W, H)
-        else:
-            win = camera.sphere_window(b[0] - origin, b[1], pad=2)
-            if win is None:
-                continue
+        win = _window(solid, camera, origin)
+        if win is None:
+            continue
         u0, v0, u1, v1 = win
         r = rays[v0:v1, u0:u1].reshape(-1, 2)
         D = np.empty((r.shape[0], 3))
