@@ -180,3 +180,17 @@ def test_solid_validation():
         Box([0, 0, 0], [1, 1, 0])
     with pytest.raises(VisionError):
         Scene([0, 0, 1], 0.0)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_hull_windows_render_exactly_what_full_windows_do(seed, monkeypatch):
+    """Rendering each solid only inside its projected hull's window loses no pixel."""
+    import viscal.sim.scene as scene_mod
+    cam = PinholeCamera(320, 240, 262.5, 262.5, 159.5, 119.5)
+    rng = np.random.default_rng(seed)
+    sc = random_scene(rng, cam, fixture_radius=0.035, distance=(0.4, 1.2), n_clutter=6)
+    fast, t_fast = render_depth(sc, cam, np.random.default_rng(0), None)
+    monkeypatch.setattr(scene_mod, "_window", lambda s, c, o, pad=2: (0, 0, c.width, c.height))
+    slow, t_slow = render_depth(sc, cam, np.random.default_rng(0), None)
+    np.testing.assert_array_equal(np.nan_to_num(fast, nan=-1), np.nan_to_num(slow, nan=-1))
+    np.testing.assert_array_equal(t_fast.labels, t_slow.labels)
