@@ -9,7 +9,8 @@ Modes:
 
 * ``daily``    -- the joint-angle offsets (group ``offsets``), the paper's II-B;
 * ``full``     -- offsets plus every DH length that is not zero and every DH angle that is
-  not 0 or +-90 deg, with the model's designed ties (the paper's II-C);
+  not 0 or +-90 deg, with the model's designed ties (the paper's II-C); on URDF chains,
+  offsets plus every origin correction and the target offset;
 * ``complete`` -- every parameter: DH, base transforms, camera mounting, fixture offset;
   identifiability analysis then keeps those the data can determine;
 * ``custom``   -- names the user frees: group names (``offsets``, ``geometry``, ``base``,
@@ -26,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from viscal.errors import CalibrationError
-from viscal.kinematics.elements import Tie
+from viscal.kinematics.elements import Tie, URDFJoint
 from viscal.kinematics.model import RobotModel
 
 MODES = ("daily", "full", "complete", "custom")
@@ -144,8 +145,13 @@ def select(model: RobotModel, mode: str, free: list[str] | None = None,
         # designed zeros and right angles stay fixed; a calibrated model (--initial) whose
         # values moved a little off them (< 1 mm, < 1 deg) frees the same parameters
         names = []
+        urdf = {e.name for c in model.chains.values() for e in c.elements if isinstance(e, URDFJoint)}
         for i, v in zip(model.infos, model.values):
             if i.group == "offsets":
+                names.append(i.name)
+            elif i.element in urdf or (urdf and i.chain is None):
+                # URDF chains: every origin correction and the target offset (the DH rule of
+                # designed zeros and right angles has no meaning for origin corrections)
                 names.append(i.name)
             elif i.group == "geometry" and i.field in ("d", "a") and abs(v) >= 1e-3:
                 names.append(i.name)
