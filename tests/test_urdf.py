@@ -102,8 +102,9 @@ def test_export_edits_only_origins_and_round_trips(tiago, data, tmp_path):
     assert len(changed) == len(edited)
     assert all("<origin" in a and "<origin" in b for a, b in changed)
     back = model_from_urdf(out, "xtion_rgb_optical_frame", "hand_tool_link", target_pose=True)
-    fix = back.with_values(np.where([n.startswith("fixture.") for n in back.names],
-                                    res.model.values, back.values))
+    fix = back.with_target_orientation(res.model.target_rotation())   # the board's pose
+    fix = fix.with_values(np.where([n in ("fixture.x", "fixture.y", "fixture.z") for n in fix.names],
+                                   res.model.values, fix.values))
     q = data.joints[:50]
     a, b = res.model.predict(q, orientation=True), fix.predict(q, orientation=True)
     np.testing.assert_allclose(b.points, a.points, atol=1e-9)
@@ -174,3 +175,23 @@ def test_cli_model_convert(tmp_path):
                         tmp_path / "b-dh.yaml"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "θ_j (deg)" in r.stdout and "(checked)" in r.stdout
+
+
+def test_target_orientation_reparameterisation_keeps_predictions(tiago):
+    from scipy.spatial.transform import Rotation
+    rng = np.random.default_rng(5)
+    m = tiago.with_values(tiago.values + np.where(
+        [n.startswith("fixture.r") for n in tiago.names], rng.normal(0, 1.0, tiago.n_params), 0.0))
+    rot = Rotation.from_rotvec(rng.normal(0, 1.5, 3)).as_matrix()
+    m2 = m.with_target_orientation(rot)
+    np.testing.assert_allclose(m2.target_rotation(), rot, atol=1e-12)
+    assert (m2.fixture.rx, m2.fixture.ry, m2.fixture.rz) == (0.0, 0.0, 0.0)
+
+
+def test_pose_calibration_determines_the_board_orientation(tiago, data):
+    res = calibrate_set(tiago, data, "custom", select(tiago, "custom",
+                                                      free=["offsets", "camera", "target"]))
+    sig = {p.name: p.sigma for p in res.parameters}
+    # started from the data's mean board orientation: no gimbal lock, each angle to < 0.5 deg
+    assert max(sig["fixture.rx"], sig["fixture.ry"], sig["fixture.rz"]) < np.radians(0.5)
+    assert np.degrees(res.rotation["after"]["rms"]) < 3

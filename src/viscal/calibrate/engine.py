@@ -288,6 +288,16 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
         rot = Rotation.from_rotvec(rotations).as_matrix()
     data = _Data(q, measured, rot, opts.rotation_weight or 0.1)
     sel = selection or select(model, mode)
+    fixture_rot = {f"{model.fixture.name}.{k}" for k in ("rx", "ry", "rz")}
+    if rot is not None and fixture_rot & set(sel.free):
+        # the target's orientation on the hand is a nuisance nobody knows beforehand: start
+        # from the mean of what the measurements say (its correction parameters are then
+        # small, far from the roll-pitch-yaw gimbal lock)
+        r_pred = model.predict(q, orientation=True).rotations
+        r_hand = r_pred @ model.target_rotation().T
+        est = Rotation.from_matrix(np.swapaxes(r_hand, 1, 2) @ rot).mean().as_matrix()
+        model = model.with_target_orientation(est)
+        sel = Selection(model, list(sel.free), list(sel.ties))
     ids = np.arange(len(q)) if sample_ids is None else np.asarray(sample_ids)
     n_eq = data.width * len(q)
     if n_eq < len(sel) and mode != "complete":

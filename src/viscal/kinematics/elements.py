@@ -117,8 +117,10 @@ class FixedTransform:
 class Fixture:
     """The calibration target at (x, y, z) m in the frame at the end of the arm chain (the
     hand frame): a sphere's centre (``radius`` m, used by vision only), or, with an
-    orientation (rx, ry, rz rad, URDF roll-pitch-yaw), a target frame such as a
-    chessboard whose full pose is measured."""
+    orientation, a target frame such as a chessboard whose full pose is measured. The
+    orientation is a nominal roll-pitch-yaw ``rpy0`` (rad, constants) followed by a small
+    correction ``Rz(rz) Ry(ry) Rx(rx)`` (the parameters), so that a board held near
+    pitch +-90 deg is no gimbal lock for the calibration."""
 
     name: str = "fixture"
     x: float = 0.0
@@ -128,6 +130,7 @@ class Fixture:
     rx: float | None = None
     ry: float | None = None
     rz: float | None = None
+    rpy0: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def oriented(self) -> bool:
@@ -140,7 +143,13 @@ class Fixture:
         return out
 
     def op_specs(self) -> list[OpSpec]:
-        return _six_ops(("x", "y", "z", "rz", "ry", "rx"))[:6 if self.oriented else 3]
+        ops = _six_ops(("x", "y", "z", "rz", "ry", "rx"))
+        if not self.oriented:
+            return ops[:3]
+        r, p, w = self.rpy0
+        nominal = [(k, a, None, False, float(v)) for k, a, v in
+                   (("r", "z", w), ("r", "y", p), ("r", "x", r)) if v != 0.0]
+        return ops[:3] + nominal + ops[3:]
 
 
 # (kind 'r' | 't', local axis 'x' | 'y' | 'z', parameter field or None for a constant,

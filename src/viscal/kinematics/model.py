@@ -118,8 +118,9 @@ class RobotModel:
             infos.append(ParamInfo(pname, kind, "target", None, self.fixture.name, fname))
         lookup = {f: first + k for k, (f, _, _) in enumerate(self.fixture.fields())}
         self._target_ops = self._ops[self.arm] + [
-            Op(kind=kind, axis=AXES[axis], param=lookup[fname])
-            for kind, axis, fname, _, _ in self.fixture.op_specs()]
+            Op(kind=kind, axis=AXES[axis], param=lookup[fname] if fname is not None else None,
+               const=const)
+            for kind, axis, fname, _, const in self.fixture.op_specs()]
         self._fixture_index = first
         self.names: list[str] = names
         self.values: np.ndarray = np.array(values)
@@ -184,6 +185,26 @@ class RobotModel:
                 setattr(elements[(info.chain, info.element)], info.field, float(v))
         new._compile()
         return new
+
+    def with_target_orientation(self, rotation: np.ndarray) -> "RobotModel":
+        """A copy whose oriented target has nominal orientation ``rotation`` (3x3, in the hand
+        frame) and zero correction: the same model re-parameterised around a better
+        starting point (e.g. estimated from pose measurements)."""
+        if not self.fixture.oriented:
+            raise ModelError(f"model {self.name!r} has a point target, not an oriented one")
+        f = FixedTransform.from_matrix("t", np.block([[rotation, np.zeros((3, 1))],
+                                                      [np.zeros((1, 3)), np.ones((1, 1))]]))
+        new = self.with_values(self.values)
+        new.fixture.rpy0 = (f.rx, f.ry, f.rz)
+        new.fixture.rx = new.fixture.ry = new.fixture.rz = 0.0
+        new._compile()
+        return new
+
+    def target_rotation(self, params: np.ndarray | None = None) -> np.ndarray:
+        """The target frame's rotation in the hand frame (3x3)."""
+        p = self.values if params is None else params
+        ops = self._target_ops[len(self._ops[self.arm]):]
+        return forward(ops, p, np.zeros((1, len(self.joint_names))), keep=False).rot[0]
 
     # ----- kinematics --------------------------------------------------------------------
     def check_joints(self, q: np.ndarray) -> np.ndarray:

@@ -117,7 +117,7 @@ def dh_from_urdf(model: RobotModel, name: str | None = None) -> RobotModel:
     chains = {c: ChainSpec(c, _dh_chain(c, model, c)) for c in (model.arm, model.head)}
     f = model.fixture
     out = RobotModel(name=name or f"{model.name} (DH)", chains=chains,
-                     fixture=Fixture(f.name, f.x, f.y, f.z, f.radius, f.rx, f.ry, f.rz),
+                     fixture=Fixture(f.name, f.x, f.y, f.z, f.radius, f.rx, f.ry, f.rz, f.rpy0),
                      arm=model.arm, head=model.head,
                      description=f"standard DH of {model.name}",
                      base_names=(f"{model.arm}_base", f"{model.head}_base"),
@@ -201,9 +201,11 @@ def urdf_from_dh(model: RobotModel, base_link: str = "base") -> str:
         links.append(end)
         if cname == model.arm:
             f = model.fixture
-            target = FixedTransform("t", f.x, f.y, f.z, f.rx or 0.0, f.ry or 0.0, f.rz or 0.0)
-            joints.append(_fixed_joint(f"{cname}_target_joint", end, f"{cname}_target",
-                                       _element_matrix(target)))
+            t = np.eye(4)
+            t[:3, 3] = (f.x, f.y, f.z)
+            if f.oriented:
+                t[:3, :3] = model.target_rotation()
+            joints.append(_fixed_joint(f"{cname}_target_joint", end, f"{cname}_target", t))
             links.append(f"{cname}_target")
     body = "\n".join(f"  <link name={quoteattr(l)}/>" for l in links) + "\n" + "\n".join(joints)
     return (f'<?xml version="1.0"?>\n<!-- {model.name}: written by viscal model convert; '

@@ -61,7 +61,8 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
         "arm": model.arm,
         "head": model.head,
         "fixture": {"name": f.name, "x": f.x, "y": f.y, "z": f.z, "radius": f.radius,
-                    **({"rx": f.rx, "ry": f.ry, "rz": f.rz} if f.oriented else {})},
+                    **({"rpy0": [float(v) for v in f.rpy0], "rx": f.rx, "ry": f.ry, "rz": f.rz}
+                       if f.oriented else {})},
         "base_transforms": list(model.base_names),
         "camera_transforms": list(model.camera_names),
         "chains": chains,
@@ -174,7 +175,7 @@ _DH = {"dh", "convention", "theta", "d", "a", "alpha", "beta", "joint", "type", 
 _FIXED = {"fixed", "x", "y", "z", "rx", "ry", "rz"}
 _URDF = {"urdf", "type", "xyz", "rpy", "axis", "joint", "limits", "offset", "group",
          "dx", "dy", "dz", "drx", "dry", "drz"}
-_FIXTURE = {"name", "x", "y", "z", "radius", "rx", "ry", "rz"}
+_FIXTURE = {"name", "x", "y", "z", "radius", "rx", "ry", "rz", "rpy0"}
 _TIE = {"follower", "leader", "factor"}
 
 
@@ -295,6 +296,9 @@ def load_model(path: str | Path) -> RobotModel:
     if "rx" in doc.data["fixture"]:
         fixture.rx, fixture.ry, fixture.rz = (
             _angle_check(doc, fw, k, doc.get(fw, k, float)) for k in ("rx", "ry", "rz"))
+        fixture.rpy0 = _vector(doc, fw, "rpy0", [0, 0, 0])
+        for v in fixture.rpy0:
+            _angle_check(doc, fw, "rpy0", v)
     ties = []
     for i, t in enumerate(doc.get((), "ties", list, [])):
         w = ("ties", i)
