@@ -23,7 +23,7 @@ import numpy as np
 import yaml
 
 from viscal.errors import DataError
-from viscal.fileio import atomic_write_text
+from viscal.fileio import atomic_write_text, compose_yaml
 
 SCHEMA_KEY = "viscal-configurations"
 SCHEMA = 1
@@ -51,12 +51,7 @@ def read_configs(path: str | Path, joint_names: list[str]) -> tuple[np.ndarray, 
         text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise DataError(f"cannot read configuration file: {exc.strerror or exc}", path=path) from None
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise DataError(f"not valid YAML: {getattr(exc, 'problem', exc)}", path=path,
-                        line=mark.line + 1 if mark else None) from None
+    root = compose_yaml(text, path, DataError)
     if not isinstance(root, yaml.MappingNode):
         raise DataError("a configuration file is a YAML mapping", path=path)
     doc = yaml.safe_load(text)

@@ -15,7 +15,7 @@ from typing import Any
 import yaml
 
 from viscal.errors import ModelError
-from viscal.fileio import atomic_write_text
+from viscal.fileio import atomic_write_text, compose_yaml
 from viscal.kinematics.elements import ChainSpec, DHJoint, Fixture, FixedTransform, Tie, URDFJoint
 from viscal.kinematics.model import RobotModel
 
@@ -88,12 +88,7 @@ class _Located:
     def __init__(self, text: str, path: str):
         self.path = path
         self.lines: dict[tuple, int] = {}
-        try:
-            node = yaml.compose(text, Loader=yaml.SafeLoader)
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            raise ModelError(f"not valid YAML: {getattr(exc, 'problem', exc)}", path=path,
-                             line=mark.line + 1 if mark else None) from None
+        node = compose_yaml(text, path, ModelError)
         if node is None:
             raise ModelError("empty model file", path=path)
         self.data = self._build(node, ())
