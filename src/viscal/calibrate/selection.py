@@ -79,9 +79,6 @@ class Selection:
         return Selection(self.model, [n for n in self.free if n in ks],
                          [t for t in self.ties if t.leader in ks])
 
-    def followers_of(self, leader: str) -> list[Tie]:
-        return [t for t in self.ties if t.leader == leader]
-
     def priority(self) -> list[float]:
         """Rank of each free parameter when confounded ones compete (lower is kept): by
         group, and within the target group the fixture's own offset first."""

@@ -132,15 +132,3 @@ def rotation_matrix(axis: int, angle: float) -> np.ndarray:
     r[j, i] = s
     r[i, j] = -s
     return r
-
-
-def transform_from_ops(ops: list[Op], params: np.ndarray, q: np.ndarray | None = None) -> np.ndarray:
-    """4x4 homogeneous transforms (N, 4, 4) of a chain; a convenience for export and tests."""
-    if q is None:
-        q = np.zeros((1, max([op.joint for op in ops if op.joint is not None], default=-1) + 1))
-    fr = forward(ops, params, q, keep=False)
-    t = np.zeros((q.shape[0], 4, 4))
-    t[:, :3, :3] = fr.rot
-    t[:, :3, 3] = fr.pos
-    t[:, 3, 3] = 1.0
-    return t
