@@ -251,6 +251,26 @@ def _nelder_mead(prob: _Problem, x0: np.ndarray, opts: Options) -> np.ndarray:
     return x0 + best * scale
 
 
+def _inliers(r_pos: np.ndarray, r_rot: np.ndarray | None, mask: np.ndarray,
+             k: float) -> tuple[np.ndarray, dict[int, str]]:
+    """Samples whose residual distance (and rotation angle) stay within ``k`` robust
+    per-axis standard deviations of the current inliers', and why each other one fails."""
+    sig = _robust_sigma(r_pos[mask])
+    dist = np.linalg.norm(r_pos, axis=1)
+    keep = dist <= k * sig
+    why = {int(i): f"residual {dist[i] * 100:.2f} cm > {k:g} x robust sigma "
+                   f"{sig * 100:.2f} cm per axis" for i in np.flatnonzero(~keep)}
+    if r_rot is not None:
+        sig_r = _robust_sigma(r_rot[mask])
+        ang = np.linalg.norm(r_rot, axis=1)
+        bad = (ang > k * sig_r) & keep
+        why.update({int(i): f"rotation residual {math.degrees(ang[i]):.2f} deg > {k:g} x "
+                            f"robust sigma {math.degrees(sig_r):.2f} deg per axis"
+                    for i in np.flatnonzero(bad)})
+        keep &= ~bad
+    return keep, why
+
+
 def _prior_sigma(model: RobotModel, name: str, opts: Options) -> float:
     kind = model.infos[model.index[name]].kind
     return opts.prior_sigma_angle if kind == ANGLE else opts.prior_sigma_length
@@ -346,20 +366,7 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
             nfev += prob.nfev
         # 2. outlier rejection, iterated to a stable inlier set
         for _ in range(10 if opts.reject else 0):
-            r_pos, r_rot = prob.all_residuals(x)
-            sig = _robust_sigma(r_pos[mask])
-            worst = np.linalg.norm(r_pos, axis=1)
-            new_mask = worst <= opts.reject_k * sig
-            why = {int(i): f"residual {worst[i] * 100:.2f} cm > {opts.reject_k:g} x "
-                           f"robust sigma {sig * 100:.2f} cm per axis" for i in np.flatnonzero(~new_mask)}
-            if r_rot is not None:
-                sig_r = _robust_sigma(r_rot[mask])
-                ang = np.linalg.norm(r_rot, axis=1)
-                bad_r = (ang > opts.reject_k * sig_r) & new_mask
-                why.update({int(i): f"rotation residual {math.degrees(ang[i]):.2f} deg > "
-                                    f"{opts.reject_k:g} x robust sigma {math.degrees(sig_r):.2f} deg per axis"
-                            for i in np.flatnonzero(bad_r)})
-                new_mask &= ~bad_r
+            new_mask, why = _inliers(*prob.all_residuals(x), mask, opts.reject_k)
             if new_mask.sum() < (1 - opts.max_reject_fraction) * len(q):
                 message = (f"outlier rejection stopped: more than {opts.max_reject_fraction:.0%} "
                            "of the samples would be rejected")
