@@ -11,11 +11,11 @@ from viscal.calibrate.engine import LOSSES, SOLVERS, Options, calibrate_set
 from viscal.calibrate.evaluate import distances, stats
 from viscal.calibrate.selection import MODES, read_selection_file, select
 from viscal.dataset import read_set, train_test_split
-from viscal.errors import CalibrationError, ModelError
+from viscal.errors import CalibrationError
 from viscal.report.html import add_report_option, write_report
 from viscal.report.summary import result_dict, result_text
 from viscal.report.tables import error_line
-from viscal.robots import load_model, load_robot, save_model
+from viscal.robots import load_robot_and_initial, save_model
 
 
 def _csv_list(text: str | None) -> list[str]:
@@ -23,14 +23,7 @@ def _csv_list(text: str | None) -> list[str]:
 
 
 def _model(args):
-    model = load_robot(args.robot)
-    if getattr(args, "initial", None):
-        init = load_model(args.initial)
-        if init.names != model.names:
-            raise ModelError(f"initial model {args.initial!r} does not have the parameters of "
-                             f"robot {args.robot!r}", path=args.initial)
-        model = init
-    return model
+    return load_robot_and_initial(args.robot, getattr(args, "initial", None))
 
 
 def _test_stats(model, calibrated, cs):

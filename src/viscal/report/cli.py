@@ -2,22 +2,15 @@
 
 from __future__ import annotations
 
-from viscal.errors import ModelError
 
 
 def run_report(args) -> int:
     from viscal.calibrate.engine import Options, calibrate_set
     from viscal.dataset import read_set
     from viscal.report.html import write_report
-    from viscal.robots import load_model, load_robot
+    from viscal.robots import load_robot_and_initial
 
-    model = load_robot(args.robot)
-    if args.initial:
-        init = load_model(args.initial)
-        if init.names != model.names:
-            raise ModelError(f"initial model {args.initial!r} does not have the parameters of "
-                             f"robot {args.robot!r}", path=args.initial)
-        model = init
+    model = load_robot_and_initial(args.robot, args.initial)
     cs = read_set(args.data, model.joint_names)
     res = calibrate_set(model, cs, args.mode, options=Options(loss=args.loss))
     path = write_report(res, cs, args.output, data_path=args.data)

@@ -16,7 +16,7 @@ from viscal.robots.robonaut import VARIANTS, robonaut
 
 BUILTIN = ("robonaut-a", "robonaut-b")
 
-__all__ = ["BUILTIN", "load_robot", "load_model", "save_model"]
+__all__ = ["BUILTIN", "load_robot", "load_model", "save_model", "load_robot_and_initial"]
 
 
 def load_robot(spec: str) -> RobotModel:
@@ -28,3 +28,16 @@ def load_robot(spec: str) -> RobotModel:
         return load_model(spec)
     raise ModelError(f"unknown robot {spec!r}: use one of {', '.join(BUILTIN)} "
                      f"(variants: +{', +'.join(sorted(VARIANTS))}) or a model file (.yaml)")
+
+
+def load_robot_and_initial(robot: str, initial: str | None) -> RobotModel:
+    """The robot ``robot``, or -- given ``initial``, a model file such as a previous
+    calibration -- that file, checked to have the same parameters as the robot."""
+    model = load_robot(robot)
+    if initial:
+        init = load_model(initial)
+        if init.names != model.names:
+            raise ModelError(f"initial model {initial!r} does not have the parameters of "
+                             f"robot {robot!r}", path=initial)
+        model = init
+    return model
