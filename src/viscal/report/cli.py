@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 
-
 def run_report(args) -> int:
     from viscal.calibrate.engine import Options, calibrate_set
     from viscal.dataset import read_set
