@@ -124,6 +124,48 @@ def test_detmax_reaches_the_exhaustive_optimum_on_a_small_problem():
     assert res.value == pytest.approx(best, rel=1e-9)
 
 
+def test_approximate_d_design_finds_the_known_optimum_of_quadratic_regression():
+    # y = b0 + b1 x + b2 x^2 on [-1, 1]: the D-optimal design puts 1/3 at -1, 0 and 1,
+    # with det M = 4/27 (Kiefer-Wolfowitz); rows of one equation each
+    x = np.linspace(-1, 1, 41)
+    blocks = np.stack([np.ones_like(x), x, x ** 2], axis=1)[:, None, :]
+    a = design.approximate(blocks, "D", rtol=1e-5)
+    assert a.value == pytest.approx(math.log(4 / 27), abs=1e-4)
+    assert a.value <= a.bound <= a.value + 3e-5
+    support = np.flatnonzero(a.weights > 0.01)
+    np.testing.assert_array_equal(x[support], [-1.0, 0.0, 1.0])
+    np.testing.assert_allclose(a.weights[support], 1 / 3, atol=1e-3)
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from(["D", "I"]), st.integers(3, 12))
+def test_approximate_bound_holds_for_every_exact_design(seed, criterion, n):
+    """The certified bound is never beaten: not by DETMAX, not by random designs."""
+    rng = np.random.default_rng(seed)
+    f, c = 5, 60
+    blocks = rng.normal(size=(c, 3, f)) * rng.uniform(0.2, 2.0, size=(c, 1, 1))
+    a = design.approximate(blocks, criterion)
+    w = design.information(blocks) / c
+    designs = [design.detmax(blocks, design.greedy(blocks, n), criterion).chosen]
+    designs += [list(rng.choice(c, n, replace=False)) for _ in range(20)]
+    for chosen in designs:
+        m = design.information(blocks[chosen])
+        if criterion == "D":
+            assert design.value(m, "D") <= f * math.log(n) + a.bound + 1e-9
+        else:
+            assert -design.i_value(m, w) * n >= a.bound - 1e-9
+        assert 0.0 <= a.efficiency(m, n, w) <= 1.0
+    # DETMAX comes close to the approximate optimum on such a problem
+    m = design.information(blocks[designs[0]])
+    assert a.efficiency(m, n, w) > 0.6
+
+
+def test_approximate_refuses_o3():
+    from viscal.errors import CalibrationError
+    with pytest.raises(CalibrationError, match="D or I"):
+        design.approximate(np.ones((3, 3, 2)), "O3")
+
+
 def test_unknown_criterion_is_a_calibration_error():
     from viscal.errors import CalibrationError
     with pytest.raises(CalibrationError, match="criterion"):
@@ -177,6 +219,11 @@ def test_plan_respects_limits_visibility_and_beats_random(model, pool):
     meta = p.meta()
     assert meta["predicted"]["sigma"]["arm.wrist_pitch.theta"] > 0
     assert meta["predicted"]["noise"] == 0.01
+    # the limits: no plan beats the approximate optimum; this one comes close
+    assert 0.9 < meta["criterion"]["efficiency"] <= 1.0
+    best = meta["predicted"]["best_possible_rms_error_vs_truth"]
+    assert 0.9 * p.predicted.rms_error < best <= p.predicted.rms_error
+    assert 1.0 < meta["predicted"]["random_ratio_ceiling"] < meta["predicted"]["random_ratio_ceiling_at_n"]
 
 
 def test_plan_refuses_too_few_configurations(model, pool):

@@ -41,6 +41,57 @@ def test_trial_records_errors_against_truth_and_planned_beats_random_here():
     assert p["predicted_rms"] < r["predicted_rms"]
 
 
+def test_draws_average_independent_noise_and_draw_zero_is_the_single_draw():
+    common = dict(mode="full", noise=0.01, n=24, rep=0, n_candidates=300, n_test=30)
+    one = run_task(Task(strategy="random", **common))
+    three = run_task(Task(strategy="random", draws=3, **common))
+    assert three["status"] == "ok"
+    assert len(three["err_rms_draws"]) == 3 and len(set(three["err_rms_draws"])) == 3
+    assert three["err_rms_draws"][0] == pytest.approx(one["err_rms"], rel=1e-12)
+    assert three["err_rms"] == pytest.approx(math.sqrt(np.mean(np.square(three["err_rms_draws"]))))
+
+
+def test_a_folder_of_single_draw_results_refuses_more_draws(tmp_path):
+    spec = StudySpec(**{**SMALL, "modes": ("daily",), "ns": (12,)})
+    run_study(spec, tmp_path, jobs=1)
+    settings_file = tmp_path / "study.json"
+    old = json.loads(settings_file.read_text())
+    del old["draws"]  # a folder written before draws existed: it used one
+    settings_file.write_text(json.dumps(old))
+    with pytest.raises(DataError, match="draws = 1"):
+        run_study(StudySpec(**{**SMALL, "modes": ("daily",), "ns": (12,), "draws": 2}), tmp_path, jobs=1)
+
+
+def _synthetic(ratio, reps, spread, seed=0):
+    """Results whose planned curve is the random one at ratio-times fewer configurations."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for rep in range(reps):
+        for strategy, k in (("random", 1.0), ("planned", ratio)):
+            for n in (10, 20, 40, 80, 160):
+                e = 0.01 / math.sqrt(k * n) * (1 + spread * rng.normal())
+                out.append({"key": f"full|0.01|{strategy}|{n}|{rep}", "mode": "full", "noise": 0.01,
+                            "strategy": strategy, "n": n, "rep": rep, "status": "ok", "err_mean": e,
+                            "heldout_mean": e, "predicted_rms": e})
+    return out
+
+
+def test_ratio_interval_covers_the_true_ratio_and_shrinks_with_repetitions():
+    from viscal.study.report import ratio_intervals, ratios, summarise
+    wide = ratio_intervals(_synthetic(1.6, 8, 0.1))
+    narrow = ratio_intervals(_synthetic(1.6, 64, 0.1))
+    for n in (20, 40, 80, 160):
+        lo, hi = narrow[("full", 0.01, n)]
+        assert lo < 1.6 < hi
+        wlo, whi = wide[("full", 0.01, n)]
+        assert whi - wlo > hi - lo
+    exact = _synthetic(1.6, 5, 0.0)
+    rows = ratios(summarise(exact), ratio_intervals(exact))
+    r = next(x for x in rows if x["n_random"] == 80)
+    assert r["ratio"] == pytest.approx(1.6) and r["ratio_p05"] == pytest.approx(1.6)
+    assert r["ratio_p95"] == pytest.approx(1.6)
+
+
 def test_infeasible_trial_is_recorded_not_raised():
     r = run_task(Task("complete", 0.01, "random", 5, 0, n_candidates=300, n_test=30))
     assert r["status"] == "failed" and "equations" in r["error"]

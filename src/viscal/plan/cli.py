@@ -74,6 +74,14 @@ def run_plan(args) -> int:
     print(f"  predicted at noise {opts.noise * 100:g} cm per axis: error vs truth {pr.rms_error * 100:.2f} cm "
           f"RMS, held-out mean distance {pr.heldout_mean * 100:.2f} cm "
           f"(random {len(p.q)} of the same candidates: {rp.rms_error * 100:.2f} / {rp.heldout_mean * 100:.2f} cm)")
+    lim = p.limits
+    if lim is not None:
+        eff = "" if lim.efficiency is None else (f"this plan reaches {lim.efficiency:.1%} of the "
+                                                 f"best possible {opts.criterion} criterion; ")
+        print(f"  limits (linear theory, these candidates): {eff}no {len(p.q)} of them give an error "
+              f"vs truth below {lim.best_rms_error * 100:.2f} cm RMS; a plan can need at most "
+              f"~{lim.ceiling_at_n:.2f}x fewer configurations than random ones here "
+              f"({lim.ceiling:.2f}x as N grows)")
     worst = sorted(pr.sigma.items(), key=lambda kv: -kv[1] / _sigma_scale(model, kv[0]))[:3]
     print("  largest sigma: " + ", ".join(sigma_text(model, n, v) for n, v in worst))
     for n, why in p.held.items():

@@ -157,10 +157,12 @@ class _State:
     ridge: float
     chosen: list[int] = field(default_factory=list)
     m: np.ndarray | None = None
+    w: np.ndarray | None = None  # I: mean information of one workspace configuration
 
     def __post_init__(self):
         f = self.blocks.shape[-1]
-        self.w = information(self.blocks) / len(self.blocks) if self.criterion == "I" else None
+        if self.criterion == "I" and self.w is None:
+            self.w = information(self.blocks) / len(self.blocks)
         self.m = self.ridge * np.eye(f) + (information(self.blocks[self.chosen]) if self.chosen
                                            else 0.0)
         self.in_set = np.zeros(len(self.blocks), dtype=bool)
@@ -242,10 +244,13 @@ def greedy(blocks: np.ndarray, n: int, ridge: float = 1e-6) -> list[int]:
 
 def detmax(blocks: np.ndarray, start: list[int], criterion: str = "D", max_excursion: int = 3,
            max_rounds: int = 1000, ridge: float = 1e-9, tol: float = 1e-10,
-           shortlist: int = 32) -> DesignResult:
-    """DETMAX exchange from ``start`` (candidate indices) for ``criterion``."""
+           shortlist: int = 32, workspace: np.ndarray | None = None) -> DesignResult:
+    """DETMAX exchange from ``start`` (candidate indices) for ``criterion``. For ``I``,
+    ``workspace`` (R, 3, F) are the blocks of the configurations the calibrated model will be
+    used at (default: the candidates themselves)."""
     criterion = criterion_name(criterion)
-    st = _State(blocks, criterion, ridge, chosen=list(start))
+    w = None if workspace is None else information(workspace) / len(workspace)
+    st = _State(blocks, criterion, ridge, chosen=list(start), w=w)
     best = st.value()
     first = best
     history = [best]
@@ -286,3 +291,109 @@ def detmax(blocks: np.ndarray, start: list[int], criterion: str = "D", max_excur
             break
     return DesignResult(chosen=list(st.chosen), criterion=criterion, greedy_value=first,
                         value=best, exchanges=accepted, history=history)
+
+
+@dataclass
+class ApproximateDesign:
+    """The best *approximate* design over the candidates: weights ``w`` (C,), summing to 1,
+    of the candidates' information, for ``criterion`` D or I. Any design of N configurations
+    from these candidates has information at most as good as ``N * M(w*)``, so
+
+    * D: ``log det M_N <= F log N + logdet_bound`` -- ``logdet_bound`` is certified by the
+      concavity of log det: ``log det M(w) + max_c d_c - F`` with ``d_c = tr(J_c M^-1 J_c^T)``;
+    * I: ``trace(W M_N^-1) >= phi_bound / N`` -- certified by the convexity of
+      ``phi(M) = trace(W M^-1)``: ``2 phi(M(w)) - max_c d_c`` with
+      ``d_c = tr(J_c M^-1 W M^-1 J_c^T)``.
+
+    ``value`` is the criterion of the weights found (``logdet`` or ``phi``), ``bound`` the
+    certified limit; their gap says how close the iteration came to the optimum."""
+
+    criterion: str
+    weights: np.ndarray
+    value: float
+    bound: float
+    iterations: int
+
+    def efficiency(self, m: np.ndarray, n: int, w: np.ndarray | None = None) -> float:
+        """Efficiency (0..1] of an exact design of ``n`` configurations with information
+        ``m`` against the certified optimum: D ``(det M / det M_opt)^(1/F)``, I
+        ``phi_opt / phi(M)`` (the share of the best possible criterion it reaches)."""
+        f = m.shape[0]
+        if self.criterion == "D":
+            sign, ld = np.linalg.slogdet(m)
+            if sign <= 0:
+                return 0.0
+            return float(min(1.0, np.exp((ld - f * np.log(n) - self.bound) / f)))
+        phi = -i_value(m, w)
+        return float(min(1.0, self.bound / n / phi)) if np.isfinite(phi) and phi > 0 else 0.0
+
+
+def _sensitivity(blocks: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """``d_c = tr(J_c A J_c^T)`` for every block (C, rows, F)."""
+    return np.einsum("cif,cif->c", (blocks.reshape(-1, blocks.shape[-1]) @ a).reshape(blocks.shape),
+                     blocks)
+
+
+def approximate(blocks: np.ndarray, criterion: str = "D", workspace: np.ndarray | None = None,
+                max_iter: int = 20000, rtol: float = 1e-3, check_every: int = 10,
+                prune: float = 1e-3) -> ApproximateDesign:
+    """Optimal approximate design over candidate blocks (C, 3, F) (any number of rows per
+    block) by the multiplicative
+    algorithm (Titterington's for D, ``w_c <- w_c d_c / F``; the square-root update of Yu for
+    I, ``w_c <- w_c sqrt(d_c / phi)``), stopped when the certified bound is within ``rtol``
+    (relative, of the per-configuration criterion) of the value reached. ``workspace`` as in
+    :func:`detmax`. Only D and I have such a bound (O3 and O5 are not differentiable).
+
+    The weights concentrate on a few hundred candidates: the iteration runs on those whose
+    weight is above ``prune`` times the largest, and every ``check_every`` iterations
+    evaluates all candidates -- for the certificate, which always covers every candidate,
+    and to bring back any whose sensitivity says it belongs in the design."""
+    criterion = criterion_name(criterion)
+    if criterion not in ("D", "I"):
+        raise CalibrationError(f"no approximate-design bound for criterion {criterion} (D or I)")
+    c, _, f = blocks.shape
+    w_ref = None
+    if criterion == "I":
+        ref = blocks if workspace is None else workspace
+        w_ref = information(ref) / len(ref)
+    w = np.full(c, 1.0 / c)
+    active = np.arange(c)
+    value = bound = float("nan")
+    it = 0
+    for it in range(1, max_iter + 1):
+        wa, ba = w[active], blocks[active]
+        m = information(ba * np.sqrt(wa)[:, None, None])
+        minv = _inv(m)
+        a = minv if criterion == "D" else minv @ w_ref @ minv
+        value = float(np.linalg.slogdet(m)[1]) if criterion == "D" else float(np.trace(minv @ w_ref))
+        full_check = it == 1 or it % check_every == 0 or it == max_iter
+        if full_check:
+            d_all = _sensitivity(blocks, a)
+            if criterion == "D":
+                bound = value + float(d_all.max()) - f
+                gap = (bound - value) / f
+            else:
+                bound = 2 * value - float(d_all.max())
+                gap = (value - bound) / value
+            if gap <= rtol:
+                break
+            level = f if criterion == "D" else value   # the weighted mean of d
+            back = np.setdiff1d(np.flatnonzero(d_all > level), active, assume_unique=True)
+            if back.size:   # candidates the design wants: back in with a small weight
+                w[back] = prune * wa.max()
+                active = np.union1d(active, back)
+                wa, ba = w[active], blocks[active]
+                d = d_all[active]
+            else:
+                d = d_all[active]
+        else:
+            d = _sensitivity(ba, a)
+        step = d / f if criterion == "D" else np.sqrt(np.maximum(d, 0) / value)
+        w[active] = wa * step
+        w /= w.sum()
+        keep = w[active] > prune * w[active].max()
+        if not keep.all():
+            w[active[~keep]] = 0.0
+            active = active[keep]
+            w /= w.sum()
+    return ApproximateDesign(criterion, w, value, bound, it)

@@ -10,7 +10,10 @@
 3. picks ``n`` configurations greedily and improves them by DETMAX for the criterion
    (:mod:`viscal.plan.design`);
 4. orders them for short motion (:mod:`viscal.plan.order`);
-5. predicts what a calibration on them will achieve at measurement noise ``noise`` (m per
+5. bounds what any plan could achieve (:class:`Limits`: the plan's efficiency against the
+   optimal approximate design, the smallest error any ``n`` candidates can give, and how
+   many times fewer configurations than random ones a plan can need at most);
+6. predicts what a calibration on them will achieve at measurement noise ``noise`` (m per
    axis): the parameters' standard deviations ``sigma (J^T J)^-1`` at the model's values,
    the RMS error of the calibrated model against the truth over the candidate pool (taken
    as the workspace the robot will be used in), ``sqrt(mean_t trace(J_t C J_t^T))``, the
@@ -54,6 +57,7 @@ class PlanOptions:
     order: bool = True
     speeds: tuple[float, ...] | None = None
     workspace: Workspace = field(default_factory=Workspace)
+    bound: bool = True   # compute the best approximate designs (efficiency, error floor)
 
     def __post_init__(self):
         self.criterion = design.criterion_name(self.criterion)
@@ -123,6 +127,44 @@ def predict(blocks_set: np.ndarray, blocks_ref: np.ndarray, sel: Selection,
 
 
 @dataclass
+class Limits:
+    """What no plan of ``n`` configurations from these candidates can beat (linear theory,
+    from the optimal approximate designs of :func:`viscal.plan.design.approximate`):
+
+    * ``efficiency`` -- the share (0..1] of the best possible criterion value this plan
+      reaches (D: ``(det M / det M_opt)^(1/F)``; I: ``phi_opt / phi``); None for O3/O5;
+    * ``best_rms_error`` -- the smallest RMS error against the truth over the candidates
+      that any n of them can give at the plan's noise (m), ``sigma sqrt(phi_I* / n)``;
+    * ``ceiling`` -- ``F / phi_I*``: for large n, random configurations from the same
+      candidates need at most this many times as many configurations as the best plan for
+      the same error (their information is ``n W``, ``phi = F``); at small n random sets
+      lose more (the inverse of a random information matrix is inflated by roughly
+      ``3n / (3n - F - 1)``), so the attainable ratio is about ``ceiling + (F + 1) / 3n``.
+    """
+
+    efficiency: float | None
+    best_rms_error: float
+    ceiling: float
+    ceiling_at_n: float
+
+
+def limits(scaled: np.ndarray, chosen: list[int], criterion: str, noise: float) -> Limits:
+    """:class:`Limits` of the design ``chosen`` from column-scaled candidate blocks."""
+    n, f = len(chosen), scaled.shape[-1]
+    m = design.information(scaled[chosen])
+    w = design.information(scaled) / len(scaled)
+    ia = design.approximate(scaled, "I")
+    if criterion == "I":
+        eff = ia.efficiency(m, n, w)
+    elif criterion == "D":
+        eff = design.approximate(scaled, "D").efficiency(m, n)
+    else:
+        eff = None
+    return Limits(eff, noise * math.sqrt(max(ia.bound, 0.0) / n), f / ia.bound,
+                  f / ia.bound + (f + 1) / (3 * n))
+
+
+@dataclass
 class Plan:
     """A planned set of configurations and what it should achieve."""
 
@@ -141,6 +183,7 @@ class Plan:
     motion_ordered: float
     seconds: dict[str, float]
     options: PlanOptions
+    limits: Limits | None = None
 
     def meta(self) -> dict:
         """Metadata for the configuration file (plain YAML types, SI units)."""
@@ -156,7 +199,9 @@ class Plan:
                         "exchanges": int(self.result.exchanges),
                         "seconds": {k: round(float(v), 4) for k, v in self.seconds.items()}},
             "criterion": {"name": o.criterion, "greedy": float(self.result.greedy_value),
-                          "final": float(self.result.value)},
+                          "final": float(self.result.value),
+                          "efficiency": (None if self.limits is None or self.limits.efficiency is None
+                                         else float(self.limits.efficiency))},
             "observability": {k: float(v) for k, v in self.observability.items()},
             "predicted": {
                 "noise": float(o.noise),
@@ -164,6 +209,10 @@ class Plan:
                 "heldout_mean_distance": float(self.predicted.heldout_mean),
                 "random_rms_error_vs_truth": float(self.random_predicted.rms_error),
                 "random_heldout_mean_distance": float(self.random_predicted.heldout_mean),
+                **({} if self.limits is None else {
+                    "best_possible_rms_error_vs_truth": float(self.limits.best_rms_error),
+                    "random_ratio_ceiling": float(self.limits.ceiling),
+                    "random_ratio_ceiling_at_n": float(self.limits.ceiling_at_n)}),
                 "sigma": {n: float(v) for n, v in self.predicted.sigma.items()},
                 "sigma_units": unit,
                 "held": dict(self.held),
@@ -215,6 +264,11 @@ def plan(model: RobotModel, mode: str, n: int, options: PlanOptions | None = Non
     t = time.perf_counter()
     res = design.detmax(scaled, start, o.criterion, max_excursion=o.max_excursion)
     times["exchange"] = time.perf_counter() - t
+    lim = None
+    if o.bound:
+        t = time.perf_counter()
+        lim = limits(scaled, res.chosen, o.criterion, o.noise)
+        times["bound"] = time.perf_counter() - t
     t = time.perf_counter()
     chosen = np.array(res.chosen, dtype=int)
     speeds = None if o.speeds is None else np.asarray(o.speeds, float)
@@ -235,4 +289,4 @@ def plan(model: RobotModel, mode: str, n: int, options: PlanOptions | None = Non
     return Plan(model=model, mode=mode, q=q, candidate_index=chosen, candidates=candidates,
                 selection=bl.selection, held=bl.held, result=res, observability=obs,
                 predicted=pred, random_predicted=rpred, motion_selected=moved_sel,
-                motion_ordered=moved, seconds=times, options=o)
+                motion_ordered=moved, seconds=times, options=o, limits=lim)

@@ -34,7 +34,7 @@ def run_study_cmd(args) -> int:
                          ns=_list(args.n, int, "-n"), noises=_list(args.noise, float, "--noise"),
                          strategies=_list(args.strategies, str, "--strategies"), reps=args.reps,
                          seed=args.seed, n_candidates=args.candidates, n_test=args.test,
-                         criterion=args.criterion,
+                         criterion=args.criterion, draws=args.draws,
                          accuracies=_list(args.accuracy, float, "--accuracy"))
         t0 = time.perf_counter()
         last = [0.0]
@@ -78,6 +78,8 @@ def register(sub) -> None:
     p.add_argument("--candidates", type=int, default=5000, help="candidate pool per repetition")
     p.add_argument("--test", type=int, default=200, help="held-out configurations")
     p.add_argument("--criterion", default="D", type=str.upper, help="planner criterion: D, O3, O5, I")
+    p.add_argument("--draws", type=int, default=1,
+                   help="measurement-noise draws per trial (errors averaged; the plan is made once)")
     p.add_argument("--accuracy", default="0.03,0.02,0.01,0.007,0.005",
                    help="accuracies for the 'configurations needed' table, m")
     p.add_argument("-j", "--jobs", type=int,

@@ -8,7 +8,10 @@
   error is at or below the accuracy (log-log interpolation between the study's Ns; empty
   when no N reaches it);
 * ``ratio.csv`` -- per mode and noise, for each N of the random strategy: the N a planned
-  set needs for the same median error, and the ratio (random N / planned N);
+  set needs for the same median error, and the ratio (random N / planned N) with its 90 %
+  bootstrap interval (repetitions -- simulated robots with their candidate pools --
+  resampled with replacement, the same ones for both strategies, and the ratio recomputed
+  from the resampled medians);
 * ``report.md`` -- these as text tables; ``error_vs_n.png`` when matplotlib is installed
   (``pip install 'viscal[report]'``), otherwise the CSV files are the plot data.
 
@@ -20,6 +23,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -86,7 +90,58 @@ def needed(rows: list[dict], accuracies) -> list[dict]:
     return out
 
 
-def ratios(rows: list[dict]) -> list[dict]:
+def _ratio_at(nr, er, npl, epl):
+    """Random N / planned N at each random N's error (NaN where planned never reaches it)."""
+    out = np.full(len(nr), np.nan)
+    for i, (n, e) in enumerate(zip(nr, er)):
+        if np.isfinite(e):
+            m = n_for(npl, epl, e)
+            if m == m:
+                out[i] = n / m
+    return out
+
+
+def ratio_intervals(results: list[dict], draws: int = 1000, level: float = 0.9,
+                    seed: int = 0) -> dict[tuple, tuple[float, float]]:
+    """Bootstrap interval of the ratio at each (mode, noise, random N): repetitions
+    resampled with replacement (paired: a repetition is one simulated robot and candidate
+    pool for both strategies), medians and ratio recomputed ``draws`` times."""
+    by: dict[tuple, dict] = {}
+    for r in results:
+        if r.get("status") != "ok":
+            continue
+        by.setdefault((r["mode"], float(r["noise"])), {})[
+            (r["strategy"], int(r["n"]), int(r["rep"]))] = r["err_mean"]
+    rng = np.random.default_rng(seed)
+    out: dict[tuple, tuple[float, float]] = {}
+    for (mode, noise), d in sorted(by.items()):
+        reps = sorted({k[2] for k in d})
+        grid = {}
+        for strategy in ("random", "planned"):
+            ns = sorted({k[1] for k in d if k[0] == strategy})
+            grid[strategy] = (np.array(ns, float), np.array(
+                [[d.get((strategy, n, rep), np.nan) for n in ns] for rep in reps]))
+        (nr, er), (npl, epl) = grid["random"], grid["planned"]
+        if len(reps) < 2 or not len(nr) or not len(npl):
+            continue
+        boot = np.empty((draws, len(nr)))
+        for b in range(draws):
+            pick = rng.integers(0, len(reps), len(reps))
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN column: NaN
+                boot[b] = _ratio_at(nr, np.nanmedian(er[pick], axis=0),
+                                    npl, np.nanmedian(epl[pick], axis=0))
+        a = (1 - level) / 2
+        for i, n in enumerate(nr):
+            v = boot[:, i]
+            v = v[np.isfinite(v)]
+            if len(v) >= 0.5 * draws:
+                out[(mode, noise, int(n))] = (float(np.quantile(v, a)), float(np.quantile(v, 1 - a)))
+    return out
+
+
+def ratios(rows: list[dict], intervals: dict | None = None) -> list[dict]:
+    intervals = intervals or {}
     out = []
     for mode, noise in sorted({(r["mode"], r["noise"]) for r in rows}):
         nr, er = _curve(rows, mode, noise, "random")
@@ -98,8 +153,10 @@ def ratios(rows: list[dict]) -> list[dict]:
                 continue
             m = n_for(npl, epl, e)
             reached_first = np.isfinite(epl).any() and epl[np.isfinite(epl)][0] <= e
+            lo, hi = intervals.get((mode, noise, int(n)), (float("nan"), float("nan")))
             out.append({"mode": mode, "noise": noise, "n_random": int(n), "err_random": float(e),
                         "n_planned": m, "ratio": n / m if m == m else float("nan"),
+                        "ratio_p05": lo, "ratio_p95": hi,
                         "planned_reaches_at_smallest_n": bool(reached_first)})
     return out
 
@@ -142,13 +199,16 @@ def text_report(spec: StudySpec, rows, need, rat) -> str:
         rs = [r for r in rat if r["mode"] == mode and r["noise"] == noise]
         if rs:
             lines += ["Configurations for the same median error:", "",
-                      "| random N | its error (cm) | planned N | ratio |", "|---|---|---|---|"]
+                      "| random N | its error (cm) | planned N | ratio | 90 % interval |",
+                      "|---|---|---|---|---|"]
             for r in rs:
                 pn = "–" if r["n_planned"] != r["n_planned"] else (
                     f"≤ {r['n_planned']:.0f}" if r["planned_reaches_at_smallest_n"] else f"{r['n_planned']:.1f}")
                 ratio = "–" if r["ratio"] != r["ratio"] else (
                     f"≥ {r['ratio']:.2f}" if r["planned_reaches_at_smallest_n"] else f"{r['ratio']:.2f}")
-                lines.append(f"| {r['n_random']} | {_cm(r['err_random'])} | {pn} | {ratio} |")
+                ci = ("–" if r["ratio_p05"] != r["ratio_p05"] or r["planned_reaches_at_smallest_n"]
+                      else f"{r['ratio_p05']:.2f}–{r['ratio_p95']:.2f}")
+                lines.append(f"| {r['n_random']} | {_cm(r['err_random'])} | {pn} | {ratio} | {ci} |")
             lines.append("")
     lines += ["## Configurations needed for a given accuracy (median error against the truth)", "",
               "| mode | noise (cm) | accuracy (cm) | random N | planned N |", "|---|---|---|---|---|"]
@@ -209,7 +269,7 @@ def write_report(spec: StudySpec, results: list[dict], folder: str | Path) -> di
     folder = Path(folder)
     rows = summarise(results)
     need = needed(rows, spec.accuracies)
-    rat = ratios(rows)
+    rat = ratios(rows, ratio_intervals(results))
     for name, data in (("summary.csv", rows), ("needed.csv", need), ("ratio.csv", rat)):
         atomic_write_text(folder / name, _csv(data), DataError)
     text = text_report(spec, rows, need, rat)

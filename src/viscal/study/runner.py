@@ -87,9 +87,10 @@ def _check_settings(folder: Path, spec: StudySpec) -> None:
         except (OSError, ValueError) as exc:
             raise DataError(f"cannot read the study settings: {exc}", path=str(path)) from None
         new = spec.to_dict()
+        defaults = StudySpec().to_dict()  # a setting added later: older folders used its default
         for k in FIXED:
-            if k in old and old[k] != new[k]:
-                raise DataError(f"this folder holds a study with {k} = {old[k]!r}, not {new[k]!r}: "
+            if old.get(k, defaults[k]) != new[k]:
+                raise DataError(f"this folder holds a study with {k} = {old.get(k, defaults[k])!r}, not {new[k]!r}: "
                                 "use another output folder", path=str(path), column=k)
     atomic_write_text(path, json.dumps(spec.to_dict(), indent=2) + "\n", DataError)
 

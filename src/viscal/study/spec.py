@@ -11,13 +11,14 @@ MODES = ("daily", "full", "complete")
 STRATEGIES = ("random", "planned")
 # settings a task's result depends on besides its own coordinates: a results folder holds
 # one value of each (the lists -- modes, ns, noises, strategies, reps -- may grow on resume)
-FIXED = ("robot", "seed", "n_candidates", "n_test", "criterion")
+FIXED = ("robot", "seed", "n_candidates", "n_test", "criterion", "draws")
 
 
 @dataclass(frozen=True)
 class Task:
     """One trial: calibrate ``mode`` on ``n`` configurations chosen by ``strategy`` at noise
-    ``noise`` (m per axis), repetition ``rep`` (the simulated robot and candidate pool)."""
+    ``noise`` (m per axis), repetition ``rep`` (the simulated robot and candidate pool), once
+    per measurement-noise draw (``draws``: the errors are averaged over them)."""
 
     mode: str
     noise: float
@@ -29,6 +30,7 @@ class Task:
     n_candidates: int = 5000
     n_test: int = 200
     criterion: str = "D"
+    draws: int = 1
 
     @property
     def key(self) -> str:
@@ -52,6 +54,7 @@ class StudySpec:
     n_candidates: int = 5000
     n_test: int = 200
     criterion: str = "D"
+    draws: int = 1
     accuracies: tuple[float, ...] = field(default=(0.03, 0.02, 0.01, 0.007, 0.005))
 
     def __post_init__(self):
@@ -76,8 +79,8 @@ class StudySpec:
             raise CalibrationError(f"noise levels must be positive lengths in m per axis, below "
                                    f"1 m (got {', '.join(f'{s:g}' for s in self.noises)}; "
                                    "centimetres or millimetres?)")
-        if self.reps < 1 or self.n_test < 1:
-            raise CalibrationError("--reps and --test must be at least 1")
+        if self.reps < 1 or self.n_test < 1 or self.draws < 1:
+            raise CalibrationError("--reps, --test and --draws must be at least 1")
 
     def tasks(self) -> list[Task]:
         out = []
@@ -87,7 +90,8 @@ class StudySpec:
                     for strategy in self.strategies:
                         for n in self.ns:
                             out.append(Task(mode, noise, strategy, n, rep, self.robot, self.seed,
-                                            self.n_candidates, self.n_test, self.criterion))
+                                            self.n_candidates, self.n_test, self.criterion,
+                                            self.draws))
         return out
 
     def to_dict(self) -> dict:

@@ -14,12 +14,19 @@ For repetition ``rep`` of a study with seed ``seed``:
   same pool (criterion of the study, at the model the calibration starts from) -- the two
   differ only in which candidates they use;
 * the held-out set is ``n_test`` further usable configurations (their own draw), the same
-  for every mode, strategy and ``n`` of the repetition.
+  for every mode, strategy and ``n`` of the repetition;
+* the chosen configurations are measured and calibrated ``draws`` times, with independent
+  noise (draw k is the same for every strategy and ``n``: common random numbers), and the
+  errors are averaged over the draws. The spread of a trial's error is mostly the noise
+  draw's -- one draw of 65 configurations at 1 cm varies its error by ~20 % -- so a few draws
+  per trial cost little (the plan is made once) and sharpen the comparison a lot.
 
-The result records the held-out error of the calibrated model against the truth (noise-free:
-``err_mean``, ``err_rms``, ``err_max``), the held-out mean distance to noisy measurements
+The result records the held-out error of the calibrated model against the truth (noise-free,
+over the draws: ``err_mean`` the mean distance, ``err_rms`` the RMS, ``err_max`` the largest;
+``err_rms_draws`` each draw's RMS), the held-out mean distance to noisy measurements
 (``heldout_mean``, whose floor is 1.596 sigma), the training error, the number of parameters
-estimated and held, and times. Lengths in m.
+estimated and held (of the last draw) and of samples rejected (mean over draws), and times
+(``calib_seconds`` per calibration). Lengths in m.
 
 Workers cache the pools, the truth and the identification blocks per repetition, so a worker
 that runs many tasks of one repetition draws them once. Everything here is a plain function
@@ -71,6 +78,13 @@ def _pool(robot: str, seed: int, rep: int, n_candidates: int):
     return cs, perm, unit_noise
 
 
+def _noise(unit_noise: np.ndarray, seed: int, rep: int, draw: int) -> np.ndarray:
+    """Unit noise of every candidate for noise draw ``draw`` (draw 0: the pool's own)."""
+    if draw == 0:
+        return unit_noise
+    return np.random.default_rng([seed, rep, 0x9003, draw]).normal(size=unit_noise.shape)
+
+
 @lru_cache(maxsize=8)
 def _test(robot: str, seed: int, rep: int, n_test: int):
     nominal = _nominal(robot)
@@ -99,7 +113,7 @@ def run_task(task: dict | Task) -> dict:
         tp = time.perf_counter()
         if t.strategy == "planned":
             p = plan(prior, t.mode, t.n, PlanOptions(criterion=t.criterion, noise=t.noise,
-                                                     n_candidates=t.n_candidates),
+                                                     n_candidates=t.n_candidates, bound=False),
                      candidates=cs, selection=bl.selection, blocks=bl)
             idx = p.candidate_index
             out["criterion_gain"] = float(p.result.value - p.result.greedy_value)
@@ -108,19 +122,30 @@ def run_task(task: dict | Task) -> dict:
         out["plan_seconds"] = time.perf_counter() - tp
         out["predicted_rms"] = predict(bl.blocks[idx], bl.blocks, bl.selection, t.noise).rms_error
         q = cs.q[idx]
-        y = truth.predict(q).points + t.noise * unit_noise[idx]
-        tc = time.perf_counter()
-        res = calibrate(prior, q, y, t.mode)
-        out["calib_seconds"] = time.perf_counter() - tc
+        y_true = truth.predict(q).points
         qt, test_noise = _test(t.robot, t.seed, t.rep, t.n_test)
         true_t = truth.predict(qt).points
-        pred_t = res.model.predict(qt).points
-        err = np.linalg.norm(pred_t - true_t, axis=1)
-        held = np.linalg.norm(pred_t - (true_t + t.noise * test_noise), axis=1)
-        out.update(status="ok", err_mean=float(err.mean()), err_rms=float(np.sqrt(np.mean(err ** 2))),
-                   err_max=float(err.max()), heldout_mean=float(held.mean()),
-                   train_mean=float(res.after["mean"]), n_free=int(res.n_free),
-                   n_held=len(res.unidentifiable), n_rejected=len(res.rejected))
+        rms, means, maxes, helds, trains, rejected, secs = [], [], [], [], [], [], []
+        for draw in range(t.draws):
+            y = y_true + t.noise * _noise(unit_noise, t.seed, t.rep, draw)[idx]
+            tc = time.perf_counter()
+            res = calibrate(prior, q, y, t.mode)
+            secs.append(time.perf_counter() - tc)
+            pred_t = res.model.predict(qt).points
+            err = np.linalg.norm(pred_t - true_t, axis=1)
+            held = np.linalg.norm(pred_t - (true_t + t.noise * test_noise), axis=1)
+            rms.append(float(np.sqrt(np.mean(err ** 2))))
+            means.append(float(err.mean()))
+            maxes.append(float(err.max()))
+            helds.append(float(held.mean()))
+            trains.append(float(res.after["mean"]))
+            rejected.append(len(res.rejected))
+        out.update(status="ok", err_mean=float(np.mean(means)),
+                   err_rms=float(np.sqrt(np.mean(np.square(rms)))), err_max=float(max(maxes)),
+                   err_rms_draws=rms, heldout_mean=float(np.mean(helds)),
+                   train_mean=float(np.mean(trains)), n_free=int(res.n_free),
+                   n_held=len(res.unidentifiable), n_rejected=float(np.mean(rejected)),
+                   calib_seconds=float(np.mean(secs)))
     except ViscalError as exc:
         out.update(status="failed", error=str(exc))
     except Exception as exc:  # a bug must not kill a long study; it is recorded and shown
