@@ -9,7 +9,11 @@
 * the baseline in the same run: one greedy step evaluated with a full determinant per
   candidate (numpy slogdet of every M + J_c^T J_c) against the batched rank-3 determinant
   lemma;
-* the plan's predicted error against a random 65 of the same candidates (linear prediction).
+* the plan's predicted error against a random 65 of the same candidates (linear prediction),
+  and the limits of any plan from those candidates (efficiency against the certified optimal
+  approximate design, smallest possible error, ceiling of the gain over random);
+* the approximate design with and without pruning the candidates of negligible weight
+  (the baseline: the plain multiplicative algorithm over all candidates).
 
 The measurement study (planned against random, measured by simulation) is ``viscal study``;
 its results are in bench/README.md.
@@ -52,9 +56,14 @@ def main() -> None:
         for crit in ("D", "O3", "O5", "I"):
             q = plan(model, mode, 65, PlanOptions(criterion=crit), candidates=cands)
             s = q.seconds
+            lim = q.limits
+            eff = "" if lim.efficiency is None else f", efficiency {lim.efficiency:.1%}"
             print(f"  {mode:8s} {crit:2s}: selection {s['greedy'] + s['exchange']:.2f} s "
-                  f"(jacobian {s['jacobian']:.2f} s), {q.result.exchanges} exchanges, "
-                  f"predicted {q.predicted.rms_error * 100:.2f} cm vs random {q.random_predicted.rms_error * 100:.2f} cm")
+                  f"(jacobian {s['jacobian']:.2f} s, limits {s['bound']:.2f} s), "
+                  f"{q.result.exchanges} exchanges, predicted {q.predicted.rms_error * 100:.2f} cm "
+                  f"vs random {q.random_predicted.rms_error * 100:.2f} cm, best possible "
+                  f"{lim.best_rms_error * 100:.2f} cm{eff}, ceiling {lim.ceiling_at_n:.2f}x at 65 "
+                  f"({lim.ceiling:.2f}x as N grows)")
 
     # baseline: one greedy step by full determinants vs the rank-3 lemma
     from viscal.plan.planner import identifiable_blocks
@@ -68,6 +77,17 @@ def main() -> None:
     t = time.perf_counter()
     lemma = design.add_gains_d(np.linalg.inv(m), blocks) + np.linalg.slogdet(m)[1]
     t_lemma = time.perf_counter() - t
+    for crit in ("D", "I"):
+        t = time.perf_counter()
+        plain = design.approximate(blocks, crit, prune=0.0)
+        t_plain = time.perf_counter() - t
+        t = time.perf_counter()
+        pruned = design.approximate(blocks, crit)
+        t_pruned = time.perf_counter() - t
+        print(f"approximate {crit} design, full, {len(blocks)} candidates: all candidates "
+              f"{t_plain:.2f} s ({plain.iterations} iterations, bound {plain.bound:.5g}), pruned "
+              f"{t_pruned:.2f} s ({pruned.iterations}, bound {pruned.bound:.5g}; "
+              f"{t_plain / t_pruned:.1f}x)")
     print(f"one greedy step over {len(blocks)} candidates, F = {blocks.shape[-1]}: full determinants "
           f"{t_direct * 1e3:.1f} ms, rank-3 lemma {t_lemma * 1e3:.1f} ms ({t_direct / t_lemma:.0f}x); "
           f"max difference {np.max(np.abs(direct - lemma)):.1e}")

@@ -16,7 +16,7 @@ from viscal.study import StudySpec, Task, run_study, run_task
 from viscal.study.report import n_for, write_report
 from viscal.study.runner import RESULTS, ResultsFile
 
-SMALL = dict(modes=("daily", "full"), ns=(12, 24), reps=1, n_candidates=300, n_test=30)
+SMALL = dict(modes=("daily", "full"), ns=(12, 24), reps=1, n_candidates=300, n_test=30, seen="all")
 
 
 def _by_key(results):
@@ -31,7 +31,7 @@ def serial(tmp_path_factory):
 
 
 def test_trial_records_errors_against_truth_and_planned_beats_random_here():
-    common = dict(mode="full", noise=0.01, n=24, rep=0, n_candidates=300, n_test=30)
+    common = dict(mode="full", noise=0.01, n=24, rep=0, n_candidates=300, n_test=30, seen="all")
     r = run_task(Task(strategy="random", **common))
     p = run_task(Task(strategy="planned", **common))
     for x in (r, p):
@@ -41,8 +41,29 @@ def test_trial_records_errors_against_truth_and_planned_beats_random_here():
     assert p["predicted_rms"] < r["predicted_rms"]
 
 
+def test_only_configurations_the_camera_sees_on_the_true_robot_are_measured():
+    from viscal.study import trial
+    common = dict(mode="full", noise=0.01, n=40, rep=0, n_candidates=300, n_test=30)
+    cam = run_task(Task(strategy="random", **common))
+    ideal = run_task(Task(strategy="random", seen="all", **common))
+    _, truth = trial._models("robonaut-a", 0, 0, False)
+    cs, perm, _ = trial._pool("robonaut-a", 0, 0, 300)
+    sees = trial.camera_sees(truth, cs.q[perm[:40]])
+    assert cam["status"] == "ok" and ideal["n_seen"] == 40
+    # Table I is ~13 cm off the truth: some chosen configurations miss the ball, not all
+    assert cam["n_seen"] == int(sees.sum()) and 20 < cam["n_seen"] < 40
+    assert cam["err_rms"] != ideal["err_rms"]
+    # the camera test itself: the ball pushed out of the image is not seen
+    nominal = trial._nominal("robonaut-a")
+    q = cs.q[:50].copy()
+    assert trial.camera_sees(nominal, q).mean() > 0.8  # candidates of the nominal model
+    j = nominal.joint_names.index(next(n for n in nominal.joint_names if "neck" in n))
+    q[:, j] += 1.0  # turn the head by 57 deg
+    assert trial.camera_sees(nominal, q).mean() < 0.2
+
+
 def test_draws_average_independent_noise_and_draw_zero_is_the_single_draw():
-    common = dict(mode="full", noise=0.01, n=24, rep=0, n_candidates=300, n_test=30)
+    common = dict(mode="full", noise=0.01, n=24, rep=0, n_candidates=300, n_test=30, seen="all")
     one = run_task(Task(strategy="random", **common))
     three = run_task(Task(strategy="random", draws=3, **common))
     assert three["status"] == "ok"
@@ -57,6 +78,7 @@ def test_a_folder_of_single_draw_results_refuses_more_draws(tmp_path):
     settings_file = tmp_path / "study.json"
     old = json.loads(settings_file.read_text())
     del old["draws"]  # a folder written before draws existed: it used one
+    del old["seen"], old["view"]
     settings_file.write_text(json.dumps(old))
     with pytest.raises(DataError, match="draws = 1"):
         run_study(StudySpec(**{**SMALL, "modes": ("daily",), "ns": (12,), "draws": 2}), tmp_path, jobs=1)

@@ -34,7 +34,8 @@ def run_study_cmd(args) -> int:
                          ns=_list(args.n, int, "-n"), noises=_list(args.noise, float, "--noise"),
                          strategies=_list(args.strategies, str, "--strategies"), reps=args.reps,
                          seed=args.seed, n_candidates=args.candidates, n_test=args.test,
-                         criterion=args.criterion, draws=args.draws,
+                         criterion=args.criterion, draws=args.draws, seen=args.seen,
+                         view=args.view,
                          accuracies=_list(args.accuracy, float, "--accuracy"))
         t0 = time.perf_counter()
         last = [0.0]
@@ -78,6 +79,12 @@ def register(sub) -> None:
     p.add_argument("--candidates", type=int, default=5000, help="candidate pool per repetition")
     p.add_argument("--test", type=int, default=200, help="held-out configurations")
     p.add_argument("--criterion", default="D", type=str.upper, help="planner criterion: D, O3, O5, I")
+    p.add_argument("--seen", default="camera", choices=("camera", "all"),
+                   help="measure only where the simulated camera sees the ball on the true robot "
+                        "(default), or every configuration (an idealisation)")
+    p.add_argument("--view", default="full", choices=("full", "central"),
+                   help="candidates' field of view: the planner's default, or the capture "
+                        "generator's central view (room for the model's error)")
     p.add_argument("--draws", type=int, default=1,
                    help="measurement-noise draws per trial (errors averaged; the plan is made once)")
     p.add_argument("--accuracy", default="0.03,0.02,0.01,0.007,0.005",

@@ -31,7 +31,7 @@ from typing import Callable, Iterable
 
 from viscal.errors import CalibrationError, DataError, ViscalError
 from viscal.fileio import atomic_write_text
-from viscal.study.spec import FIXED, StudySpec, Task
+from viscal.study.spec import FIXED, LEGACY, StudySpec, Task
 from viscal.study.trial import run_task
 
 RESULTS = "results.jsonl"
@@ -87,7 +87,7 @@ def _check_settings(folder: Path, spec: StudySpec) -> None:
         except (OSError, ValueError) as exc:
             raise DataError(f"cannot read the study settings: {exc}", path=str(path)) from None
         new = spec.to_dict()
-        defaults = StudySpec().to_dict()  # a setting added later: older folders used its default
+        defaults = {**StudySpec().to_dict(), **LEGACY}  # settings added later
         for k in FIXED:
             if old.get(k, defaults[k]) != new[k]:
                 raise DataError(f"this folder holds a study with {k} = {old.get(k, defaults[k])!r}, not {new[k]!r}: "

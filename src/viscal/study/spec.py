@@ -11,14 +11,21 @@ MODES = ("daily", "full", "complete")
 STRATEGIES = ("random", "planned")
 # settings a task's result depends on besides its own coordinates: a results folder holds
 # one value of each (the lists -- modes, ns, noises, strategies, reps -- may grow on resume)
-FIXED = ("robot", "seed", "n_candidates", "n_test", "criterion", "draws")
+FIXED = ("robot", "seed", "n_candidates", "n_test", "criterion", "draws", "seen", "view")
+# what a folder written before a setting existed used
+LEGACY = {"draws": 1, "seen": "all", "view": "full"}
+SEEN = ("camera", "all")
+VIEWS = ("full", "central")
 
 
 @dataclass(frozen=True)
 class Task:
     """One trial: calibrate ``mode`` on ``n`` configurations chosen by ``strategy`` at noise
     ``noise`` (m per axis), repetition ``rep`` (the simulated robot and candidate pool), once
-    per measurement-noise draw (``draws``: the errors are averaged over them)."""
+    per measurement-noise draw (``draws``: the errors are averaged over them). ``seen``:
+    ``camera`` measures only the configurations where the simulated camera sees the ball on
+    the true robot, ``all`` every one (an idealisation); ``view``: the candidates' field of
+    view, ``full`` (the planner's default) or ``central`` (the capture generator's)."""
 
     mode: str
     noise: float
@@ -31,6 +38,8 @@ class Task:
     n_test: int = 200
     criterion: str = "D"
     draws: int = 1
+    seen: str = "camera"
+    view: str = "full"
 
     @property
     def key(self) -> str:
@@ -55,6 +64,8 @@ class StudySpec:
     n_test: int = 200
     criterion: str = "D"
     draws: int = 1
+    seen: str = "camera"
+    view: str = "full"
     accuracies: tuple[float, ...] = field(default=(0.03, 0.02, 0.01, 0.007, 0.005))
 
     def __post_init__(self):
@@ -79,6 +90,10 @@ class StudySpec:
             raise CalibrationError(f"noise levels must be positive lengths in m per axis, below "
                                    f"1 m (got {', '.join(f'{s:g}' for s in self.noises)}; "
                                    "centimetres or millimetres?)")
+        if self.seen not in SEEN:
+            raise CalibrationError(f"unknown --seen {self.seen!r} ({', '.join(SEEN)})")
+        if self.view not in VIEWS:
+            raise CalibrationError(f"unknown --view {self.view!r} ({', '.join(VIEWS)})")
         if self.reps < 1 or self.n_test < 1 or self.draws < 1:
             raise CalibrationError("--reps, --test and --draws must be at least 1")
 
@@ -91,7 +106,7 @@ class StudySpec:
                         for n in self.ns:
                             out.append(Task(mode, noise, strategy, n, rep, self.robot, self.seed,
                                             self.n_candidates, self.n_test, self.criterion,
-                                            self.draws))
+                                            self.draws, self.seen, self.view))
         return out
 
     def to_dict(self) -> dict:

@@ -8,11 +8,18 @@ For repetition ``rep`` of a study with seed ``seed``:
   from the as-built robot of day 0 (as after a full calibration) and estimates the offsets
   of day 1 (each encoder offset moved by 1-4 deg);
 * the candidate pool is ``n_candidates`` usable configurations of the nominal model
-  (:func:`viscal.plan.candidates.generate`), shared by both strategies, with one noise draw
-  per candidate: ``random`` takes the first ``n`` of a seeded permutation of the pool (so the
+  (:func:`viscal.plan.candidates.generate`; ``view`` ``central``: with the capture
+  generator's central field of view, which leaves room for the model's error), shared by
+  both strategies, with one noise draw per candidate: ``random`` takes the first ``n`` of a seeded permutation of the pool (so the
   random sets of one repetition are nested), ``planned`` the ``n`` the planner picks from the
   same pool (criterion of the study, at the model the calibration starts from) -- the two
   differ only in which candidates they use;
+* with ``seen`` ``camera`` (the default) only the chosen configurations at which the
+  simulated camera sees the ball *on the true robot* are measured (:func:`camera_sees`):
+  configurations are chosen with the model the calibration starts from, and an
+  uncalibrated Robonaut puts the ball ~13 cm from where it believes, so configurations near
+  the edge of the view are lost -- as they are in a real collection. ``all`` measures every
+  chosen configuration (the idealisation of earlier versions);
 * the held-out set is ``n_test`` further usable configurations (their own draw), the same
   for every mode, strategy and ``n`` of the repetition;
 * the chosen configurations are measured and calibrated ``draws`` times, with independent
@@ -25,7 +32,8 @@ The result records the held-out error of the calibrated model against the truth 
 over the draws: ``err_mean`` the mean distance, ``err_rms`` the RMS, ``err_max`` the largest;
 ``err_rms_draws`` each draw's RMS), the held-out mean distance to noisy measurements
 (``heldout_mean``, whose floor is 1.596 sigma), the training error, the number of parameters
-estimated and held (of the last draw) and of samples rejected (mean over draws), and times
+estimated and held (of the last draw), of samples rejected (mean over draws) and of
+configurations measured (``n_seen``), and times
 (``calib_seconds`` per calibration). Lengths in m.
 
 Workers cache the pools, the truth and the identification blocks per repetition, so a worker
@@ -35,6 +43,7 @@ of plain data, importable by process-pool and Dask workers.
 
 from __future__ import annotations
 
+import math
 import time
 import traceback
 from functools import lru_cache
@@ -44,13 +53,27 @@ import numpy as np
 from viscal.calibrate.engine import calibrate
 from viscal.calibrate.selection import select
 from viscal.errors import ViscalError
-from viscal.plan.candidates import generate
+from viscal.capture.generate import CENTRAL_VIEW
+from viscal.plan.candidates import Workspace, check, generate
 from viscal.plan.planner import PlanOptions, identifiable_blocks, plan, predict
 from viscal.robots import load_robot
-from viscal.sim.truth import as_built, drift_offsets
+from viscal.sim.truth import View, as_built, drift_offsets
 from viscal.study.spec import Task
 
 _MODE_CODE = {"daily": 1, "full": 2, "complete": 3}
+_VIEWS = {"full": View(), "central": CENTRAL_VIEW}
+# the simulated camera (640 x 480, f = 525 px) less a 20 px border: the whole ball inside it
+CAMERA_VIEW = View(half_fov_x=math.atan(300 / 525), half_fov_y=math.atan(220 / 525))
+
+
+def camera_sees(truth, q: np.ndarray) -> np.ndarray:
+    """Mask (N,) of configurations at which the simulated camera sees the ball on the true
+    robot ``truth``: the whole ball inside the image less a 20 px border, 0.35-1.2 m away,
+    the line of sight clear of the arm's capsules. No facing test: the BallFinder finds the
+    ball past the hand. On the shipped 65 configurations of the simulated Unit A this keeps
+    54, where rendering and the BallFinder give 57 valid detections: slightly conservative."""
+    c = check(truth, q, Workspace(view=CAMERA_VIEW, max_facing=math.pi))
+    return c["view"] & c["occlusion"]
 
 
 @lru_cache(maxsize=4)
@@ -69,9 +92,10 @@ def _models(robot: str, seed: int, rep: int, daily: bool):
 
 
 @lru_cache(maxsize=8)
-def _pool(robot: str, seed: int, rep: int, n_candidates: int):
+def _pool(robot: str, seed: int, rep: int, n_candidates: int, view: str = "full"):
     nominal = _nominal(robot)
-    cs = generate(nominal, n_candidates, np.random.default_rng([seed, rep, 0x9001]))
+    cs = generate(nominal, n_candidates, np.random.default_rng([seed, rep, 0x9001]),
+                  Workspace(view=_VIEWS[view]))
     rng = np.random.default_rng([seed, rep, 0x9002])
     perm = rng.permutation(n_candidates)
     unit_noise = rng.normal(size=(n_candidates, 3))
@@ -94,9 +118,9 @@ def _test(robot: str, seed: int, rep: int, n_test: int):
 
 
 @lru_cache(maxsize=24)
-def _blocks(robot: str, seed: int, rep: int, n_candidates: int, mode: str):
+def _blocks(robot: str, seed: int, rep: int, n_candidates: int, mode: str, view: str = "full"):
     prior, _ = _models(robot, seed, rep, mode == "daily")
-    cs, _, _ = _pool(robot, seed, rep, n_candidates)
+    cs, _, _ = _pool(robot, seed, rep, n_candidates, view)
     return identifiable_blocks(prior, select(prior, mode), cs.q)
 
 
@@ -108,8 +132,8 @@ def run_task(task: dict | Task) -> dict:
     t0 = time.perf_counter()
     try:
         prior, truth = _models(t.robot, t.seed, t.rep, t.mode == "daily")
-        cs, perm, unit_noise = _pool(t.robot, t.seed, t.rep, t.n_candidates)
-        bl = _blocks(t.robot, t.seed, t.rep, t.n_candidates, t.mode)
+        cs, perm, unit_noise = _pool(t.robot, t.seed, t.rep, t.n_candidates, t.view)
+        bl = _blocks(t.robot, t.seed, t.rep, t.n_candidates, t.mode, t.view)
         tp = time.perf_counter()
         if t.strategy == "planned":
             p = plan(prior, t.mode, t.n, PlanOptions(criterion=t.criterion, noise=t.noise,
@@ -121,6 +145,9 @@ def run_task(task: dict | Task) -> dict:
             idx = perm[:t.n]
         out["plan_seconds"] = time.perf_counter() - tp
         out["predicted_rms"] = predict(bl.blocks[idx], bl.blocks, bl.selection, t.noise).rms_error
+        if t.seen == "camera":
+            idx = idx[camera_sees(truth, cs.q[idx])]
+        out["n_seen"] = int(len(idx))
         q = cs.q[idx]
         y_true = truth.predict(q).points
         qt, test_noise = _test(t.robot, t.seed, t.rep, t.n_test)
