@@ -226,6 +226,24 @@ def test_plan_respects_limits_visibility_and_beats_random(model, pool):
     assert 1.0 < meta["predicted"]["random_ratio_ceiling"] < meta["predicted"]["random_ratio_ceiling_at_n"]
 
 
+def test_plan_adds_to_configurations_already_measured(model, pool):
+    given = pool.q[:12]
+    alone = plan(model, "full", 10, PlanOptions(bound=False), candidates=pool)
+    topped = plan(model, "full", 10, PlanOptions(bound=False), candidates=pool, given=given)
+    assert topped.limits is None and len(topped.q) == 10
+    # the prediction is for the given and the planned together: better than either alone
+    assert topped.predicted.rms_error < alone.predicted.rms_error
+    # and the planner chose for the combination: better than the plan made without them
+    from viscal.plan.planner import identifiable_blocks, jacobian_blocks, predict
+    b = identifiable_blocks(model, topped.selection, pool.q)
+    g = jacobian_blocks(model, b.selection, given)
+    naive = predict(np.concatenate([g, b.blocks[alone.candidate_index]]), b.blocks,
+                    b.selection, 0.01).rms_error
+    assert topped.predicted.rms_error <= naive * 1.001
+    # fewer than the minimum is fine when the given configurations make up the rest
+    plan(model, "full", 1, PlanOptions(bound=False), candidates=pool, given=pool.q[:12])
+
+
 def test_plan_refuses_too_few_configurations(model, pool):
     from viscal.errors import CalibrationError
     with pytest.raises(CalibrationError, match="at least"):

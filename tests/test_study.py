@@ -62,6 +62,17 @@ def test_only_configurations_the_camera_sees_on_the_true_robot_are_measured():
     assert trial.camera_sees(nominal, q).mean() < 0.2
 
 
+def test_staged_trial_calibrates_first_and_plans_the_rest():
+    common = dict(mode="full", noise=0.01, n=45, rep=0, n_candidates=400, n_test=30)
+    st_ = run_task(Task(strategy="staged", **common))
+    rnd = run_task(Task(strategy="random", **common))
+    assert st_["status"] == "ok", st_.get("error")
+    assert 0 < st_["n_first"] <= 15
+    # planned at a calibrated model, the second stage is seen far more often than random
+    assert st_["n_seen"] - st_["n_first"] > 0.9 * (45 - 15)
+    assert st_["n_seen"] > rnd["n_seen"]
+
+
 def test_draws_average_independent_noise_and_draw_zero_is_the_single_draw():
     common = dict(mode="full", noise=0.01, n=24, rep=0, n_candidates=300, n_test=30, seen="all")
     one = run_task(Task(strategy="random", **common))
@@ -103,9 +114,9 @@ def test_ratio_interval_covers_the_true_ratio_and_shrinks_with_repetitions():
     wide = ratio_intervals(_synthetic(1.6, 8, 0.1))
     narrow = ratio_intervals(_synthetic(1.6, 64, 0.1))
     for n in (20, 40, 80, 160):
-        lo, hi = narrow[("full", 0.01, n)]
+        lo, hi = narrow[("full", 0.01, "planned", n)]
         assert lo < 1.6 < hi
-        wlo, whi = wide[("full", 0.01, n)]
+        wlo, whi = wide[("full", 0.01, "planned", n)]
         assert whi - wlo > hi - lo
     exact = _synthetic(1.6, 5, 0.0)
     rows = ratios(summarise(exact), ratio_intervals(exact))

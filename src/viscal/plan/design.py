@@ -158,13 +158,14 @@ class _State:
     chosen: list[int] = field(default_factory=list)
     m: np.ndarray | None = None
     w: np.ndarray | None = None  # I: mean information of one workspace configuration
+    base: np.ndarray | None = None  # information of configurations already measured
 
     def __post_init__(self):
         f = self.blocks.shape[-1]
         if self.criterion == "I" and self.w is None:
             self.w = information(self.blocks) / len(self.blocks)
-        self.m = self.ridge * np.eye(f) + (information(self.blocks[self.chosen]) if self.chosen
-                                           else 0.0)
+        self.m = (self.ridge * np.eye(f) + (0.0 if self.base is None else self.base)
+                  + (information(self.blocks[self.chosen]) if self.chosen else 0.0))
         self.in_set = np.zeros(len(self.blocks), dtype=bool)
         self.in_set[self.chosen] = True
 
@@ -232,11 +233,13 @@ class DesignResult:
     history: list[float]
 
 
-def greedy(blocks: np.ndarray, n: int, ridge: float = 1e-6) -> list[int]:
-    """Greedy D-optimal pick of ``n`` candidates (best rank-3 determinant gain each step)."""
+def greedy(blocks: np.ndarray, n: int, ridge: float = 1e-6,
+           base: np.ndarray | None = None) -> list[int]:
+    """Greedy D-optimal pick of ``n`` candidates (best rank-3 determinant gain each step),
+    in addition to configurations already measured whose information is ``base`` (F, F)."""
     if n > len(blocks):
         raise CalibrationError(f"cannot choose {n} configurations from {len(blocks)} candidates")
-    st = _State(blocks, "D", ridge)
+    st = _State(blocks, "D", ridge, base=base)
     for _ in range(n):
         st.add(st.best_add())
     return st.chosen
@@ -244,13 +247,16 @@ def greedy(blocks: np.ndarray, n: int, ridge: float = 1e-6) -> list[int]:
 
 def detmax(blocks: np.ndarray, start: list[int], criterion: str = "D", max_excursion: int = 3,
            max_rounds: int = 1000, ridge: float = 1e-9, tol: float = 1e-10,
-           shortlist: int = 32, workspace: np.ndarray | None = None) -> DesignResult:
+           shortlist: int = 32, workspace: np.ndarray | None = None,
+           base: np.ndarray | None = None) -> DesignResult:
     """DETMAX exchange from ``start`` (candidate indices) for ``criterion``. For ``I``,
     ``workspace`` (R, 3, F) are the blocks of the configurations the calibrated model will be
-    used at (default: the candidates themselves)."""
+    used at (default: the candidates themselves). ``base`` (F, F): the information of
+    configurations already measured, which the design adds to and never exchanges."""
     criterion = criterion_name(criterion)
     w = None if workspace is None else information(workspace) / len(workspace)
-    st = _State(blocks, criterion, ridge, chosen=list(start), w=w)
+    st = _State(blocks, criterion, ridge, chosen=list(start), w=w, base=base)
+    fixed = 0.0 if base is None else base
     best = st.value()
     first = best
     history = [best]
@@ -276,7 +282,7 @@ def detmax(blocks: np.ndarray, start: list[int], criterion: str = "D", max_excur
                     for _ in range(k):
                         st.add(st.best_add(shortlist))
                 # M from scratch: no drift from many rank-3 updates and downdates
-                st.m = ridge * np.eye(blocks.shape[-1]) + information(blocks[st.chosen])
+                st.m = ridge * np.eye(blocks.shape[-1]) + fixed + information(blocks[st.chosen])
                 v = st.value()
                 if set(st.chosen) != set(saved_c) and v > best + tol * max(1.0, abs(best)):
                     best = v

@@ -233,9 +233,12 @@ class Plan:
 
 def plan(model: RobotModel, mode: str, n: int, options: PlanOptions | None = None,
          candidates: CandidateSet | None = None, selection: Selection | None = None,
-         blocks: Blocks | None = None) -> Plan:
+         blocks: Blocks | None = None, given: np.ndarray | None = None) -> Plan:
     """Plan ``n`` configurations for a ``mode`` calibration of ``model``. ``candidates``
-    and their ``blocks`` (:func:`identifiable_blocks`) may be given to reuse them."""
+    and their ``blocks`` (:func:`identifiable_blocks`) may be given to reuse them.
+    ``given`` (G, J) rad: configurations already measured (a first calibration set); the
+    plan adds ``n`` to them, and the prediction is for all G + n together (no limits are
+    computed then: they bound designs of n configurations alone)."""
     o = options or PlanOptions()
     times: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -250,22 +253,29 @@ def plan(model: RobotModel, mode: str, n: int, options: PlanOptions | None = Non
     if f == 0:
         raise CalibrationError(f"no parameter of a {mode} calibration is identifiable from "
                                "these candidates")
-    need = math.ceil(f / 3)
-    if n < need:
+    n_given = 0 if given is None else len(given)
+    need = math.ceil(f / 3) - n_given
+    if n < max(need, 1):
         raise CalibrationError(f"-n {n}: a {mode} calibration of {f} identifiable parameters "
-                               f"needs at least {need} configurations (3 equations each)")
+                               f"needs at least {math.ceil(f / 3)} configurations (3 equations "
+                               f"each)" + (f", {n_given} given" if n_given else ""))
     if n > len(candidates):
         raise CalibrationError(f"-n {n} is more than the {len(candidates)} candidates")
     scaled = bl.blocks / bl.scale
+    given_blocks = np.zeros((0, 3, f))
+    base = None
+    if n_given:
+        given_blocks = jacobian_blocks(model, bl.selection, model.check_joints(given))
+        base = design.information(given_blocks / bl.scale)
     times["jacobian"] = time.perf_counter() - t
     t = time.perf_counter()
-    start = design.greedy(scaled, n)
+    start = design.greedy(scaled, n, base=base)
     times["greedy"] = time.perf_counter() - t
     t = time.perf_counter()
-    res = design.detmax(scaled, start, o.criterion, max_excursion=o.max_excursion)
+    res = design.detmax(scaled, start, o.criterion, max_excursion=o.max_excursion, base=base)
     times["exchange"] = time.perf_counter() - t
     lim = None
-    if o.bound:
+    if o.bound and not n_given:
         t = time.perf_counter()
         lim = limits(scaled, res.chosen, o.criterion, o.noise)
         times["bound"] = time.perf_counter() - t
@@ -281,10 +291,11 @@ def plan(model: RobotModel, mode: str, n: int, options: PlanOptions | None = Non
     q = candidates.q[chosen]
     moved = path_cost(q, np.arange(len(chosen)), home, speeds)
     times["order"] = time.perf_counter() - t
-    obs = identify.observability(bl.blocks[chosen].reshape(-1, f))
-    pred = predict(bl.blocks[chosen], bl.blocks, bl.selection, o.noise)
+    mine = np.concatenate([given_blocks, bl.blocks[chosen]])
+    obs = identify.observability(mine.reshape(-1, f))
+    pred = predict(mine, bl.blocks, bl.selection, o.noise)
     rnd = np.random.default_rng([o.seed, 0xA11]).choice(len(candidates), n, replace=False)
-    rpred = predict(bl.blocks[rnd], bl.blocks, bl.selection, o.noise)
+    rpred = predict(np.concatenate([given_blocks, bl.blocks[rnd]]), bl.blocks, bl.selection, o.noise)
     times["total"] = time.perf_counter() - t0
     return Plan(model=model, mode=mode, q=q, candidate_index=chosen, candidates=candidates,
                 selection=bl.selection, held=bl.held, result=res, observability=obs,

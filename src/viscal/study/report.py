@@ -7,8 +7,9 @@
 * ``needed.csv`` -- per mode, noise, strategy and accuracy: the smallest N whose median
   error is at or below the accuracy (log-log interpolation between the study's Ns; empty
   when no N reaches it);
-* ``ratio.csv`` -- per mode and noise, for each N of the random strategy: the N a planned
-  set needs for the same median error, and the ratio (random N / planned N) with its 90 %
+* ``ratio.csv`` -- per mode, noise and strategy other than random, for each N of the random
+  strategy: the N the strategy needs for the same median error, and the ratio (random N /
+  its N) with its 90 %
   bootstrap interval (repetitions -- simulated robots with their candidate pools --
   resampled with replacement, the same ones for both strategies, and the ratio recomputed
   from the resampled medians);
@@ -30,7 +31,7 @@ import numpy as np
 
 from viscal.fileio import atomic_write_bytes, atomic_write_text
 from viscal.errors import DataError
-from viscal.study.spec import StudySpec
+from viscal.study.spec import STRATEGIES, StudySpec
 
 
 def _quant(v, q):
@@ -52,6 +53,7 @@ def summarise(results: list[dict]) -> list[dict]:
                      "err_p90": _quant(e, 0.9),
                      "err_mean": float(e.mean()) if len(e) else float("nan"),
                      "heldout_median": _quant(np.array([r["heldout_mean"] for r in ok]), 0.5),
+                     "seen_median": _quant(np.array([r.get("n_seen", n) for r in ok]), 0.5),
                      "predicted_rms_median": _quant(np.array([r["predicted_rms"] for r in ok]), 0.5)})
     return rows
 
@@ -91,7 +93,7 @@ def needed(rows: list[dict], accuracies) -> list[dict]:
 
 
 def _ratio_at(nr, er, npl, epl):
-    """Random N / planned N at each random N's error (NaN where planned never reaches it)."""
+    """Random N / the strategy's N at each random N's error (NaN where it never reaches it)."""
     out = np.full(len(nr), np.nan)
     for i, (n, e) in enumerate(zip(nr, er)):
         if np.isfinite(e):
@@ -103,7 +105,7 @@ def _ratio_at(nr, er, npl, epl):
 
 def ratio_intervals(results: list[dict], draws: int = 1000, level: float = 0.9,
                     seed: int = 0) -> dict[tuple, tuple[float, float]]:
-    """Bootstrap interval of the ratio at each (mode, noise, random N): repetitions
+    """Bootstrap interval of the ratio at each (mode, noise, strategy, random N): repetitions
     resampled with replacement (paired: a repetition is one simulated robot and candidate
     pool for both strategies), medians and ratio recomputed ``draws`` times."""
     by: dict[tuple, dict] = {}
@@ -117,48 +119,62 @@ def ratio_intervals(results: list[dict], draws: int = 1000, level: float = 0.9,
     for (mode, noise), d in sorted(by.items()):
         reps = sorted({k[2] for k in d})
         grid = {}
-        for strategy in ("random", "planned"):
+        for strategy in sorted({k[0] for k in d}):
             ns = sorted({k[1] for k in d if k[0] == strategy})
             grid[strategy] = (np.array(ns, float), np.array(
                 [[d.get((strategy, n, rep), np.nan) for n in ns] for rep in reps]))
-        (nr, er), (npl, epl) = grid["random"], grid["planned"]
-        if len(reps) < 2 or not len(nr) or not len(npl):
+        if len(reps) < 2 or "random" not in grid:
             continue
-        boot = np.empty((draws, len(nr)))
-        for b in range(draws):
-            pick = rng.integers(0, len(reps), len(reps))
-            with np.errstate(all="ignore"), warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN column: NaN
-                boot[b] = _ratio_at(nr, np.nanmedian(er[pick], axis=0),
-                                    npl, np.nanmedian(epl[pick], axis=0))
-        a = (1 - level) / 2
-        for i, n in enumerate(nr):
-            v = boot[:, i]
-            v = v[np.isfinite(v)]
-            if len(v) >= 0.5 * draws:
-                out[(mode, noise, int(n))] = (float(np.quantile(v, a)), float(np.quantile(v, 1 - a)))
+        nr, er = grid["random"]
+        for strategy, (npl, epl) in grid.items():
+            if strategy == "random":
+                continue
+            boot = np.empty((draws, len(nr)))
+            for b in range(draws):
+                pick = rng.integers(0, len(reps), len(reps))
+                with np.errstate(all="ignore"), warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN column: NaN
+                    boot[b] = _ratio_at(nr, np.nanmedian(er[pick], axis=0),
+                                        npl, np.nanmedian(epl[pick], axis=0))
+            a = (1 - level) / 2
+            for i, n in enumerate(nr):
+                v = boot[:, i]
+                v = v[np.isfinite(v)]
+                if len(v) >= 0.5 * draws:
+                    out[(mode, noise, strategy, int(n))] = (float(np.quantile(v, a)),
+                                                            float(np.quantile(v, 1 - a)))
     return out
 
 
 def ratios(rows: list[dict], intervals: dict | None = None) -> list[dict]:
+    """For each mode, noise, strategy other than random and random N: the N the strategy
+    needs for the same median error, and the ratio random N / its N."""
     intervals = intervals or {}
     out = []
     for mode, noise in sorted({(r["mode"], r["noise"]) for r in rows}):
         nr, er = _curve(rows, mode, noise, "random")
-        npl, epl = _curve(rows, mode, noise, "planned")
-        if not len(nr) or not len(npl):
+        if not len(nr):
             continue
-        for n, e in zip(nr, er):
-            if not np.isfinite(e):
-                continue
-            m = n_for(npl, epl, e)
-            reached_first = np.isfinite(epl).any() and epl[np.isfinite(epl)][0] <= e
-            lo, hi = intervals.get((mode, noise, int(n)), (float("nan"), float("nan")))
-            out.append({"mode": mode, "noise": noise, "n_random": int(n), "err_random": float(e),
-                        "n_planned": m, "ratio": n / m if m == m else float("nan"),
-                        "ratio_p05": lo, "ratio_p95": hi,
-                        "planned_reaches_at_smallest_n": bool(reached_first)})
+        others = sorted({r["strategy"] for r in rows if r["mode"] == mode and r["noise"] == noise}
+                        - {"random"}, key=_strategy_order)
+        for strategy in others:
+            npl, epl = _curve(rows, mode, noise, strategy)
+            for n, e in zip(nr, er):
+                if not np.isfinite(e):
+                    continue
+                m = n_for(npl, epl, e)
+                reached_first = np.isfinite(epl).any() and epl[np.isfinite(epl)][0] <= e
+                lo, hi = intervals.get((mode, noise, strategy, int(n)), (float("nan"), float("nan")))
+                out.append({"mode": mode, "noise": noise, "strategy": strategy, "n_random": int(n),
+                            "err_random": float(e), "n_strategy": m,
+                            "ratio": n / m if m == m else float("nan"),
+                            "ratio_p05": lo, "ratio_p95": hi,
+                            "reaches_at_smallest_n": bool(reached_first)})
     return out
+
+
+def _strategy_order(s: str) -> tuple:
+    return (STRATEGIES.index(s) if s in STRATEGIES else len(STRATEGIES), s)
 
 
 def _csv(rows: list[dict]) -> str:
@@ -176,42 +192,74 @@ def _cm(v: float) -> str:
     return "–" if not (v == v) else f"{v * 100:.2f}"
 
 
+_DESCRIBE = {
+    "random": "random = the first N of a random permutation of the candidates",
+    "planned": "planned = the planner's N of the same candidates, at the model the calibration "
+               "starts from",
+    "staged": "staged = the first third of the random order, calibrated, and the rest planned "
+              "at that calibration",
+}
+
+
 def text_report(spec: StudySpec, rows, need, rat) -> str:
-    lines = [f"# Measurement study: {spec.robot}, criterion {spec.criterion}, {spec.reps} repetitions",
+    strategies = sorted({r["strategy"] for r in rows}, key=_strategy_order)
+    seen = getattr(spec, "seen", "all")
+    lines = [f"# Measurement study: {spec.robot}, criterion {spec.criterion}, {spec.reps} repetitions"
+             f" x {getattr(spec, 'draws', 1)} noise draws",
              "",
              f"Held-out error of the calibrated model against the simulated truth (mean over "
              f"{spec.n_test} held-out configurations, noise-free), median over repetitions "
              "[quartiles], cm. Candidates: "
-             f"{spec.n_candidates} usable configurations per repetition; random = the first N of "
-             "a random permutation of them, planned = the planner's N of the same candidates.", ""]
+             f"{spec.n_candidates} usable configurations per repetition ({getattr(spec, 'view', 'full')} "
+             "field of view); " + "; ".join(_DESCRIBE.get(x, x) for x in strategies) + ". "
+             + ("Only the configurations the simulated camera sees on the true robot are measured."
+                if seen == "camera" else "Every chosen configuration is measured (an idealisation)."),
+             ""]
+    others = [x for x in strategies if x != "random"]
     for mode, noise in sorted({(r["mode"], r["noise"]) for r in rows}):
-        lines += [f"## {mode}, noise {noise * 100:g} cm per axis", "",
-                  "| N | random | planned | random/planned error | failed (r/p) |", "|---|---|---|---|---|"]
+        head = "| N | " + " | ".join(strategies) + " | " + " | ".join(
+            f"random/{x} error" for x in others) + " | measured (median) | failed |"
+        lines += [f"## {mode}, noise {noise * 100:g} cm per axis", "", head,
+                  "|" + "---|" * (len(strategies) + len(others) + 3)]
         by = {(r["strategy"], r["n"]): r for r in rows if r["mode"] == mode and r["noise"] == noise}
+
+        def cell(r):
+            return "–" if r is None else f"{_cm(r['err_median'])} [{_cm(r['err_q25'])}–{_cm(r['err_q75'])}]"
+
         for n in sorted({r["n"] for r in rows if r["mode"] == mode and r["noise"] == noise}):
-            rr, pp = by.get(("random", n)), by.get(("planned", n))
-            def cell(r):
-                return "–" if r is None else f"{_cm(r['err_median'])} [{_cm(r['err_q25'])}–{_cm(r['err_q75'])}]"
-            q = (rr["err_median"] / pp["err_median"]) if rr and pp and pp["err_median"] > 0 else float("nan")
-            lines.append(f"| {n} | {cell(rr)} | {cell(pp)} | {q:.2f} | "
-                         f"{rr['failed'] if rr else '–'}/{pp['failed'] if pp else '–'} |")
+            got = [by.get((x, n)) for x in strategies]
+            rr = by.get(("random", n))
+            qs = []
+            for x in others:
+                pp = by.get((x, n))
+                q = (rr["err_median"] / pp["err_median"]) if rr and pp and pp["err_median"] > 0 else float("nan")
+                qs.append(f"{q:.2f}")
+            measured = "/".join("–" if r is None or r["seen_median"] != r["seen_median"]
+                                else f"{r['seen_median']:.0f}" for r in got)
+            failed = "/".join("–" if r is None else str(r["failed"]) for r in got)
+            lines.append(f"| {n} | " + " | ".join(cell(r) for r in got) + " | " + " | ".join(qs)
+                         + f" | {measured} | {failed} |")
         lines.append("")
-        rs = [r for r in rat if r["mode"] == mode and r["noise"] == noise]
-        if rs:
-            lines += ["Configurations for the same median error:", "",
-                      "| random N | its error (cm) | planned N | ratio | 90 % interval |",
+        for x in others:
+            rs = [r for r in rat if r["mode"] == mode and r["noise"] == noise and r["strategy"] == x]
+            if not rs:
+                continue
+            lines += [f"Configurations for the same median error, random against {x}:", "",
+                      f"| random N | its error (cm) | {x} N | ratio | 90 % interval |",
                       "|---|---|---|---|---|"]
             for r in rs:
-                pn = "–" if r["n_planned"] != r["n_planned"] else (
-                    f"≤ {r['n_planned']:.0f}" if r["planned_reaches_at_smallest_n"] else f"{r['n_planned']:.1f}")
+                first = r["reaches_at_smallest_n"]
+                pn = "–" if r["n_strategy"] != r["n_strategy"] else (
+                    f"≤ {r['n_strategy']:.0f}" if first else f"{r['n_strategy']:.1f}")
                 ratio = "–" if r["ratio"] != r["ratio"] else (
-                    f"≥ {r['ratio']:.2f}" if r["planned_reaches_at_smallest_n"] else f"{r['ratio']:.2f}")
-                ci = ("–" if r["ratio_p05"] != r["ratio_p05"] or r["planned_reaches_at_smallest_n"]
+                    f"≥ {r['ratio']:.2f}" if first else f"{r['ratio']:.2f}")
+                ci = ("–" if r["ratio_p05"] != r["ratio_p05"] or first
                       else f"{r['ratio_p05']:.2f}–{r['ratio_p95']:.2f}")
                 lines.append(f"| {r['n_random']} | {_cm(r['err_random'])} | {pn} | {ratio} | {ci} |")
             lines.append("")
     lines += ["## Configurations needed for a given accuracy (median error against the truth)", "",
-              "| mode | noise (cm) | accuracy (cm) | random N | planned N |", "|---|---|---|---|---|"]
+              "| mode | noise (cm) | accuracy (cm) | " + " | ".join(f"{x} N" for x in strategies) + " |",
+              "|" + "---|" * (3 + len(strategies))]
     by = {(r["mode"], r["noise"], r["accuracy"], r["strategy"]): r for r in need}
     for mode, noise, acc in sorted({(r["mode"], r["noise"], r["accuracy"]) for r in need},
                                    key=lambda k: (k[0], k[1], -k[2])):
@@ -222,7 +270,8 @@ def text_report(spec: StudySpec, rows, need, rat) -> str:
             if r["n_needed"] != r["n_needed"]:
                 return f"> {max(spec.ns)}"
             return f"≤ {r['n_needed']:.0f}" if r["at_most"] else f"{r['n_needed']:.0f}"
-        lines.append(f"| {mode} | {noise * 100:g} | {acc * 100:g} | {c('random')} | {c('planned')} |")
+        lines.append(f"| {mode} | {noise * 100:g} | {acc * 100:g} | "
+                     + " | ".join(c(x) for x in strategies) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -237,7 +286,8 @@ def plot(rows, path: Path) -> bool:
     combos = sorted({(r["mode"], r["noise"]) for r in rows})
     fig, axes = plt.subplots(1, len(combos), figsize=(4.2 * len(combos), 3.6), squeeze=False)
     for ax, (mode, noise) in zip(axes[0], combos):
-        for strategy, colour in (("random", "tab:orange"), ("planned", "tab:blue")):
+        for strategy, colour in (("random", "tab:orange"), ("planned", "tab:blue"),
+                                 ("staged", "tab:green")):
             sel = sorted((r for r in rows if r["mode"] == mode and r["noise"] == noise
                           and r["strategy"] == strategy and r["err_median"] == r["err_median"]),
                          key=lambda r: r["n"])

@@ -8,7 +8,7 @@ from viscal.errors import CalibrationError
 from viscal.plan.design import criterion_name
 
 MODES = ("daily", "full", "complete")
-STRATEGIES = ("random", "planned")
+STRATEGIES = ("random", "planned", "staged")
 # settings a task's result depends on besides its own coordinates: a results folder holds
 # one value of each (the lists -- modes, ns, noises, strategies, reps -- may grow on resume)
 FIXED = ("robot", "seed", "n_candidates", "n_test", "criterion", "draws", "seen", "view")
@@ -57,7 +57,7 @@ class StudySpec:
     modes: tuple[str, ...] = MODES
     ns: tuple[int, ...] = (10, 15, 20, 30, 45, 65, 100, 150, 200)
     noises: tuple[float, ...] = (0.01,)
-    strategies: tuple[str, ...] = STRATEGIES
+    strategies: tuple[str, ...] = ("random", "planned")
     reps: int = 10
     seed: int = 0
     n_candidates: int = 5000

@@ -13,7 +13,10 @@ For repetition ``rep`` of a study with seed ``seed``:
   both strategies, with one noise draw per candidate: ``random`` takes the first ``n`` of a seeded permutation of the pool (so the
   random sets of one repetition are nested), ``planned`` the ``n`` the planner picks from the
   same pool (criterion of the study, at the model the calibration starts from) -- the two
-  differ only in which candidates they use;
+  differ only in which candidates they use; ``staged`` measures the first third of the
+  random order (at least enough to calibrate), calibrates on what it got, and plans the
+  rest at that first calibration from the candidates it predicts usable (given the
+  configurations already measured) -- what one does with a robot whose model is far off;
 * with ``seen`` ``camera`` (the default) only the chosen configurations at which the
   simulated camera sees the ball *on the true robot* are measured (:func:`camera_sees`):
   configurations are chosen with the model the calibration starts from, and an
@@ -54,7 +57,7 @@ from viscal.calibrate.engine import calibrate
 from viscal.calibrate.selection import select
 from viscal.errors import ViscalError
 from viscal.capture.generate import CENTRAL_VIEW
-from viscal.plan.candidates import Workspace, check, generate
+from viscal.plan.candidates import CandidateSet, Workspace, check, generate, usable
 from viscal.plan.planner import PlanOptions, identifiable_blocks, plan, predict
 from viscal.robots import load_robot
 from viscal.sim.truth import View, as_built, drift_offsets
@@ -124,6 +127,28 @@ def _blocks(robot: str, seed: int, rep: int, n_candidates: int, mode: str, view:
     return identifiable_blocks(prior, select(prior, mode), cs.q)
 
 
+def _staged(t: Task, prior, truth, cs, perm, unit_noise, bl, opts, out) -> np.ndarray:
+    """Pool indices of a staged collection: the first third (at least enough to calibrate)
+    of the random order, measured (what the camera sees, noise draw 0) and calibrated; then
+    the rest planned at that first calibration -- from the candidates it predicts usable,
+    given the configurations already measured."""
+    n1 = min(t.n, max(-(-t.n // 3), -(-len(bl.selection) // 3) + 2))
+    first = perm[:n1]
+    if t.seen == "camera":
+        first = first[camera_sees(truth, cs.q[first])]
+    y = truth.predict(cs.q[first]).points + t.noise * unit_noise[first]
+    model1 = calibrate(prior, cs.q[first], y, t.mode).model
+    out["n_first"] = int(len(first))
+    if n1 == t.n:
+        return perm[:t.n]
+    rest = np.setdiff1d(np.flatnonzero(usable(model1, cs.q, opts.workspace)), perm[:n1])
+    sub = CandidateSet(cs.q[rest], len(rest), {})
+    bl1 = identifiable_blocks(model1, select(model1, t.mode), sub.q)
+    p = plan(model1, t.mode, t.n - n1, opts, candidates=sub, selection=bl1.selection, blocks=bl1,
+             given=cs.q[first])
+    return np.concatenate([perm[:n1], rest[p.candidate_index]])
+
+
 def run_task(task: dict | Task) -> dict:
     """Run one trial; never raises for a failed calibration (``status`` says why)."""
     t = task if isinstance(task, Task) else Task(**task)
@@ -135,12 +160,14 @@ def run_task(task: dict | Task) -> dict:
         cs, perm, unit_noise = _pool(t.robot, t.seed, t.rep, t.n_candidates, t.view)
         bl = _blocks(t.robot, t.seed, t.rep, t.n_candidates, t.mode, t.view)
         tp = time.perf_counter()
+        opts = PlanOptions(criterion=t.criterion, noise=t.noise, n_candidates=t.n_candidates,
+                           bound=False, workspace=Workspace(view=_VIEWS[t.view]))
         if t.strategy == "planned":
-            p = plan(prior, t.mode, t.n, PlanOptions(criterion=t.criterion, noise=t.noise,
-                                                     n_candidates=t.n_candidates, bound=False),
-                     candidates=cs, selection=bl.selection, blocks=bl)
+            p = plan(prior, t.mode, t.n, opts, candidates=cs, selection=bl.selection, blocks=bl)
             idx = p.candidate_index
             out["criterion_gain"] = float(p.result.value - p.result.greedy_value)
+        elif t.strategy == "staged":
+            idx = _staged(t, prior, truth, cs, perm, unit_noise, bl, opts, out)
         else:
             idx = perm[:t.n]
         out["plan_seconds"] = time.perf_counter() - tp
