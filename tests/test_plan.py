@@ -290,6 +290,21 @@ def test_cli_plan_writes_a_configuration_file_collection_can_run(tmp_path, capsy
     assert "predicted at noise 1 cm" in capsys.readouterr().out
 
 
+def test_cli_plan_adds_to_a_collected_set(tmp_path, capsys, model):
+    first = tmp_path / "first.csv"
+    assert main(["simulate", "-n", "15", "-o", str(first)]) == 0
+    out = tmp_path / "more.yaml"
+    assert main(["plan", "--mode", "full", "-n", "20", "--candidates", "300", "--given",
+                 str(first), "-o", str(out)]) == 0
+    q, meta = read_configs(out, model.joint_names)
+    assert q.shape == (20, len(model.joint_names))
+    assert meta["planner"]["given"]["valid_samples"] == 15
+    assert "added to the 15 valid samples" in capsys.readouterr().out
+    # a missing set is a one-line error
+    assert main(["plan", "--given", str(tmp_path / "nope.csv"), "-o", str(out)]) == 2
+    assert "nope.csv" in capsys.readouterr().err
+
+
 def test_cli_plan_bad_input_is_one_line_exit_2(tmp_path, capsys):
     out = tmp_path / "plan.yaml"
     assert main(["plan", "-n", "2", "--candidates", "200", "-o", str(out)]) == 2

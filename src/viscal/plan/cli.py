@@ -53,9 +53,18 @@ def run_plan(args) -> int:
                        noise=args.noise, max_excursion=args.excursion, order=not args.no_order,
                        speeds=speeds, workspace=ws)
     sel = select(model, args.mode)
-    p = plan(model, args.mode, args.n, opts, selection=sel)
+    given = None
+    if args.given:
+        from viscal.dataset import read_set
+        cs = read_set(args.given)
+        given = cs.joint_matrix(model.joint_names)[cs.valid]
+        if not len(given):
+            raise CalibrationError(f"{args.given}: no valid sample to add the plan to")
+    p = plan(model, args.mode, args.n, opts, selection=sel, given=given)
     meta = p.meta()
     meta["robot"] = args.robot
+    if given is not None:
+        meta["planner"]["given"] = {"set": str(args.given), "valid_samples": int(len(given))}
     write_configs(args.output, model.joint_names, p.q, meta)
     if args.json:
         json.dump({**meta, "output": args.output, "n": len(p.q)}, sys.stdout, indent=2)
@@ -64,7 +73,9 @@ def run_plan(args) -> int:
     pr, rp = p.predicted, p.random_predicted
     c = p.candidates
     print(f"{len(p.q)} configurations for a {args.mode} calibration of {args.robot} "
-          f"({len(p.selection)} identifiable parameters), criterion {opts.criterion} -> {args.output}")
+          f"({len(p.selection)} identifiable parameters), criterion {opts.criterion} -> {args.output}"
+          + (f"\n  added to the {len(given)} valid samples of {args.given}: the prediction is "
+             "for both together" if given is not None else ""))
     print(f"  candidates: {len(c)} usable of {c.drawn} drawn (rejected: "
           + ", ".join(f"{k} {v}" for k, v in c.rejected.items()) + ")")
     print(f"  criterion: greedy {p.result.greedy_value:.4g} -> exchange {p.result.value:.4g} "
@@ -110,6 +121,10 @@ def register(sub) -> None:
     p.add_argument("--max-facing", type=float, default=math.pi / 2,
                    help="largest angle between the fixture's stand-off and the eye, rad "
                         "(in (0, pi], default pi/2)")
+    p.add_argument("--given", metavar="SET",
+                   help="a calibration set already collected: plan configurations to add to its "
+                        "valid samples (e.g. after a first calibration, with --robot the "
+                        "calibrated model)")
     p.add_argument("--excursion", type=int, default=3, help="largest DETMAX excursion")
     p.add_argument("--speeds", help="joint speeds for ordering, rad/s, comma-separated")
     p.add_argument("--no-order", action="store_true", help="keep the selection order")
