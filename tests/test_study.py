@@ -67,9 +67,10 @@ def test_staged_trial_calibrates_first_and_plans_the_rest():
     st_ = run_task(Task(strategy="staged", **common))
     rnd = run_task(Task(strategy="random", **common))
     assert st_["status"] == "ok", st_.get("error")
-    assert 0 < st_["n_first"] <= 15
+    # the first stage visits a third, or more until enough are seen to calibrate (9 here)
+    assert st_["n_first"] >= 9 and st_["n_first_visited"] >= 15
     # planned at a calibrated model, the second stage is seen far more often than random
-    assert st_["n_seen"] - st_["n_first"] > 0.9 * (45 - 15)
+    assert st_["n_seen"] - st_["n_first"] > 0.9 * (45 - st_["n_first_visited"])
     assert st_["n_seen"] > rnd["n_seen"]
 
 
@@ -279,3 +280,19 @@ def test_figure_is_written_atomically(serial, tmp_path, monkeypatch):
     assert rep["plot"] and writes == [(png, b"\x89PNG\r\n\x1a\n")]
     assert (tmp_path / "error_vs_n.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_failed_trials_count_as_worse_than_any_not_as_missing():
+    from viscal.study.report import ratios, summarise
+    res = _synthetic(1.6, 5, 0.0)
+    for r in res:  # the planned sets of 10 mostly fail
+        if r["strategy"] == "planned" and r["n"] == 10 and r["rep"] < 3:
+            r["status"] = "failed"
+            del r["err_mean"]
+    rows = {(r["strategy"], r["n"]): r for r in summarise(res)}
+    assert rows[("planned", 10)]["err_median"] == math.inf
+    # nothing is interpolated from the failed point: the planned N for random 20 is 20
+    # (the next N studied), not the 12.5 the exact curves would give
+    r = next(x for x in ratios(summarise(res)) if x["n_random"] == 20)
+    assert r["n_strategy"] == 20 and not r["reaches_at_smallest_n"]
+    assert n_for(np.array([10.0, 20.0]), np.array([math.inf, 0.001]), 0.002) == 20.0

@@ -34,8 +34,19 @@ from viscal.errors import DataError
 from viscal.study.spec import STRATEGIES, StudySpec
 
 
+_HUGE = 1e300   # stands for a failed trial's infinite error inside numpy's interpolation
+
+
+def _finite(v: np.ndarray) -> np.ndarray:
+    return np.where(np.isposinf(v), _HUGE, v)
+
+
+def _back(x):
+    return np.where(np.asarray(x) >= 1e200, math.inf, x)   # any share of a failure
+
+
 def _quant(v, q):
-    return float(np.quantile(v, q)) if len(v) else float("nan")
+    return float(_back(np.quantile(_finite(np.asarray(v, float)), q))) if len(v) else float("nan")
 
 
 def summarise(results: list[dict]) -> list[dict]:
@@ -45,7 +56,10 @@ def summarise(results: list[dict]) -> list[dict]:
     rows = []
     for (mode, noise, strategy, n), rs in sorted(groups.items()):
         ok = [r for r in rs if r.get("status") == "ok"]
-        e = np.array([r["err_mean"] for r in ok])
+        # a calibration that failed (too few measurements) is worse than any that ran: it
+        # counts as an infinite error, so the median does not keep only the survivors
+        e = np.array([r["err_mean"] for r in ok] + [math.inf] * sum(
+            r.get("status") == "failed" for r in rs))
         rows.append({"mode": mode, "noise": noise, "strategy": strategy, "n": n,
                      "trials": len(rs), "failed": len(rs) - len(ok),
                      "err_median": _quant(e, 0.5), "err_q25": _quant(e, 0.25),
@@ -59,13 +73,17 @@ def summarise(results: list[dict]) -> list[dict]:
 
 
 def n_for(ns: np.ndarray, err: np.ndarray, target: float) -> float:
-    """Smallest N whose error reaches ``target``, log-log interpolated; NaN if none does."""
-    ok = np.isfinite(err)
+    """Smallest N whose error reaches ``target``, log-log interpolated; NaN if none does.
+    NaN errors (no trials) are skipped; an infinite one (most trials failed) is a point
+    that does not reach the target, and nothing is interpolated from it."""
+    ok = ~np.isnan(err)
     ns, err = ns[ok], err[ok]
     for i in range(len(ns)):
         if err[i] <= target:
             if i == 0:
                 return float(ns[0])  # reached at the smallest N studied: "at most"
+            if not np.isfinite(err[i - 1]):
+                return float(ns[i])
             x0, x1 = math.log(ns[i - 1]), math.log(ns[i])
             y0, y1 = math.log(err[i - 1]), math.log(err[i])
             if y1 == y0:
@@ -86,7 +104,8 @@ def needed(rows: list[dict], accuracies) -> list[dict]:
     for mode, noise, strategy in keys:
         ns, err = _curve(rows, mode, noise, strategy)
         for a in accuracies:
-            first_reaches = len(err) and np.isfinite(err).any() and err[np.isfinite(err)][0] <= a
+            known = err[~np.isnan(err)]
+            first_reaches = bool(len(known)) and known[0] <= a
             out.append({"mode": mode, "noise": noise, "strategy": strategy, "accuracy": a,
                         "n_needed": n_for(ns, err, a), "at_most": bool(first_reaches)})
     return out
@@ -110,10 +129,11 @@ def ratio_intervals(results: list[dict], draws: int = 1000, level: float = 0.9,
     pool for both strategies), medians and ratio recomputed ``draws`` times."""
     by: dict[tuple, dict] = {}
     for r in results:
-        if r.get("status") != "ok":
+        if r.get("status") not in ("ok", "failed"):
             continue
         by.setdefault((r["mode"], float(r["noise"])), {})[
-            (r["strategy"], int(r["n"]), int(r["rep"]))] = r["err_mean"]
+            (r["strategy"], int(r["n"]), int(r["rep"]))] = (
+                r["err_mean"] if r["status"] == "ok" else math.inf)   # as in summarise
     rng = np.random.default_rng(seed)
     out: dict[tuple, tuple[float, float]] = {}
     for (mode, noise), d in sorted(by.items()):
@@ -134,8 +154,8 @@ def ratio_intervals(results: list[dict], draws: int = 1000, level: float = 0.9,
                 pick = rng.integers(0, len(reps), len(reps))
                 with np.errstate(all="ignore"), warnings.catch_warnings():
                     warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN column: NaN
-                    boot[b] = _ratio_at(nr, np.nanmedian(er[pick], axis=0),
-                                        npl, np.nanmedian(epl[pick], axis=0))
+                    boot[b] = _ratio_at(nr, _back(np.nanmedian(_finite(er[pick]), axis=0)),
+                                        npl, _back(np.nanmedian(_finite(epl[pick]), axis=0)))
             a = (1 - level) / 2
             for i, n in enumerate(nr):
                 v = boot[:, i]
@@ -163,7 +183,8 @@ def ratios(rows: list[dict], intervals: dict | None = None) -> list[dict]:
                 if not np.isfinite(e):
                     continue
                 m = n_for(npl, epl, e)
-                reached_first = np.isfinite(epl).any() and epl[np.isfinite(epl)][0] <= e
+                known = epl[~np.isnan(epl)]
+                reached_first = bool(len(known)) and known[0] <= e
                 lo, hi = intervals.get((mode, noise, strategy, int(n)), (float("nan"), float("nan")))
                 out.append({"mode": mode, "noise": noise, "strategy": strategy, "n_random": int(n),
                             "err_random": float(e), "n_strategy": m,
@@ -189,6 +210,8 @@ def _csv(rows: list[dict]) -> str:
 
 
 def _cm(v: float) -> str:
+    if v == math.inf:
+        return "failed"
     return "–" if not (v == v) else f"{v * 100:.2f}"
 
 
@@ -289,7 +312,7 @@ def plot(rows, path: Path) -> bool:
         for strategy, colour in (("random", "tab:orange"), ("planned", "tab:blue"),
                                  ("staged", "tab:green")):
             sel = sorted((r for r in rows if r["mode"] == mode and r["noise"] == noise
-                          and r["strategy"] == strategy and r["err_median"] == r["err_median"]),
+                          and r["strategy"] == strategy and math.isfinite(r["err_median"])),
                          key=lambda r: r["n"])
             if not sel:
                 continue

@@ -116,4 +116,4 @@ class StudySpec:
     @classmethod
     def from_dict(cls, d: dict) -> "StudySpec":
         known = set(cls.__dataclass_fields__)
-        return cls(**{k: v for k, v in d.items() if k in known})
+        return cls(**{**LEGACY, **{k: v for k, v in d.items() if k in known}})

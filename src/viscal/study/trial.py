@@ -14,7 +14,7 @@ For repetition ``rep`` of a study with seed ``seed``:
   random sets of one repetition are nested), ``planned`` the ``n`` the planner picks from the
   same pool (criterion of the study, at the model the calibration starts from) -- the two
   differ only in which candidates they use; ``staged`` measures the first third of the
-  random order (at least enough to calibrate), calibrates on what it got, and plans the
+  random order (more if fewer than enough to calibrate were seen), calibrates on what it got, and plans the
   rest at that first calibration from the candidates it predicts usable (given the
   configurations already measured) -- what one does with a robot whose model is far off;
 * with ``seen`` ``camera`` (the default) only the chosen configurations at which the
@@ -128,17 +128,21 @@ def _blocks(robot: str, seed: int, rep: int, n_candidates: int, mode: str, view:
 
 
 def _staged(t: Task, prior, truth, cs, perm, unit_noise, bl, opts, out) -> np.ndarray:
-    """Pool indices of a staged collection: the first third (at least enough to calibrate)
-    of the random order, measured (what the camera sees, noise draw 0) and calibrated; then
+    """Pool indices of a staged collection: the first third of the random order -- or more,
+    until enough are measured to calibrate, as one collects on a robot -- measured (what the
+    camera sees, noise draw 0) and calibrated; then
     the rest planned at that first calibration -- from the candidates it predicts usable,
     given the configurations already measured."""
-    n1 = min(t.n, max(-(-t.n // 3), -(-len(bl.selection) // 3) + 2))
-    first = perm[:n1]
-    if t.seen == "camera":
-        first = first[camera_sees(truth, cs.q[first])]
+    need = -(-len(bl.selection) // 3) + 2   # measured configurations a first calibration needs
+    seen = (camera_sees(truth, cs.q[perm]) if t.seen == "camera"
+            else np.ones(len(perm), dtype=bool))
+    enough = int(np.searchsorted(np.cumsum(seen), need)) + 1   # visits until `need` are seen
+    n1 = min(t.n, max(-(-t.n // 3), enough))
+    first = perm[:n1][seen[:n1]]
     y = truth.predict(cs.q[first]).points + t.noise * unit_noise[first]
     model1 = calibrate(prior, cs.q[first], y, t.mode).model
     out["n_first"] = int(len(first))
+    out["n_first_visited"] = int(n1)
     if n1 == t.n:
         return perm[:t.n]
     rest = np.setdiff1d(np.flatnonzero(usable(model1, cs.q, opts.workspace)), perm[:n1])
