@@ -50,6 +50,23 @@ def test_calibrate_json_contract(sets):
     assert (sets / "full.yaml").exists()
 
 
+def test_calibrate_on_two_sets_together_equals_one_set_of_both(sets, tmp_path):
+    from viscal.dataset import concat_sets, read_set, write_set
+    both = tmp_path / "both.csv"
+    write_set(both, concat_sets([read_set(sets / "train.csv"), read_set(sets / "test.csv")]))
+    two = run("calibrate", sets / "train.csv", sets / "test.csv", "--robot", "robonaut-a", "--json")
+    one = run("calibrate", both, "--robot", "robonaut-a", "--json")
+    assert two.returncode == 0 and one.returncode == 0, two.stderr + one.stderr
+    a, b = json.loads(two.stdout), json.loads(one.stdout)
+    assert a["errors"]["after"]["train"]["n"] == 67 + 75
+    assert a["errors"]["after"]["train"]["mean"] == pytest.approx(b["errors"]["after"]["train"]["mean"])
+    # sets of another robot's joints are refused with the file named
+    other = tmp_path / "other.csv"
+    other.write_text((sets / "test.csv").read_text().replace("arm.shoulder_roll", "arm.shoulder_x", 1))
+    r = run("calibrate", sets / "train.csv", other, "--robot", "robonaut-a")
+    assert r.returncode == 2 and "other.csv" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
 def test_daily_from_full_with_holdout_prints_tables(sets):
     assert run("calibrate", sets / "train.csv", "--robot", "robonaut-a", "-o",
                sets / "full2.yaml").returncode == 0

@@ -172,6 +172,33 @@ def read_set(path, joint_names: list[str] | None = None) -> CalibrationSet:
     return _parse(text, path, joint_names)[0]
 
 
+def concat_sets(sets: list[CalibrationSet]) -> CalibrationSet:
+    """One set of the samples of ``sets``, in order (e.g. a first collection and the
+    configurations planned after calibrating on it). The sets must have the same joints
+    (in any column order); quality columns missing from a set are NaN for its samples."""
+    if not sets:
+        raise DataError("no calibration set given")
+    if len(sets) == 1:
+        return sets[0]
+    names = list(sets[0].joint_names)
+    for cs in sets[1:]:
+        if set(cs.joint_names) != set(names):
+            missing = sorted(set(names) ^ set(cs.joint_names))
+            raise DataError(f"its joints differ from those of {sets[0].path or 'the first set'} "
+                            f"({', '.join(missing)})", path=cs.path)
+    keys = list(dict.fromkeys(k for cs in sets for k in cs.quality))
+    quality = {k: np.concatenate([cs.quality.get(k, np.full(len(cs), np.nan)) for cs in sets])
+               for k in keys}
+    return CalibrationSet(
+        joint_names=names, joints=np.concatenate([cs.joint_matrix(names) for cs in sets]),
+        measured=np.concatenate([cs.measured for cs in sets]),
+        valid=np.concatenate([cs.valid for cs in sets]),
+        reason=[r for cs in sets for r in cs.reason],
+        stamp=np.concatenate([cs.stamp for cs in sets]),
+        source=[x for cs in sets for x in cs.source], quality=quality,
+        meta=dict(sets[0].meta), path=" + ".join(str(cs.path) for cs in sets))
+
+
 def write_set(path, cs: CalibrationSet) -> None:
     """Write a set atomically: a temporary file in the same directory, flushed and
     fsynced, then renamed over ``path``; readers see the old file or the new, never

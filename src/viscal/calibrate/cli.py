@@ -10,7 +10,7 @@ import numpy as np
 from viscal.calibrate.engine import LOSSES, SOLVERS, Options, calibrate_set
 from viscal.calibrate.evaluate import distances, stats
 from viscal.calibrate.selection import MODES, read_selection_file, select
-from viscal.dataset import read_set, train_test_split
+from viscal.dataset import concat_sets, read_set, train_test_split
 from viscal.errors import CalibrationError
 from viscal.report.html import add_report_option, write_report
 from viscal.report.summary import result_dict, result_text
@@ -35,7 +35,8 @@ def _test_stats(model, calibrated, cs):
 
 def run_calibrate(args) -> int:
     model = _model(args)
-    data = read_set(args.data, model.joint_names)
+    data = concat_sets([read_set(path, model.joint_names) for path in args.data])
+    data_path = " + ".join(args.data)
     test = None
     if args.test and args.holdout:
         raise CalibrationError("give either --holdout or --test, not both")
@@ -59,7 +60,7 @@ def run_calibrate(args) -> int:
     if args.output:
         save_model(res.model, args.output)
     if args.report:
-        write_report(res, data, args.report, data_path=args.data, test=None if test is None else (tb, ta))
+        write_report(res, data, args.report, data_path=data_path, test=None if test is None else (tb, ta))
     if args.json:
         out = result_dict(res, tb, ta)
         out["output"] = args.output
@@ -97,7 +98,9 @@ def run_evaluate(args) -> int:
 def register(sub) -> None:
     p = sub.add_parser("calibrate", help="estimate kinematic parameters from a calibration set",
                        description="Calibrate a robot model on a calibration set (SI units).")
-    p.add_argument("data", help="calibration set (CSV)")
+    p.add_argument("data", nargs="+",
+                   help="calibration set(s) (CSV); several are calibrated on together (e.g. a "
+                        "first collection and the one planned after it)")
     p.add_argument("--robot", required=True, help="built-in robot name or model file")
     p.add_argument("--mode", choices=MODES, default="full")
     p.add_argument("--initial", help="model file to start from (e.g. a previous full calibration)")

@@ -221,6 +221,8 @@ _DESCRIBE = {
                "starts from",
     "staged": "staged = the first third of the random order, calibrated, and the rest planned "
               "at that calibration",
+    "staged-random": "staged-random = the same two stages with the rest drawn at random from "
+                     "the candidates the first calibration predicts usable",
 }
 
 
@@ -310,7 +312,7 @@ def plot(rows, path: Path) -> bool:
     fig, axes = plt.subplots(1, len(combos), figsize=(4.2 * len(combos), 3.6), squeeze=False)
     for ax, (mode, noise) in zip(axes[0], combos):
         for strategy, colour in (("random", "tab:orange"), ("planned", "tab:blue"),
-                                 ("staged", "tab:green")):
+                                 ("staged", "tab:green"), ("staged-random", "tab:grey")):
             sel = sorted((r for r in rows if r["mode"] == mode and r["noise"] == noise
                           and r["strategy"] == strategy and math.isfinite(r["err_median"])),
                          key=lambda r: r["n"])

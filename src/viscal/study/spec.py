@@ -8,7 +8,7 @@ from viscal.errors import CalibrationError
 from viscal.plan.design import criterion_name
 
 MODES = ("daily", "full", "complete")
-STRATEGIES = ("random", "planned", "staged")
+STRATEGIES = ("random", "planned", "staged", "staged-random")
 # settings a task's result depends on besides its own coordinates: a results folder holds
 # one value of each (the lists -- modes, ns, noises, strategies, reps -- may grow on resume)
 FIXED = ("robot", "seed", "n_candidates", "n_test", "criterion", "draws", "seen", "view")

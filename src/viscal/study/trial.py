@@ -17,6 +17,8 @@ For repetition ``rep`` of a study with seed ``seed``:
   random order (more if fewer than enough to calibrate were seen), calibrates on what it got, and plans the
   rest at that first calibration from the candidates it predicts usable (given the
   configurations already measured) -- what one does with a robot whose model is far off;
+  ``staged-random``, the control, takes the rest at random from those candidates instead,
+  which separates what the design gains from what a better model's view prediction gains;
 * with ``seen`` ``camera`` (the default) only the chosen configurations at which the
   simulated camera sees the ball *on the true robot* are measured (:func:`camera_sees`):
   configurations are chosen with the model the calibration starts from, and an
@@ -146,6 +148,9 @@ def _staged(t: Task, prior, truth, cs, perm, unit_noise, bl, opts, out) -> np.nd
     if n1 == t.n:
         return perm[:t.n]
     rest = np.setdiff1d(np.flatnonzero(usable(model1, cs.q, opts.workspace)), perm[:n1])
+    if t.strategy == "staged-random":  # the control: the same two stages, no design
+        in_rest = np.isin(perm, rest)
+        return np.concatenate([perm[:n1], perm[in_rest][:t.n - n1]])
     sub = CandidateSet(cs.q[rest], len(rest), {})
     bl1 = identifiable_blocks(model1, select(model1, t.mode), sub.q)
     p = plan(model1, t.mode, t.n - n1, opts, candidates=sub, selection=bl1.selection, blocks=bl1,
@@ -170,7 +175,7 @@ def run_task(task: dict | Task) -> dict:
             p = plan(prior, t.mode, t.n, opts, candidates=cs, selection=bl.selection, blocks=bl)
             idx = p.candidate_index
             out["criterion_gain"] = float(p.result.value - p.result.greedy_value)
-        elif t.strategy == "staged":
+        elif t.strategy in ("staged", "staged-random"):
             idx = _staged(t, prior, truth, cs, perm, unit_noise, bl, opts, out)
         else:
             idx = perm[:t.n]
