@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import json
 import math
 
 import numpy as np
@@ -303,6 +304,36 @@ def test_cli_plan_adds_to_a_collected_set(tmp_path, capsys, model):
     # a missing set is a one-line error
     assert main(["plan", "--given", str(tmp_path / "nope.csv"), "-o", str(out)]) == 2
     assert "nope.csv" in capsys.readouterr().err
+
+
+def test_staged_workflow_on_the_simulated_robot(tmp_path, capsys, model):
+    """Collect a first set (rendered frames + BallFinder), calibrate, plan more at that
+    calibration given the first set, collect them, calibrate on both."""
+    from importlib import resources
+    from viscal.capture.configs import write_configs
+    from viscal.dataset import read_set
+    shipped = resources.files("viscal") / "data" / "robonaut-a-65.yaml"
+    q, _ = read_configs(str(shipped), model.joint_names)
+    write_configs(tmp_path / "first.yaml", model.joint_names, q[:16], {"robot": "robonaut-a"})
+    d = str(tmp_path)
+    assert main(["collect", "--robot", "sim:robonaut-a", "--configs", f"{d}/first.yaml",
+                 "-o", f"{d}/first.csv", "--quiet"]) == 0
+    assert main(["calibrate", f"{d}/first.csv", "--robot", "robonaut-a", "-o", f"{d}/first-cal.yaml",
+                 "--json"]) == 0
+    assert main(["plan", "--robot", f"{d}/first-cal.yaml", "-n", "12", "--candidates", "300",
+                 "--given", f"{d}/first.csv", "-o", f"{d}/more.yaml"]) == 0
+    assert main(["collect", "--robot", "sim:robonaut-a", "--configs", f"{d}/more.yaml",
+                 "-o", f"{d}/more.csv", "--quiet"]) == 0
+    more = read_set(f"{d}/more.csv")
+    # planned with a calibrated model, the robot shows the ball at nearly every configuration
+    assert more.valid.sum() >= 10
+    capsys.readouterr()
+    assert main(["calibrate", f"{d}/first.csv", f"{d}/more.csv", "--robot", "robonaut-a",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    first = read_set(f"{d}/first.csv")
+    assert out["errors"]["after"]["train"]["n"] == first.valid.sum() + more.valid.sum()
+    assert out["errors"]["after"]["train"]["mean"] < 0.01
 
 
 def test_cli_plan_bad_input_is_one_line_exit_2(tmp_path, capsys):
