@@ -344,9 +344,9 @@ def approximate(blocks: np.ndarray, criterion: str = "D", workspace: np.ndarray 
                 max_iter: int = 20000, rtol: float = 1e-3, check_every: int = 10,
                 prune: float = 1e-3) -> ApproximateDesign:
     """Optimal approximate design over candidate blocks (C, 3, F) (any number of rows per
-    block) by the multiplicative
-    algorithm (Titterington's for D, ``w_c <- w_c d_c / F``; the square-root update of Yu for
-    I, ``w_c <- w_c sqrt(d_c / phi)``), stopped when the certified bound is within ``rtol``
+    block) by the multiplicative algorithm (Titterington's for D, ``w_c <- w_c d_c / F``;
+    the square-root update of Yu for I, ``w_c <- w_c sqrt(d_c / phi)``), stopped when the
+    certified bound is within ``rtol``
     (relative, of the per-configuration criterion) of the value reached. ``workspace`` as in
     :func:`detmax`. Only D and I have such a bound (O3 and O5 are not differentiable).
 
@@ -388,10 +388,8 @@ def approximate(blocks: np.ndarray, criterion: str = "D", workspace: np.ndarray 
             if back.size:   # candidates the design wants: back in with a small weight
                 w[back] = prune * wa.max()
                 active = np.union1d(active, back)
-                wa, ba = w[active], blocks[active]
-                d = d_all[active]
-            else:
-                d = d_all[active]
+                wa = w[active]
+            d = d_all[active]
         else:
             d = _sensitivity(ba, a)
         step = d / f if criterion == "D" else np.sqrt(np.maximum(d, 0) / value)

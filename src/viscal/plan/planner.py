@@ -160,7 +160,9 @@ def limits(scaled: np.ndarray, chosen: list[int], criterion: str, noise: float) 
         eff = design.approximate(scaled, "D").efficiency(m, n)
     else:
         eff = None
-    return Limits(eff, noise * math.sqrt(max(ia.bound, 0.0) / n), f / ia.bound,
+    if ia.bound <= 0:  # the iteration stopped before its certificate meant anything
+        return Limits(eff, 0.0, math.inf, math.inf)
+    return Limits(eff, noise * math.sqrt(ia.bound / n), f / ia.bound,
                   f / ia.bound + (f + 1) / (3 * n))
 
 

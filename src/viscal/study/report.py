@@ -304,6 +304,7 @@ def plot(rows, path: Path) -> bool:
     """error_vs_n.png if matplotlib is available; False otherwise."""
     try:
         import matplotlib
+        import matplotlib.ticker
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
@@ -325,6 +326,11 @@ def plot(rows, path: Path) -> bool:
             ax.plot(n, [r["err_p90"] * 100 for r in sel], ":", color=colour, lw=0.8)
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ns = sorted({r["n"] for r in rows if r["mode"] == mode and r["noise"] == noise})
+        ax.set_xticks(ns, [str(n) for n in ns])
+        ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+        ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
         ax.set_title(f"{mode}, σ = {noise * 100:g} cm")
         ax.set_xlabel("configurations N")
         ax.set_ylabel("held-out error vs truth (cm)")
