@@ -351,7 +351,7 @@ def test_cli_max_facing_is_in_radians(tmp_path, capsys, monkeypatch):
 
     seen = []
 
-    def stop(model, mode, n, opts, selection=None):
+    def stop(model, mode, n, opts, selection=None, given=None):
         seen.append(opts.workspace.max_facing)
         raise CalibrationError("stopped after the options")
     monkeypatch.setattr(plan_cli, "plan", stop)
