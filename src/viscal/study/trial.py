@@ -7,8 +7,8 @@ For repetition ``rep`` of a study with seed ``seed``:
   nominal model (Table I) and estimate against that truth. A ``daily`` calibration starts
   from the as-built robot of day 0 (as after a full calibration) and estimates the offsets
   of day 1 (each encoder offset moved by 1-4 deg);
-* the candidate pool is ``n_candidates`` usable configurations of the nominal model
-  (:func:`viscal.plan.candidates.generate`; ``view`` ``central``: with the capture
+* the candidate pool is ``n_candidates`` configurations usable by the model the
+  calibration starts from (:func:`viscal.plan.candidates.generate`; ``view`` ``central``: with the capture
   generator's central field of view, which leaves room for the model's error), shared by
   both strategies, with one noise draw per candidate: ``random`` takes the first ``n`` of a seeded permutation of the pool (so the
   random sets of one repetition are nested), ``planned`` the ``n`` the planner picks from the
@@ -97,9 +97,11 @@ def _models(robot: str, seed: int, rep: int, daily: bool):
 
 
 @lru_cache(maxsize=8)
-def _pool(robot: str, seed: int, rep: int, n_candidates: int, view: str = "full"):
-    nominal = _nominal(robot)
-    cs = generate(nominal, n_candidates, np.random.default_rng([seed, rep, 0x9001]),
+def _pool(robot: str, seed: int, rep: int, n_candidates: int, view: str = "full",
+          daily: bool = False):
+    # usable by the model the calibration starts from: what its user can predict
+    prior, _ = _models(robot, seed, rep, daily)
+    cs = generate(prior, n_candidates, np.random.default_rng([seed, rep, 0x9001]),
                   Workspace(view=_VIEWS[view]))
     rng = np.random.default_rng([seed, rep, 0x9002])
     perm = rng.permutation(n_candidates)
@@ -125,7 +127,7 @@ def _test(robot: str, seed: int, rep: int, n_test: int):
 @lru_cache(maxsize=24)
 def _blocks(robot: str, seed: int, rep: int, n_candidates: int, mode: str, view: str = "full"):
     prior, _ = _models(robot, seed, rep, mode == "daily")
-    cs, _, _ = _pool(robot, seed, rep, n_candidates, view)
+    cs, _, _ = _pool(robot, seed, rep, n_candidates, view, mode == "daily")
     return identifiable_blocks(prior, select(prior, mode), cs.q)
 
 
@@ -166,7 +168,8 @@ def run_task(task: dict | Task) -> dict:
     t0 = time.perf_counter()
     try:
         prior, truth = _models(t.robot, t.seed, t.rep, t.mode == "daily")
-        cs, perm, unit_noise = _pool(t.robot, t.seed, t.rep, t.n_candidates, t.view)
+        cs, perm, unit_noise = _pool(t.robot, t.seed, t.rep, t.n_candidates, t.view,
+                                     t.mode == "daily")
         bl = _blocks(t.robot, t.seed, t.rep, t.n_candidates, t.mode, t.view)
         tp = time.perf_counter()
         opts = PlanOptions(criterion=t.criterion, noise=t.noise, n_candidates=t.n_candidates,
