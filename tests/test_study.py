@@ -16,7 +16,8 @@ from viscal.study import StudySpec, Task, run_study, run_task
 from viscal.study.report import n_for, write_report
 from viscal.study.runner import RESULTS, ResultsFile
 
-SMALL = dict(modes=("daily", "full"), ns=(12, 24), reps=1, n_candidates=300, n_test=30, seen="all")
+SMALL = dict(modes=("daily", "full"), ns=(12, 24), reps=1, n_candidates=300, n_test=30, seen="all",
+             strategies=("random", "planned"))
 
 
 def _by_key(results):
@@ -209,7 +210,7 @@ def test_cli_in_a_fresh_interpreter_with_a_process_pool(tmp_path):
     assert "## daily, noise 1 cm per axis" in done.stdout
     again = subprocess.run([sys.executable, "-m", "viscal.cli", "study", "--report-only", "-o",
                             str(tmp_path)], capture_output=True, text=True, timeout=60)
-    assert again.returncode == 0 and "2 results" in again.stdout
+    assert again.returncode == 0 and "3 results" in again.stdout   # random, planned, staged
     bad = subprocess.run([sys.executable, "-m", "viscal.cli", "study", "--noise", "1", "-o",
                           str(tmp_path / "x")], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1

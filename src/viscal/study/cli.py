@@ -73,7 +73,7 @@ def register(sub) -> None:
     p.add_argument("-n", default="10,15,20,30,45,65,100,150,200",
                    help="comma-separated numbers of configurations")
     p.add_argument("--noise", default="0.01", help="comma-separated noise levels, m per axis")
-    p.add_argument("--strategies", default="random,planned",
+    p.add_argument("--strategies", default="random,planned,staged",
                    help="comma-separated: random, planned, staged, staged-random")
     p.add_argument("--reps", type=int, default=10, help="repetitions (simulated robots)")
     p.add_argument("--seed", type=int, default=0, help="study seed")

@@ -57,7 +57,7 @@ class StudySpec:
     modes: tuple[str, ...] = MODES
     ns: tuple[int, ...] = (10, 15, 20, 30, 45, 65, 100, 150, 200)
     noises: tuple[float, ...] = (0.01,)
-    strategies: tuple[str, ...] = ("random", "planned")
+    strategies: tuple[str, ...] = ("random", "planned", "staged")
     reps: int = 10
     seed: int = 0
     n_candidates: int = 5000
