@@ -8,14 +8,15 @@ For repetition ``rep`` of a study with seed ``seed``:
   from the as-built robot of day 0 (as after a full calibration) and estimates the offsets
   of day 1 (each encoder offset moved by 1-4 deg);
 * the candidate pool is ``n_candidates`` configurations usable by the model the
-  calibration starts from (:func:`viscal.plan.candidates.generate`; ``view`` ``central``: with the capture
-  generator's central field of view, which leaves room for the model's error), shared by
-  both strategies, with one noise draw per candidate: ``random`` takes the first ``n`` of a seeded permutation of the pool (so the
-  random sets of one repetition are nested), ``planned`` the ``n`` the planner picks from the
-  same pool (criterion of the study, at the model the calibration starts from) -- the two
-  differ only in which candidates they use; ``staged`` measures the first third of the
-  random order (more if fewer than enough to calibrate were seen), calibrates on what it got, and plans the
-  rest at that first calibration from the candidates it predicts usable (given the
+  calibration starts from (:func:`viscal.plan.candidates.generate`; ``view`` ``central``:
+  with the capture generator's central field of view, which leaves room for the model's
+  error), shared by the strategies, with one noise draw per candidate: ``random`` takes the
+  first ``n`` of a seeded permutation of the pool (so the random sets of one repetition are
+  nested), ``planned`` the ``n`` the planner picks from the same pool (criterion of the
+  study, at the model the calibration starts from) -- the two differ only in which
+  candidates they use; ``staged`` measures the first third of the random order (more if
+  fewer than enough to calibrate were seen), calibrates on what it got, and plans the rest
+  at that first calibration from the candidates it predicts usable (given the
   configurations already measured) -- what one does with a robot whose model is far off;
   ``staged-random``, the control, takes the rest at random from those candidates instead,
   which separates what the design gains from what a better model's view prediction gains;
@@ -38,8 +39,8 @@ over the draws: ``err_mean`` the mean distance, ``err_rms`` the RMS, ``err_max``
 ``err_rms_draws`` each draw's RMS), the held-out mean distance to noisy measurements
 (``heldout_mean``, whose floor is 1.596 sigma), the training error, the number of parameters
 estimated and held (of the last draw), of samples rejected (mean over draws) and of
-configurations measured (``n_seen``), and times
-(``calib_seconds`` per calibration). Lengths in m.
+configurations measured (``n_seen``), and times (``calib_seconds`` per calibration).
+Lengths in m.
 
 Workers cache the pools, the truth and the identification blocks per repetition, so a worker
 that runs many tasks of one repetition draws them once. Everything here is a plain function
@@ -134,8 +135,8 @@ def _blocks(robot: str, seed: int, rep: int, n_candidates: int, mode: str, view:
 def _staged(t: Task, prior, truth, cs, perm, unit_noise, bl, opts, out) -> np.ndarray:
     """Pool indices of a staged collection: the first third of the random order -- or more,
     until enough are measured to calibrate, as one collects on a robot -- measured (what the
-    camera sees, noise draw 0) and calibrated; then
-    the rest planned at that first calibration -- from the candidates it predicts usable,
+    camera sees, noise draw 0) and calibrated; then the rest planned at that first
+    calibration (``staged-random``: drawn at random) from the candidates it predicts usable,
     given the configurations already measured."""
     need = -(-len(bl.selection) // 3) + 2   # measured configurations a first calibration needs
     seen = (camera_sees(truth, cs.q[perm]) if t.seen == "camera"
