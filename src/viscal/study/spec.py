@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import asdict, dataclass, field
 
 from viscal.errors import CalibrationError
@@ -98,16 +99,10 @@ class StudySpec:
             raise CalibrationError("--reps, --test and --draws must be at least 1")
 
     def tasks(self) -> list[Task]:
-        out = []
-        for rep in range(self.reps):
-            for mode in self.modes:
-                for noise in self.noises:
-                    for strategy in self.strategies:
-                        for n in self.ns:
-                            out.append(Task(mode, noise, strategy, n, rep, self.robot, self.seed,
-                                            self.n_candidates, self.n_test, self.criterion,
-                                            self.draws, self.seen, self.view))
-        return out
+        settings = {k: getattr(self, k) for k in FIXED}  # a task's fields besides its coordinates
+        return [Task(mode, noise, strategy, n, rep, **settings)
+                for rep, mode, noise, strategy, n in itertools.product(
+                    range(self.reps), self.modes, self.noises, self.strategies, self.ns)]
 
     def to_dict(self) -> dict:
         d = asdict(self)
