@@ -103,19 +103,37 @@ def test_complete_mode_names_what_points_cannot_identify(robot):
             assert p.sigma > 0
 
 
-def test_poorly_observable_parameter_is_held_and_reported(robot):
+def _clustered(robot):
     # few, nearly identical configurations: the data cannot pin many parameters down
     truth = as_built(robot, 0)
     rng = np.random.default_rng(0)
     q0 = sample_configurations(truth, 1, rng)
     q = q0 + rng.normal(0, 0.02, size=(12, q0.shape[1]))
-    y = measure(truth, q, 0.01, rng)
+    return q, measure(truth, q, 0.01, rng)
+
+
+def test_poorly_observable_parameters_are_decided_by_the_prior_and_said_so(robot):
+    q, y = _clustered(robot)
     res = calibrate(robot, q, y, "daily")
+    weak = res.prior_decided
+    assert weak, "some offsets of a 12-sample cluster must be prior-decided"
+    for p in weak:
+        assert p.prior_share > 0.5
+        # a prior of 5 deg on offsets: the estimate stays within a few sigma of it
+        assert abs(p.value - p.prior) < 3 * p.prior_sigma
+        assert p.sigma <= p.prior_sigma * (1 + 1e-9)
+    assert res.predicted is not None and res.predicted["rms"] > 0
+
+
+def test_without_priors_a_poorly_observable_parameter_is_held_and_reported(robot):
+    q, y = _clustered(robot)
+    res = calibrate(robot, q, y, "daily", options=Options(priors=False))
     reasons = [r for _, r in res.unidentifiable]
     assert any("poorly observable" in r for r in reasons)
     for p in res.parameters:
         if p.status == "free":
             assert p.sigma <= math.radians(10.0)
+    assert not res.prior_decided
 
 
 def test_gross_outliers_are_rejected_and_listed(robot):

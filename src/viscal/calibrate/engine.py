@@ -1,25 +1,33 @@
 """The calibration engine: estimate the selected parameters from joint angles and
-measured fixture centres.
+measured target poses.
 
-Residuals are ``r_i = P_e,i(params) - P_v,i`` (m, eye frame, 3 per sample). The default
-solver is Levenberg-Marquardt (``scipy.optimize.least_squares``, method 'lm') with the
-analytic Jacobian and Jacobian-based parameter scaling; a robust loss (Huber, soft-L1,
-Cauchy) switches to the trust-region reflective method. Gross outliers are rejected
-automatically: after each fit, samples whose residual distance exceeds ``reject_k``
-robust per-axis standard deviations (1.4826 x MAD of the inliers' residual components)
-are set aside and the fit is repeated until the inlier set is stable. The default, 8,
-takes only gross errors (a wrong detection): on real data the tail of the residuals is
-unmodelled kinematics, not outliers, and rejecting it costs held-out accuracy (TIAGo:
-11.9 mm held-out at 4.5 sigma, 11.4 mm at 8, where nothing is rejected). Every rejected
-sample is listed with its reason. The paper's method, Nelder-Mead on the sum of distances with restarts, is kept as
-a reference solver.
+Its steps (each in a module of its own):
 
-Identifiability (see :mod:`viscal.calibrate.identify`): structurally unidentifiable
-parameters are held at their prior values before solving; after solving, a parameter
-whose standard deviation from the data exceeds its prior standard deviation (the data say
-less about it than was known before) is held at its prior too, and the fit repeated. Both
-are reported with the reason; no value is reported for a parameter the data cannot
-determine.
+1. **select** -- which parameters are free (:mod:`~viscal.calibrate.selection`), and which
+   of them the data can determine *generically* (:mod:`~viscal.calibrate.identify`:
+   Jacobians at random perturbations of the prior, not at one possibly degenerate point);
+   structurally unidentifiable ones are held at their prior values and named.
+2. **solve** -- the maximum a posteriori estimate (:mod:`~viscal.calibrate.problem`):
+   Levenberg-Marquardt with the analytic Jacobian on the residuals
+   ``r_i = P_e,i(params) - P_v,i`` (m, eye frame) plus the priors
+   (:mod:`~viscal.calibrate.priors`) as extra residuals, the measurement noise
+   re-estimated from the fit; a robust loss (Huber, soft-L1, Cauchy) switches to the
+   trust-region reflective method. ``Options(priors=False)`` gives plain least squares,
+   which holds any parameter the data determine worse than ``prior_sigma_angle`` /
+   ``prior_sigma_length`` instead.
+3. **reject** -- after each fit, samples whose residual distance exceeds ``reject_k``
+   robust per-axis standard deviations (1.4826 x MAD of the inliers' residual components)
+   are set aside and the fit repeated until the inlier set is stable. The default, 8,
+   takes only gross errors (a wrong detection): on real data the tail of the residuals is
+   unmodelled kinematics, not outliers (TIAGo: 11.9 mm held-out at 4.5 sigma, 11.4 mm at 8).
+4. **re-select** -- identifiability is judged again around the solution, with the same
+   rule; if it changed the fit is repeated.
+5. **report** -- posterior standard deviations, which estimates the prior rather than the
+   data decided, and the predicted held-out error (:mod:`~viscal.calibrate.crossval`).
+
+``complete`` mode chooses among nested parameter sets by that predicted held-out error
+(:mod:`~viscal.calibrate.choose`). The paper's method, Nelder-Mead on the sum of
+distances with restarts, is kept as a reference solver.
 """
 
 from __future__ import annotations
@@ -29,11 +37,12 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares, minimize
 from scipy.spatial.transform import Rotation
 
 from viscal.calibrate import identify
 from viscal.calibrate.evaluate import stats
+from viscal.calibrate.problem import (Data, Layout, Problem, all_residuals, posterior,
+                                      robust_sigma, solve)
 from viscal.calibrate.selection import Selection, select
 from viscal.errors import CalibrationError
 from viscal.kinematics.elements import ANGLE
@@ -41,23 +50,35 @@ from viscal.kinematics.model import RobotModel
 
 LOSSES = ("linear", "huber", "soft_l1", "cauchy")
 SOLVERS = ("lm", "trf", "nelder-mead")
-MAD_TO_SIGMA = 1.4826
-NOISE_FLOOR = 1e-4  # m; below this a residual spread is numerical, not measurement noise
+PRIOR_DECIDED = 0.5  # prior's share of the posterior variance above which the prior decided
 
 
 @dataclass
 class Options:
-    """Solver settings. ``prior_sigma_angle`` (rad) / ``prior_sigma_length`` (m) are how
-    well each parameter is known before calibrating: a parameter the data determine worse
-    than that is held at its prior value."""
+    """Solver settings.
+
+    ``priors``: maximum a posteriori with the prior standard deviations of
+    :mod:`viscal.calibrate.priors` (``prior_files``: extra ``--priors`` YAML files;
+    ``prior_sigma``: a (P,) array that replaces them all). Without priors, a parameter the
+    data determine worse than ``prior_sigma_angle`` (rad) / ``prior_sigma_length`` (m) is
+    held at its prior value. ``noise_guess`` (m) is the measurement noise assumed for the
+    first fit, before the data give theirs. ``folds``: the k of the cross-validation that
+    predicts the held-out error (0: none); ``choose``: complete mode picks its parameter
+    set by that prediction."""
 
     solver: str = "lm"
     loss: str = "linear"
     reject: bool = True
     reject_k: float = 8.0
     max_reject_fraction: float = 0.3
+    priors: bool = True
+    prior_files: tuple[str, ...] = ()
+    prior_sigma: np.ndarray | None = None
     prior_sigma_angle: float = math.radians(10.0)
     prior_sigma_length: float = 0.05
+    noise_guess: float = 0.01
+    folds: int = 5
+    choose: bool = True
     max_nfev: int | None = None
     nm_restarts: int = 3
     nm_maxfev: int = 20000
@@ -76,13 +97,17 @@ class Options:
         if self.solver == "nelder-mead" and self.loss != "linear":
             raise CalibrationError("the Nelder-Mead reference solver minimises the sum of "
                                    "distances; it takes no robust loss")
+        if self.folds < 0 or self.folds == 1:
+            raise CalibrationError(f"folds must be 0 (none) or at least 2, got {self.folds}")
 
 
 @dataclass
 class ParameterEstimate:
     """One parameter after calibration (SI units). ``sigma`` is NaN unless estimated;
     ``status``: 'free', 'tied' (follows ``tied_to``), 'held' (selected but not
-    determinable: held at prior) or 'fixed' (not selected)."""
+    determinable: held at prior) or 'fixed' (not selected). ``prior_sigma`` is its prior
+    standard deviation (inf: none) and ``prior_share`` the prior's share of its posterior
+    variance (0: the data decided, 1: the prior alone)."""
 
     name: str
     value: float
@@ -92,6 +117,8 @@ class ParameterEstimate:
     kind: str
     group: str
     tied_to: str | None = None
+    prior_sigma: float = math.inf
+    prior_share: float = 0.0
 
     @property
     def free(self) -> bool:
@@ -123,173 +150,27 @@ class CalibrationResult:
     message: str = ""
     sample_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     rotation: dict | None = None  # pose measurements: angle errors (rad) before / after
+    noise: float = math.nan  # m: measurement noise the fit estimated (per residual component)
+    priors: bool = True
+    predicted: dict | None = None  # cross-validated held-out error (see crossval)
+    levels: list[dict] = field(default_factory=list)  # complete mode: the sets it chose among
+    sessions: dict | None = None  # per-session mounts: label -> {name: value}
 
     @property
     def n_free(self) -> int:
         return sum(p.status == "free" for p in self.parameters)
 
-
-@dataclass
-class _Data:
-    """Measurements: configurations, target positions (N, 3) m and, for pose
-    measurements, target rotations (N, 3, 3) with the weight ``w_rot`` (m per rad) that
-    puts rotation residuals on the scale of position residuals (sigma_pos / sigma_rot)."""
-
-    q: np.ndarray
-    measured: np.ndarray
-    rot: np.ndarray | None = None
-    w_rot: float = 0.0
-
     @property
-    def width(self) -> int:
-        return 3 if self.rot is None else 6
-
-
-def _rotvec(r: np.ndarray) -> np.ndarray:
-    return Rotation.from_matrix(r).as_rotvec() if len(r) else np.zeros((0, 3))
-
-
-class _Problem:
-    """Residuals and Jacobian of a selection on the inlier samples, cached per x.
-
-    Per sample: the position residual (3, m) and, for pose measurements, the eye-frame
-    rotation residual ``log(R_pred R_meas^T)`` times ``w_rot`` (3); its Jacobian is the
-    predicted rotation's eye-frame angular velocity per parameter (exact at zero residual,
-    first-order otherwise)."""
-
-    def __init__(self, model: RobotModel, sel: Selection, base: np.ndarray, data: _Data):
-        self.model, self.sel, self.base, self.data = model, sel, base, data
-        self.mask = np.ones(len(data.q), dtype=bool)
-        self._x = self._r = self._j = None
-        self.nfev = 0
-
-    def _eval(self, x: np.ndarray, jacobian: bool):
-        """Residuals (and, if asked, the Jacobian) at ``x``; the last result is cached, and a
-        residual-only call (LM's trial steps) skips the Jacobian's frame bookkeeping."""
-        fresh = self._x is not None and np.array_equal(x, self._x)
-        if fresh and (self._j is not None or not jacobian):
-            return self._r, self._j
-        d, m = self.data, self.mask
-        p = self.sel.expand(x, self.base)
-        pose = d.rot is not None
-        pred = self.model.predict(d.q[m], p, jacobian=jacobian, wrt=self.sel.moving,
-                                  orientation=pose)
-        r = pred.points - d.measured[m]
-        if pose:
-            r = np.concatenate([r, d.w_rot * _rotvec(pred.rotations @ np.swapaxes(d.rot[m], 1, 2))],
-                               axis=1)
-        self._r, self._j, self._x = r.ravel(), None, x.copy()
-        if jacobian:
-            sm = self.sel.matrix[self.sel.moving]
-            j = pred.d_params @ sm
-            if pose:
-                j = np.concatenate([j, d.w_rot * (pred.d_rot_params @ sm)], axis=1)
-            self._j = j.reshape(-1, len(self.sel))
-        self.nfev += 1
-        return self._r, self._j
-
-    def residuals(self, x):
-        return self._eval(x, False)[0]
-
-    def jacobian(self, x):
-        return self._eval(x, True)[1]
-
-    def all_residuals(self, x) -> tuple[np.ndarray, np.ndarray | None]:
-        """Position residuals (N, 3) m and rotation residuals (N, 3) rad (or None) of
-        every sample, inlier or not."""
-        return _residuals(self.model, self.sel.expand(x, self.base), self.data)
-
-
-def _residuals(model: RobotModel, params: np.ndarray, data: _Data):
-    pose = data.rot is not None
-    pred = model.predict(data.q, params, orientation=pose)
-    rot = _rotvec(pred.rotations @ np.swapaxes(data.rot, 1, 2)) if pose else None
-    return pred.points - data.measured, rot
-
-
-def _robust_sigma(r: np.ndarray) -> float:
-    return max(MAD_TO_SIGMA * float(np.median(np.abs(r))), NOISE_FLOOR)
-
-
-def _solve(prob: _Problem, x0: np.ndarray, opts: Options, f_scale: float | None) -> np.ndarray:
-    if len(x0) == 0:
-        return x0
-    if opts.solver == "nelder-mead":
-        return _nelder_mead(prob, x0, opts)
-    method = "lm" if (opts.solver == "lm" and (opts.loss == "linear" or f_scale is None)) else "trf"
-    loss = opts.loss if (method == "trf" and f_scale is not None) else "linear"
-    kw = {}
-    if loss != "linear":
-        kw["f_scale"] = f_scale
-    res = least_squares(prob.residuals, x0, jac=prob.jacobian, method=method, loss=loss,
-                        x_scale="jac", max_nfev=opts.max_nfev, xtol=1e-12, ftol=1e-12,
-                        gtol=1e-12, **kw)
-    return res.x
-
-
-def _nelder_mead(prob: _Problem, x0: np.ndarray, opts: Options) -> np.ndarray:
-    """The paper's reference: Nelder-Mead on the sum of distances, restarted from the best
-    point with a fresh random simplex (the paper's 'random initial value')."""
-    rng = np.random.default_rng(opts.seed)
-    scale = np.where(np.array([prob.model.infos[prob.model.index[n]].kind == ANGLE
-                               for n in prob.sel.free]), math.radians(2.0), 0.01)
-
-    def objective(z):
-        r = prob.residuals(x0 + z * scale).reshape(-1, prob.data.width)
-        dist = np.linalg.norm(r[:, :3], axis=1).sum()
-        return float(dist + np.linalg.norm(r[:, 3:], axis=1).sum())
-
-    best = np.zeros(len(x0))
-    for _ in range(max(opts.nm_restarts, 1)):
-        simplex = best + np.vstack([np.zeros(len(x0)),
-                                    np.diag(rng.choice([-1.0, 1.0], len(x0)))])
-        res = minimize(objective, best, method="Nelder-Mead",
-                       options={"maxfev": opts.nm_maxfev, "initial_simplex": simplex,
-                                "xatol": 1e-6, "fatol": 1e-9, "adaptive": True})
-        if res.fun <= objective(best):
-            best = res.x
-    return x0 + best * scale
-
-
-def _inliers(r_pos: np.ndarray, r_rot: np.ndarray | None, mask: np.ndarray,
-             k: float) -> tuple[np.ndarray, dict[int, str]]:
-    """Samples whose residual distance (and rotation angle) stay within ``k`` robust
-    per-axis standard deviations of the current inliers', and why each other one fails."""
-    sig = _robust_sigma(r_pos[mask])
-    dist = np.linalg.norm(r_pos, axis=1)
-    keep = dist <= k * sig
-    why = {int(i): f"residual {dist[i] * 100:.2f} cm > {k:g} x robust sigma "
-                   f"{sig * 100:.2f} cm per axis" for i in np.flatnonzero(~keep)}
-    if r_rot is not None:
-        sig_r = _robust_sigma(r_rot[mask])
-        ang = np.linalg.norm(r_rot, axis=1)
-        bad = (ang > k * sig_r) & keep
-        why.update({int(i): f"rotation residual {math.degrees(ang[i]):.2f} deg > {k:g} x "
-                            f"robust sigma {math.degrees(sig_r):.2f} deg per axis"
-                    for i in np.flatnonzero(bad)})
-        keep &= ~bad
-    return keep, why
-
-
-def _prior_sigma(model: RobotModel, name: str, opts: Options) -> float:
-    kind = model.infos[model.index[name]].kind
-    return opts.prior_sigma_angle if kind == ANGLE else opts.prior_sigma_length
+    def prior_decided(self) -> list[ParameterEstimate]:
+        """Free parameters whose estimate the prior, not the data, decided."""
+        return [p for p in self.parameters if p.status == "free" and p.prior_share > PRIOR_DECIDED]
 
 
 def _fmt_sigma(kind: str, s: float) -> str:
     return f"{math.degrees(s):.3g} deg" if kind == ANGLE else f"{s * 100:.3g} cm"
 
 
-def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str = "full",
-              selection: Selection | None = None, options: Options | None = None,
-              sample_ids: np.ndarray | None = None,
-              rotations: np.ndarray | None = None) -> CalibrationResult:
-    """Calibrate ``model`` (its values are the priors and the starting point) on
-    configurations ``q`` (N, J) rad and measured fixture centres ``measured`` (N, 3) m --
-    and, for a target whose full pose is measured (a model with an oriented fixture),
-    its measured orientation ``rotations`` (N, 3) rotation vectors, rad, eye frame."""
-    t0 = time.perf_counter()
-    opts = options or Options()
+def _check_inputs(model, q, measured, rotations):
     q = model.check_joints(q)
     measured = np.asarray(measured, dtype=float)
     if measured.shape != (len(q), 3):
@@ -306,160 +187,320 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
             raise CalibrationError(f"model {model.name!r} has a point target: its fixture has no "
                                    "orientation to compare measured rotations with")
         rot = Rotation.from_rotvec(rotations).as_matrix()
-    data = _Data(q, measured, rot, opts.rotation_weight or 0.1)
-    sel = selection or select(model, mode)
+    return q, measured, rot
+
+
+def _orient_target(model: RobotModel, sel: Selection, q, rot):
+    """With the target's orientation free and measured: start from the mean of what the
+    measurements say (its correction parameters are then small, far from the
+    roll-pitch-yaw gimbal lock)."""
     fixture_rot = {f"{model.fixture.name}.{k}" for k in ("rx", "ry", "rz")}
-    if rot is not None and fixture_rot & set(sel.free):
-        # the target's orientation on the hand is a nuisance nobody knows beforehand: start
-        # from the mean of what the measurements say (its correction parameters are then
-        # small, far from the roll-pitch-yaw gimbal lock)
-        r_pred = model.predict(q, orientation=True).rotations
-        r_hand = r_pred @ model.target_rotation().T
-        est = Rotation.from_matrix(np.swapaxes(r_hand, 1, 2) @ rot).mean().as_matrix()
-        model = model.with_target_orientation(est)
-        sel = Selection(model, list(sel.free), list(sel.ties))
+    if rot is None or not fixture_rot & set(sel.free):
+        return model, sel
+    r_pred = model.predict(q, orientation=True).rotations
+    r_hand = r_pred @ model.target_rotation().T
+    est = Rotation.from_matrix(np.swapaxes(r_hand, 1, 2) @ rot).mean().as_matrix()
+    model = model.with_target_orientation(est)
+    return model, Selection(model, list(sel.free), list(sel.ties))
+
+
+def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str = "full",
+              selection: Selection | None = None, options: Options | None = None,
+              sample_ids: np.ndarray | None = None, rotations: np.ndarray | None = None,
+              sessions: np.ndarray | None = None,
+              per_session: tuple[str, ...] = ()) -> CalibrationResult:
+    """Calibrate ``model`` (its values are the priors' means and the starting point) on
+    configurations ``q`` (N, J) rad and measured target positions ``measured`` (N, 3) m --
+    and, for a target whose full pose is measured (a model with an oriented fixture), its
+    measured orientation ``rotations`` (N, 3) rotation vectors, rad, eye frame.
+
+    ``sessions`` (N,) labels each sample's session; the groups in ``per_session``
+    (``target``, ``camera``) then get one set of mount parameters per session label,
+    shared robot parameters otherwise."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1, "blas"):
+        # the matrices here are small (F <= ~100): one BLAS thread is 5-10x faster than
+        # several on a shared 2-core machine (FIELD-NOTES), and leaves the other core free
+        return _calibrate(model, q, measured, mode, selection, options, sample_ids,
+                          rotations, sessions, per_session)
+
+
+def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotations, sessions,
+               per_session) -> CalibrationResult:
+    from viscal.calibrate import choose, sessions as sess
+
+    t0 = time.perf_counter()
+    opts = options or Options()
+    q, measured, rot = _check_inputs(model, q, measured, rotations)
+    sel = selection or select(model, mode)
+    model, sel = _orient_target(model, sel, q, rot)
+    plan = sess.plan(model, sel, sessions, per_session, len(q))
+    data = Data(q, measured, rot, opts.rotation_weight or 0.1, plan.index)
     ids = np.arange(len(q)) if sample_ids is None else np.asarray(sample_ids)
+    sess.check_counts(plan, data.width, ids)
     n_eq = data.width * len(q)
     if n_eq < len(sel) and mode != "complete":
         raise CalibrationError(f"{len(q)} samples give {n_eq} equations, fewer than the "
                                f"{len(sel)} parameters of a {mode} calibration")
+    if mode == "complete" and opts.choose and opts.folds and selection is None:
+        res = choose.complete(model, data, sel, opts, plan, fit)
+    else:
+        res = fit(model, data, sel, opts, plan, mode)
+    res.sample_ids = ids
+    res.rejected = [(int(ids[i]), r) for i, r in res.rejected]
+    res.seconds = time.perf_counter() - t0
+    return res
+
+
+def _sigmas(model: RobotModel, opts: Options) -> np.ndarray:
+    if not opts.priors:
+        return np.full(model.n_params, math.inf)
+    if opts.prior_sigma is not None:
+        s = np.asarray(opts.prior_sigma, dtype=float)
+        if s.shape != (model.n_params,) or not (s > 0).all():
+            raise CalibrationError(f"prior_sigma must be {model.n_params} positive values")
+        return s
+    from viscal.calibrate.priors import prior_sigmas
+    return prior_sigmas(model, list(opts.prior_files))
+
+
+def _hold_sigma(model: RobotModel, name: str, opts: Options) -> float:
+    kind = model.infos[model.index[name]].kind
+    return opts.prior_sigma_angle if kind == ANGLE else opts.prior_sigma_length
+
+
+def _noise(prob: Problem, x: np.ndarray) -> float:
+    """Measurement noise per residual component (m) from the fit: RSS / (m - dof), with
+    dof the effective number of parameters the data fit."""
+    r, j = prob.data_part(x)
+    _, _, dof = posterior(j, r, prob.layout.sigma, prob.noise)
+    return max(math.sqrt(float(r @ r) / max(len(r) - dof, 1.0)), 1e-12)
+
+
+def identifiable(model, data, layout, names, center, priority, seed=0):
+    """Generic identifiability of ``layout``'s free parameters around ``center`` (the
+    free vector): kept indices and dependences (see :func:`identify.identifiable`).
+
+    The points are perturbations of the free *mount* parameters (camera and target, by
+    their default prior sigma: centimetres and degrees): where the user's frame puts the
+    target or the camera is arbitrary, and an unlucky choice (the target frame's origin
+    on the wrist axes) must not decide what the data can determine. Small corrections
+    (offsets, origin corrections) are not perturbed: they are near zero on the real robot,
+    and the redundancies they have there (a joint's origin yaw and its offset) are real."""
+    groups = [model.infos[model.index[n.split("@")[0]]].group for n in names]
+    mounts = np.array([k for k, g in enumerate(groups) if g in ("camera", "target")], dtype=int)
+    prob = Problem(model, layout, data)
+    if not len(mounts):
+        return identify.identifiable(prob.jacobian(center), names, priority)
+    pts = identify.generic_points(center, layout.sigma_generic, mounts, 3, seed)
+    return identify.identifiable([prob.jacobian(p) for p in pts], names, priority)
+
+
+def fit(model: RobotModel, data: Data, sel: Selection, opts: Options, plan, mode: str,
+        start: np.ndarray | None = None) -> CalibrationResult:
+    """One calibration of selection ``sel`` (steps 1-5 of the module doc); ``start`` is a
+    full parameter vector to start from (default: the prior)."""
+    from viscal.calibrate import crossval
+
     prior = model.values.copy()
-    base = prior.copy()
-    prob = _Problem(model, sel, base, data)
-    x_prior = sel.x_of(prior)
-
-    # 1. structural identifiability at the prior
-    kept, dependent = identify.identifiable(prob.jacobian(x_prior), sel.free, sel.priority())
+    sigma = _sigmas(model, opts)
+    full = plan.layout(model, sel, prior, sigma)
+    x_start = full.prior.copy() if start is None else plan.layout(model, sel, start, sigma).prior
+    priority = plan.priority(sel)
+    kept, dependent = identifiable(model, data, full, full.names, x_start, priority, opts.seed)
     held = {d.name: d.reason() for d in dependent}
-    cur = sel.restrict([sel.free[k] for k in kept])
-    if n_eq <= len(cur):
-        # complete mode: its parameter count is what the data can identify, but a fit that
-        # merely interpolates the samples says nothing about its errors
-        raise CalibrationError(f"{len(q)} samples give {n_eq} equations, no more than the "
+    cur = full.restrict(kept)
+    n_eq = data.width * len(data.q)
+    if n_eq <= len(cur) and not opts.priors:
+        raise CalibrationError(f"{len(data.q)} samples give {n_eq} equations, no more than the "
                                f"{len(cur)} identifiable parameters of a {mode} calibration")
+    x = x_start[kept]
+    mask = np.ones(len(data.q), dtype=bool)
+    state = {"rejected": {}, "message": "", "nfev": 0,
+             "noise": opts.noise_guess if opts.priors else None}
+    weighted = data.rot is None or opts.rotation_weight is not None
+    for _ in range(3):
+        x, mask, weighted = _fit_and_reject(model, data, cur, x, mask, opts, state, weighted)
+        if not opts.priors:
+            x, cur = _hold_weak(model, data, cur, x, mask, opts, state, held)
+        # 4. identifiability again, around the solution, with the same rule
+        center = full.embed(cur, x)
+        kept2, dep2 = identifiable(model, data, full, full.names, center, priority, opts.seed + 1)
+        names2 = [full.names[k] for k in kept2 if full.names[k] not in held or
+                  "poorly observable" not in held[full.names[k]]]
+        if set(names2) == set(cur.names):
+            break
+        held = {k: v for k, v in held.items() if "poorly observable" in v}
+        held.update({d.name: d.reason() for d in dep2})
+        cur = full.restrict([full.names.index(n) for n in names2])
+        x = center[[full.names.index(n) for n in names2]]
+    prob = Problem(model, cur, data, mask, state["noise"])
+    res = _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
+    if opts.folds and len(cur):
+        res.predicted = crossval.predict(prob, x, opts.folds, opts.seed, plan.active)
+    return res
 
-    def run(current: Selection, x_start: np.ndarray, mask: np.ndarray):
-        p = _Problem(model, current, base, data)
-        p.mask = mask
+
+def _fit_and_reject(model, data, cur: Layout, x, mask, opts: Options, state, weighted):
+    """Steps 2 and 3: solve, re-estimate the noise (MAP) and the rotation weight, reject
+    gross outliers; repeated until the inlier set and the noise level are stable."""
+    for _ in range(12):
+        prob = Problem(model, cur, data, mask, state["noise"])
         fs = None
         if opts.loss != "linear":
-            x_start = _solve(p, x_start, Options(**{**vars(opts), "loss": "linear"}), None)
-            fs = 3.0 * _robust_sigma(p.residuals(x_start))
-        x = _solve(p, x_start, opts, fs)
-        return p, x
-
-    mask = np.ones(len(q), dtype=bool)
-    rejected: dict[int, str] = {}
-    nfev = 0
-    message = ""
-    weighted = rot is None or opts.rotation_weight is not None
-    while True:
-        x0 = cur.x_of(prior)
-        prob, x = run(cur, x0, mask)
-        nfev += prob.nfev
+            x = solve(prob, x, opts.solver, "linear", None, opts.max_nfev)
+            fs = 3.0 * robust_sigma(prob.data_part(x)[0])
+        x = solve(prob, x, opts.solver, opts.loss, fs, opts.max_nfev,
+                  (opts.nm_restarts, opts.nm_maxfev, opts.seed))
+        state["nfev"] += prob.nfev
+        again = False
         if not weighted:
             # weigh rotations by the noise the first fit shows: w = sigma_pos / sigma_rot
             r_pos, r_rot = prob.all_residuals(x)
-            data.w_rot = _robust_sigma(r_pos[mask]) / max(_robust_sigma(r_rot[mask]), 1e-6)
-            weighted = True
-            prob, x = run(cur, x, mask)
-            nfev += prob.nfev
-        # 2. outlier rejection, iterated to a stable inlier set
-        for _ in range(10 if opts.reject else 0):
+            data.w_rot = robust_sigma(r_pos[mask]) / max(robust_sigma(r_rot[mask]), 1e-6)
+            weighted = again = True
+        if state["noise"] is not None and len(cur):
+            s = _noise(prob, x)
+            if abs(s / state["noise"] - 1.0) > 0.1:
+                again = True
+            state["noise"] = s
+        if opts.reject:
             new_mask, why = _inliers(*prob.all_residuals(x), mask, opts.reject_k)
-            if new_mask.sum() < (1 - opts.max_reject_fraction) * len(q):
-                message = (f"outlier rejection stopped: more than {opts.max_reject_fraction:.0%} "
-                           "of the samples would be rejected")
-                break
-            if data.width * new_mask.sum() < len(cur):
-                break
-            if np.array_equal(new_mask, mask):
-                break
-            mask = new_mask
-            rejected = why
-            prob, x = run(cur, x, mask)
-            nfev += prob.nfev
-        # 3. weak observability: hold the worst parameter the data cannot pin down
-        if len(cur) == 0:
+            if new_mask.sum() < (1 - opts.max_reject_fraction) * len(data.q):
+                state["message"] = (f"outlier rejection stopped: more than "
+                                    f"{opts.max_reject_fraction:.0%} of the samples would be rejected")
+            elif data.width * new_mask.sum() >= len(cur) and not np.array_equal(new_mask, mask):
+                mask, state["rejected"], again = new_mask, why, True
+        if not again:
             break
-        jac = prob.jacobian(x)
-        cov = identify.covariance(jac, prob.residuals(x))
+    return x, mask, weighted
+
+
+def _hold_weak(model, data, cur: Layout, x, mask, opts, state, held):
+    """Without priors: hold, one at a time, the parameter the data determine worse than
+    its hold threshold, refitting after each."""
+    while len(cur):
+        prob = Problem(model, cur, data, mask, None)
+        r, j = prob.data_part(x)
+        cov, _, _ = posterior(j, r, cur.sigma, None)
         sig = np.sqrt(np.clip(np.diag(cov), 0, None))
-        ratio = sig / np.array([_prior_sigma(model, n, opts) for n in cur.free])
+        base = [n.split("@")[0] for n in cur.names]
+        ratio = sig / np.array([_hold_sigma(model, n, opts) for n in base])
         worst = int(np.argmax(ratio))
         if ratio[worst] <= 1.0:
             break
-        name = cur.free[worst]
-        kind = model.infos[model.index[name]].kind
-        held[name] = (f"poorly observable: sigma = {_fmt_sigma(kind, sig[worst])} from these data, "
-                      f"worse than its prior {_fmt_sigma(kind, _prior_sigma(model, name, opts))}; "
+        name, kind = cur.names[worst], model.infos[model.index[base[worst]]].kind
+        held[name] = (f"poorly observable: sigma = {_fmt_sigma(kind, sig[worst])} from these "
+                      f"data, worse than {_fmt_sigma(kind, _hold_sigma(model, base[worst], opts))}; "
                       "held at its prior value")
-        cur = cur.restrict([n for n in cur.free if n != name])
+        keep = [k for k in range(len(cur)) if k != worst]
+        cur, x = cur.restrict(keep), x[keep]
+        x, mask, _ = _fit_and_reject(model, data, cur, x, mask, opts, state, True)
+    return x, cur
 
-    values = cur.expand(x, base) if len(cur) else base.copy()
-    final = _Problem(model, cur, base, data)
-    final.mask = mask
-    sigmas = np.full(model.n_params, np.nan)
+
+def _inliers(r_pos: np.ndarray, r_rot: np.ndarray | None, mask: np.ndarray,
+             k: float) -> tuple[np.ndarray, dict[int, str]]:
+    """Samples whose residual distance (and rotation angle) stay within ``k`` robust
+    per-axis standard deviations of the current inliers', and why each other one fails."""
+    sig = robust_sigma(r_pos[mask])
+    dist = np.linalg.norm(r_pos, axis=1)
+    keep = dist <= k * sig
+    why = {int(i): f"residual {dist[i] * 100:.2f} cm > {k:g} x robust sigma "
+                   f"{sig * 100:.2f} cm per axis" for i in np.flatnonzero(~keep)}
+    if r_rot is not None:
+        sig_r = robust_sigma(r_rot[mask])
+        ang = np.linalg.norm(r_rot, axis=1)
+        bad = (ang > k * sig_r) & keep
+        why.update({int(i): f"rotation residual {math.degrees(ang[i]):.2f} deg > {k:g} x "
+                            f"robust sigma {math.degrees(sig_r):.2f} deg per axis"
+                    for i in np.flatnonzero(bad)})
+        keep &= ~bad
+    return keep, why
+
+
+def _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan):
+    """Step 5: the estimates with their posterior sigma and prior share, and the errors."""
+    from viscal.calibrate.evaluate import stats as _stats
+
+    mask = prob.mask
+    n_p = model.n_params
+    f_sig = np.full(len(full), np.nan)
+    f_share = np.zeros(len(full))
     correlated: list[tuple[str, str, float]] = []
     obs = {"condition": float("nan")}
     if len(cur):
-        jac = final.jacobian(x)
-        cov = identify.covariance(jac, final.residuals(x))
+        r, j = prob.data_part(x)
+        cov, share, _ = posterior(j, r, cur.sigma, state["noise"])
         sd = np.sqrt(np.clip(np.diag(cov), 0, None))
-        sigmas[cur.free_index] = sd
-        for t in cur.ties:
-            sigmas[model.index[t.follower]] = abs(t.factor) * sd[cur.free.index(t.leader)]
+        pos = [full.names.index(n) for n in cur.names]
+        f_sig[pos], f_share[pos] = sd, share
         with np.errstate(invalid="ignore", divide="ignore"):
             corr = cov / np.outer(sd, sd)
         iu = np.argwhere(np.triu(np.abs(corr) > 0.95, k=1))
-        correlated = sorted(((cur.free[i], cur.free[j], float(corr[i, j])) for i, j in iu),
+        correlated = sorted(((cur.names[a], cur.names[b], float(corr[a, b])) for a, b in iu),
                             key=lambda t: -abs(t[2]))
-        obs = identify.observability(jac)
-    tied_to = {t.follower: t.leader for t in cur.ties}
-    free_set = set(cur.free)
+        obs = identify.observability(j)
+    xf = full.embed(cur, x)
+    values = plan.final_params(full, xf)
+    sessions = plan.session_values(full, xf)
+    # per-parameter view on the model's names (session copies report through `sessions`)
+    sig_m, share_m = np.full(n_p, np.nan), np.zeros(n_p)
+    psig = full.model_sigma
+    free_set = {n for n in cur.names if "@" not in n}
+    copies = {n.split("@")[0] for n in cur.names if "@" in n}
+    for k, n in enumerate(full.names):
+        base = n.split("@")[0]
+        if n in free_set or (base in copies and np.isnan(sig_m[model.index[base]])
+                             and n.split("@")[1] == plan.last_label):
+            sig_m[model.index[base]], share_m[model.index[base]] = f_sig[k], f_share[k]
+    for t in sel.ties:
+        if t.leader in free_set:
+            sig_m[model.index[t.follower]] = abs(t.factor) * sig_m[model.index[t.leader]]
+    tied_to = {t.follower: t.leader for t in sel.ties if t.leader in free_set}
     selected = set(sel.free) | {t.follower for t in sel.ties}
     params = []
     for i, info in enumerate(model.infos):
         n = info.name
-        if n in free_set:
-            status = "free"
-        elif n in tied_to:
-            status = "tied"
-        elif n in held or n in selected:
-            status = "held"
-        else:
-            status = "fixed"
-        params.append(ParameterEstimate(n, float(values[i]), float(prior[i]),
-                                        float(sigmas[i]), status, info.kind, info.group,
-                                        tied_to.get(n)))
+        status = ("free" if n in free_set or n in copies else "tied" if n in tied_to
+                  else "held" if n in held or n in selected else "fixed")
+        params.append(ParameterEstimate(n, float(values[i]), float(model.values[i]),
+                                        float(sig_m[i]), status, info.kind, info.group,
+                                        tied_to.get(n), float(psig[i]), float(share_m[i])))
     for t in sel.ties:  # followers of a held leader are held with it
         if t.leader in held and t.follower not in held:
             held[t.follower] = f"tied to {t.leader}, which is held"
     calibrated = model.with_values(values)
-    pos_b, rot_b = _residuals(model, prior, data)
-    pos_a, rot_a = _residuals(calibrated, values, data)
-    d_before = np.linalg.norm(pos_b, axis=1)
-    d_after = np.linalg.norm(pos_a, axis=1)
+    if sessions:
+        calibrated.meta = {**calibrated.meta, "sessions": sessions}
+    pos_b, rot_b = all_residuals(model, full, full.prior, data)
+    pos_a, rot_a = all_residuals(model, full, xf, data)
+    d_before, d_after = np.linalg.norm(pos_b, axis=1), np.linalg.norm(pos_a, axis=1)
     rotation = None
-    if rot is not None:
+    if data.rot is not None:
         a_b, a_a = np.linalg.norm(rot_b, axis=1), np.linalg.norm(rot_a, axis=1)
-        rotation = {"before": stats(a_b), "after": stats(a_a), "after_inliers": stats(a_a[mask]),
+        rotation = {"before": _stats(a_b), "after": _stats(a_a), "after_inliers": _stats(a_a[mask]),
                     "weight_m_per_rad": data.w_rot, "angles_before": a_b, "angles_after": a_a}
+    order = {n: k for k, n in enumerate(full.names)}
+    unident = sorted(held.items(), key=lambda kv: order.get(kv[0], len(order)))
     return CalibrationResult(
         mode=mode, model=calibrated, initial=model, parameters=params,
-        unidentifiable=[(n, held[n]) for n in model.names if n in held],
-        rejected=[(int(ids[i]), rejected[i]) for i in sorted(rejected)], inliers=mask,
+        unidentifiable=unident, rejected=sorted(state["rejected"].items()), inliers=mask,
         observability=obs, correlated=correlated,
         before=stats(d_before), after=stats(d_after), after_inliers=stats(d_after[mask]),
         distances_before=d_before, distances_after=d_after,
-        solver=opts.solver, loss=opts.loss, nfev=nfev,
-        seconds=time.perf_counter() - t0, message=message, sample_ids=ids, rotation=rotation)
+        solver=opts.solver, loss=opts.loss, nfev=state["nfev"], seconds=0.0,
+        message=state["message"], rotation=rotation,
+        noise=state["noise"] if state["noise"] is not None else _noise(prob, x) if len(cur) else math.nan,
+        priors=opts.priors, sessions=sessions or None)
 
 
 def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selection | None = None,
-                  options: Options | None = None) -> CalibrationResult:
+                  options: Options | None = None, per_session: tuple[str, ...] = ()) -> CalibrationResult:
     """Calibrate on the valid samples of a :class:`~viscal.dataset.CalibrationSet`;
-    rejected sample indices refer to the set's rows."""
+    rejected sample indices refer to the set's rows. ``per_session`` groups get a mount per
+    session label of the set's ``session`` column."""
     idx = np.flatnonzero(cs.valid)
     if idx.size == 0:
         raise CalibrationError("the calibration set has no valid sample" +
@@ -468,5 +509,11 @@ def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selectio
     rot = cs.rotations()
     if rot is not None and not model.fixture.oriented:
         rot = None  # a point target: the set's orientations are not used
+    labels = getattr(cs, "sessions", None)
+    if per_session and labels is None:
+        raise CalibrationError("--per-session needs a calibration set with a 'session' column"
+                               + (f" ({cs.path})" if cs.path else ""))
     return calibrate(model, q, cs.measured[idx], mode, selection, options, sample_ids=idx,
-                     rotations=None if rot is None else rot[idx])
+                     rotations=None if rot is None else rot[idx],
+                     sessions=None if labels is None else np.asarray(labels)[idx],
+                     per_session=per_session)

@@ -2,11 +2,19 @@
 
 The identification Jacobian J (3N, F) is scaled to unit column norms (so angles and
 lengths compare), then its columns are taken in priority order (fixture, camera,
-offsets, geometry, base; model order within a group) by a QR / Gram-Schmidt pass: a column
+offsets, geometry, base; within a group, nearest the chain's end first) by a QR /
+Gram-Schmidt pass: a column
 whose component outside the span of the columns kept so far is below ``tol`` is
 structurally unidentifiable -- some combination of the kept parameters has the same
 effect on every measurement -- and is held at its prior value. Its reason names the kept
 parameters it is confounded with (the largest coefficients of that combination).
+
+The decision is *generic*: the pass runs on Jacobians at a few random perturbations of
+the mount parameters (by their prior standard deviations), and a column is kept when it
+is independent at a majority of them. At one point, a target whose frame origin sits on the
+wrist axes makes the wrist offsets look as if they had "no effect"; at a perturbed point
+they plainly have one. Structural dependencies (an offset that is exactly a rotation of a
+mount) hold at every point and are found all the same.
 
 The observability indices of the kept, scaled Jacobian with singular values
 s_1 >= ... >= s_L (Sun & Hollerbach): O1 = (s_1 ... s_L)^(1/L) / sqrt(m),
@@ -45,34 +53,50 @@ def scale_columns(jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return jac / safe, safe
 
 
-def identifiable(jac: np.ndarray, names: list[str], priority: list[float],
+def identifiable(jac: np.ndarray | list[np.ndarray], names: list[str], priority: list[float],
                  tol: float = STRUCTURAL_TOL) -> tuple[list[int], list[Dependence]]:
-    """Indices (into ``names``) of the parameters to estimate, and the dependent ones."""
-    js, _ = scale_columns(jac)
+    """Indices (into ``names``) of the parameters to estimate, and the dependent ones.
+
+    ``jac`` is one Jacobian or a list of Jacobians of the same parameters at several
+    points of parameter space (see :func:`generic_points`). With several, the decision is
+    generic: a parameter is kept when its column is independent of the columns kept before
+    it at a majority of the points, so one degenerate point (a target frame on the wrist
+    axes) cannot hide what the structure can determine."""
+    jacs = [jac] if isinstance(jac, np.ndarray) else list(jac)
+    # the R of a QR has the columns' inner products: Gram-Schmidt on it (F x F) decides
+    # exactly as on the tall Jacobian, at a fraction of the cost
+    scaled = [_reduce(scale_columns(j)[0]) for j in jacs]
     order = sorted(range(len(names)), key=lambda k: (priority[k], k))
-    basis = np.zeros((js.shape[0], 0))
+    bases = [np.zeros((j.shape[0], 0)) for j in scaled]
     kept: list[int] = []
     no_effect: list[int] = []
     dependent: list[int] = []
     for k in order:
-        if np.linalg.norm(jac[:, k]) <= NO_EFFECT * np.sqrt(jac.shape[0]):
+        effect = [np.linalg.norm(j[:, k]) > NO_EFFECT * np.sqrt(j.shape[0]) for j in jacs]
+        if 2 * sum(effect) <= len(jacs):
             no_effect.append(k)
             continue
-        c = js[:, k]
-        r = c - basis @ (basis.T @ c)
-        r -= basis @ (basis.T @ r)  # re-orthogonalise once (classical GS twice is stable)
-        nr = np.linalg.norm(r)
-        if nr < tol:
+        rest = []
+        for js, basis in zip(scaled, bases):
+            c = js[:, k]
+            r = c - basis @ (basis.T @ c)
+            r -= basis @ (basis.T @ r)  # re-orthogonalise once (classical GS twice is stable)
+            rest.append(r)
+        independent = [np.linalg.norm(r) >= tol for r in rest]
+        if 2 * sum(independent) <= len(jacs):
             dependent.append(k)
             continue
-        basis = np.column_stack([basis, r / nr])
+        for p, (r, ok) in enumerate(zip(rest, independent)):
+            # a point where this column happens to be dependent keeps a zero direction, so
+            # its basis stays orthonormal and the column count matches the kept list
+            bases[p] = np.column_stack([bases[p], r / np.linalg.norm(r) if ok else np.zeros_like(r)])
         kept.append(k)
     dropped = [Dependence(names[k], []) for k in no_effect]
     if dependent:
         # the kept columns are basis @ R (R upper triangular), so a dependent column
-        # c = basis @ b is the combination R^-1 b of the kept ones
-        r_kept = basis.T @ js[:, kept]
-        coef = np.linalg.solve(r_kept, basis.T @ js[:, dependent])
+        # c = basis @ b is the combination R^-1 b of the kept ones (at the first point)
+        basis, js = bases[0], scaled[0]
+        coef = np.linalg.lstsq(basis.T @ js[:, kept], basis.T @ js[:, dependent], rcond=None)[0]
         for col, k in enumerate(dependent):
             big = np.argsort(-np.abs(coef[:, col]))
             dropped.append(Dependence(names[k], [(names[kept[i]], float(coef[i, col]))
@@ -80,6 +104,27 @@ def identifiable(jac: np.ndarray, names: list[str], priority: list[float],
     kept.sort()
     dropped.sort(key=lambda d: names.index(d.name))
     return kept, dropped
+
+
+def _reduce(js: np.ndarray) -> np.ndarray:
+    if js.shape[0] <= js.shape[1]:
+        return js
+    return np.linalg.qr(js, mode="r")
+
+
+def generic_points(center: np.ndarray, sigma: np.ndarray, moving: np.ndarray, n: int = 3,
+                   seed: int = 0) -> list[np.ndarray]:
+    """``n`` vectors around ``center``: the entries at indices ``moving`` drawn from
+    N(center, sigma^2) (an infinite sigma perturbs by 0.1), the rest as they are.
+    Identifiability judged at these is the structure's, not that of one special point."""
+    rng = np.random.default_rng(seed)
+    s = np.where(np.isfinite(sigma), sigma, 0.1)[moving]
+    out = []
+    for _ in range(n):
+        p = center.copy()
+        p[moving] = center[moving] + rng.normal(0.0, 1.0, len(moving)) * s
+        out.append(p)
+    return out
 
 
 def _singular_values(js: np.ndarray) -> np.ndarray:

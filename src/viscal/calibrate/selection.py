@@ -81,9 +81,19 @@ class Selection:
 
     def priority(self) -> list[float]:
         """Rank of each free parameter when confounded ones compete (lower is kept): by
-        group, and within the target group the fixture's own offset first."""
+        group; within the target group the fixture's own offset first; within a group,
+        URDF joints nearest the end of their chain (the camera or target link) first --
+        a correction there moves the least of the rest of the robot, and never a link
+        that merely hangs from an earlier joint (a gripper beside a flange camera)."""
         info = {i.name: i for i in self.model.infos}
-        return [PRIORITY.get(info[n].group, 9) + (0.0 if info[n].chain is None else 0.5)
+        depth = {}
+        for cname, spec in self.model.chains.items():
+            n = len(spec.elements)
+            for k, el in enumerate(spec.elements):
+                if isinstance(el, URDFJoint):
+                    depth[(cname, el.name)] = 0.4 * (k + 1) / (n + 1)
+        return [PRIORITY.get(info[n].group, 9) + (0.0 if info[n].chain is None else
+                                                  0.5 - depth.get((info[n].chain, info[n].element), 0.0))
                 for n in self.free]
 
 

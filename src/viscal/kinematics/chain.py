@@ -77,7 +77,8 @@ def forward(ops: list[Op], params: np.ndarray, q: np.ndarray,
     of the operations to record, in which case ``Frames.axis``/``origin`` hold only those.
     The frame's rotation is kept as three (N, 3)
     column arrays, so an operation whose value is the same for every sample costs two
-    scaled additions, and a zero translation nothing."""
+    scaled additions, and a zero rotation or translation (an origin correction at its
+    nominal zero) nothing."""
     n = q.shape[0]
     r0 = np.eye(3) if rot0 is None else np.asarray(rot0, dtype=float)
     cols = [np.repeat(r0[:, k][None, :], n, axis=0) for k in range(3)]
@@ -89,7 +90,7 @@ def forward(ops: list[Op], params: np.ndarray, q: np.ndarray,
     origin = np.empty((n, len(slot), 3)) if slot else None
     for k, (op, v) in enumerate(zip(ops, op_values(ops, params, q))):
         a = op.axis
-        if op.kind == "r":
+        if op.kind == "r" and not (isinstance(v, float) and v == 0.0):
             i, j = (a + 1) % 3, (a + 2) % 3
             if isinstance(v, float):
                 c, s = np.cos(v), np.sin(v)
@@ -98,7 +99,7 @@ def forward(ops: list[Op], params: np.ndarray, q: np.ndarray,
             ci, cj = cols[i], cols[j]
             cols[i] = c * ci + s * cj
             cols[j] = c * cj - s * ci
-        elif not (isinstance(v, float) and v == 0.0):
+        elif op.kind == "t" and not (isinstance(v, float) and v == 0.0):
             pos = pos + (v if isinstance(v, float) else v[:, None]) * cols[a]
         r = slot.get(k)
         if r is not None:

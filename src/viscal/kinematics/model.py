@@ -58,7 +58,9 @@ class RobotModel:
 
     ``arm`` and ``head`` name the chains in ``chains``; ``base_names`` and ``camera_names``
     name the fixed transforms that are the chains' base transforms and the camera mounting
-    (used for parameter groups); ``ties`` are the model's designed symmetric pairs."""
+    (used for parameter groups); ``ties`` are the model's designed symmetric pairs;
+    ``priors`` overrides the default prior standard deviations
+    (:mod:`viscal.calibrate.priors`)."""
 
     name: str
     chains: dict[str, ChainSpec]
@@ -71,6 +73,7 @@ class RobotModel:
     camera_names: tuple[str, ...] = ()
     camera: dict | None = None
     meta: dict = field(default_factory=dict)
+    priors: dict = field(default_factory=dict)  # name / glob / group -> prior sigma (SI)
 
     def __post_init__(self):
         self._compile()
@@ -175,6 +178,7 @@ class RobotModel:
                       for c, spec in self.chains.items()}
         new.fixture = dataclasses.replace(self.fixture)
         new.ties = list(self.ties)
+        new.priors = dict(self.priors)
         if name is not None:
             new.name = name
         elements = {(c, e.name): e for c, spec in new.chains.items() for e in spec.elements}

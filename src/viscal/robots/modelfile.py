@@ -71,6 +71,8 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
     }
     if model.camera is not None:
         out["camera"] = model.camera
+    if model.priors:
+        out["priors"] = dict(model.priors)
     if model.meta:
         out["meta"] = dict(model.meta)
     return out
@@ -165,7 +167,8 @@ _CORRECTIONS = ("dx", "dy", "dz", "drx", "dry", "drz")
 
 
 _TOP = {"viscal-model", "name", "description", "units", "arm", "head", "fixture",
-        "base_transforms", "camera_transforms", "chains", "ties", "camera", "meta"}
+        "base_transforms", "camera_transforms", "chains", "ties", "camera", "meta",
+        "priors"}
 _DH = {"dh", "convention", "theta", "d", "a", "alpha", "beta", "joint", "type", "limits"}
 _FIXED = {"fixed", "x", "y", "z", "rx", "ry", "rz"}
 _URDF = {"urdf", "type", "xyz", "rpy", "axis", "joint", "limits", "offset", "group",
@@ -300,13 +303,35 @@ def load_model(path: str | Path) -> RobotModel:
         doc.only(w, _TIE)
         ties.append(Tie(doc.get(w, "follower", str), doc.get(w, "leader", str),
                         doc.get(w, "factor", float, 1.0)))
+    priors = _priors(doc)
     try:
-        return RobotModel(name=name, chains=chains, fixture=fixture,
+        model = RobotModel(name=name, chains=chains, fixture=fixture,
                           arm=doc.get((), "arm", str, "arm"), head=doc.get((), "head", str, "neck"),
                           description=doc.get((), "description", str, ""), ties=ties,
                           base_names=tuple(doc.get((), "base_transforms", list, [])),
                           camera_names=tuple(doc.get((), "camera_transforms", list, [])),
                           camera=doc.get((), "camera", dict, None),
-                          meta=doc.get((), "meta", dict, {}))
+                          meta=doc.get((), "meta", dict, {}), priors=priors)
     except ModelError as exc:
         raise ModelError(exc.detail, path=path) from None
+    from viscal.calibrate.priors import apply_overrides, default_sigmas
+    from viscal.errors import CalibrationError
+    try:
+        apply_overrides(model, default_sigmas(model), priors)
+    except CalibrationError as exc:
+        raise doc.error(("priors", exc.column), exc.detail) from None
+    return model
+
+
+def _priors(doc: _Located) -> dict:
+    """The ``priors`` mapping: parameter name / glob / group -> sigma (SI) or .inf."""
+    from viscal.calibrate.priors import check_sigma
+    from viscal.errors import CalibrationError
+    raw = doc.get((), "priors", dict, {})
+    out = {}
+    for key, val in raw.items():
+        try:
+            out[str(key)] = check_sigma(val, str(key))
+        except CalibrationError as exc:
+            raise doc.error(("priors", key), exc.detail) from None
+    return out

@@ -4,10 +4,11 @@ Import (:func:`model_from_urdf`): the chains run from the deepest common ancesto
 camera link and the target link (joints above it move both chains alike and cancel out
 of the eye-frame prediction) down to each link, one :class:`URDFJoint` per joint, with
 its ``<origin>``, ``<axis>``, type and ``<limit>``. Parameter groups: the joints' offsets
-are ``offsets``; the origin corrections of the first joint of each chain are ``base``,
-of the fixed joints after the camera chain's last moving joint ``camera``, of the fixed
-joints after the arm chain's last moving joint ``target`` (with the target offset), all
-others ``geometry``. Parsing uses the standard library's ElementTree; meshes are not read.
+are ``offsets``; the origin corrections of the fixed joints after the camera chain's last
+moving joint are ``camera``, of the fixed joints after the arm chain's last moving joint
+``target`` (with the target offset) -- every joint of a chain without a moving joint (a
+camera fixed in the world: eye-to-hand) is a mount; of the first joint of a chain that
+moves ``base``; all others ``geometry``. Parsing uses the standard library's ElementTree; meshes are not read.
 
 Export (:func:`export_urdf`): edits the original file's text in place -- only the ``xyz``
 and ``rpy`` attributes of the ``<origin>`` of the joints whose calibration changed (and,
@@ -138,10 +139,12 @@ def model_from_urdf(path: str | Path, camera_link: str, target_link: str,
                              path=urdf.path)
         last_moving = max((k for k, e in enumerate(els) if e.moving), default=-1)
         for k, e in enumerate(els):
-            if k == 0:
-                e.group = "base"
-            elif k > last_moving:
+            if k > last_moving:
+                # after the last moving joint (or every joint of a chain that has none: a
+                # camera fixed in the world, a board on the base) -- the mount
                 e.group = "camera" if role == "camera" else "target"
+            elif k == 0:
+                e.group = "base"
         return els
 
     fixture = Fixture("fixture", radius=0.035)

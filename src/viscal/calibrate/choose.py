@@ -1,0 +1,78 @@
+"""Model selection for ``complete`` mode: free what predicts held-out data best.
+
+Freeing every identifiable parameter fits the training samples best, but on a small or
+clustered set the extra origin corrections fit the poses that were measured and mislead
+everywhere else (a real TIAGo, 70 samples: 8.5 mm on training, 32 mm held-out against
+21 mm with joint offsets only). So ``complete`` calibrates a ladder of nested parameter
+sets --
+
+1. ``offsets+mounts``: joint offsets, camera and target mounting (FIGAROH's joint-offset
+   level, the paper's daily calibration plus the mounts);
+2. ``+base``: and the chains' base transforms;
+3. ``complete``: every parameter (origin corrections / DH geometry, compliance, ...)
+
+-- each warm-started from the one before, predicts each one's held-out error by
+cross-validation over workspace regions (:mod:`viscal.calibrate.crossval`), and moves up a
+rung only if the richer set predicts better by more than the noise of that prediction:
+one standard error of the paired per-sample difference of squared errors. A richer
+result that cannot be told apart from a simpler one is not taken.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from viscal.calibrate.selection import Selection
+
+LADDER = (("offsets+mounts", {"offsets", "camera", "target"}),
+          ("+base", {"offsets", "camera", "target", "base"}),
+          ("complete", None))
+
+
+def _better(rich: np.ndarray, simple: np.ndarray) -> tuple[bool, float, float]:
+    """Whether per-sample held-out distances ``rich`` beat ``simple`` by more than one
+    standard error of the paired difference of squares; (verdict, gain m^2, se m^2)."""
+    ok = np.isfinite(rich) & np.isfinite(simple)
+    if ok.sum() < 3:
+        return False, math.nan, math.nan
+    d = simple[ok] ** 2 - rich[ok] ** 2
+    gain, se = float(d.mean()), float(d.std(ddof=1) / math.sqrt(ok.sum()))
+    return gain > se, gain, se
+
+
+def complete(model, data, sel: Selection, opts, plan, fit):
+    """The complete-mode result: the rung of :data:`LADDER` chosen by predicted held-out
+    error, with the table of every rung in ``levels``."""
+    groups = {i.name: i.group for i in model.infos}
+    rungs, seen = [], set()
+    for name, wanted in LADDER:
+        keep = [n for n in sel.free if wanted is None or groups[n] in wanted]
+        if keep and tuple(keep) not in seen:
+            seen.add(tuple(keep))
+            rungs.append((name, sel.restrict(keep)))
+    results, start = [], None
+    for name, s in rungs:
+        res = fit(model, data, s, opts, plan, "complete", start=start)
+        results.append((name, res))
+        start = res.model.values
+    chosen = 0
+    table = []
+    for k, (name, res) in enumerate(results):
+        row = {"level": name, "n_free": res.n_free, "train_rms": res.after_inliers["rms"],
+               "predicted_rms": (res.predicted or {}).get("rms", math.nan),
+               "gain_m2": math.nan, "se_m2": math.nan}
+        if k > 0 and res.predicted and results[chosen][1].predicted:
+            up, gain, se = _better(res.predicted["per_sample"],
+                                   results[chosen][1].predicted["per_sample"])
+            row.update(gain_m2=gain, se_m2=se)
+            if up:
+                chosen = k
+        table.append(row)
+    for k, row in enumerate(table):
+        row["chosen"] = k == chosen
+    best = results[chosen][1]
+    best.levels = table
+    best.nfev = sum(r.nfev for _, r in results)
+    return best

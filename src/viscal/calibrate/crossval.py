@@ -1,0 +1,83 @@
+"""Predicted held-out error: k-fold cross-validation of a calibration, in milliseconds.
+
+The folds hold out *regions of the workspace*, not random rows: the inlier samples'
+configurations are clustered (k-means in joint space, each joint scaled by its spread) into
+``k`` groups and each group is held out in turn, so a sample never has a near-copy of
+itself in its training part. That predicts the error on configurations unlike the
+training ones -- what a robot meets when it reaches somewhere new -- and is what exposes
+a rich model that only fits the poses it was trained on. (Random rows would not: on
+clustered data every held-out row has neighbours in training.) With per-session mounts,
+folds are drawn within each session instead, so every session keeps samples for its own
+mount.
+
+Each fold is re-fitted by one Gauss-Newton step of the same MAP problem from the full
+solution (exact for a linear problem, and within a few per cent of a full re-fit here:
+see ``bench/README.md``); the held-out samples are then evaluated with the full nonlinear
+model. Errors are distances in metres over the held-out inliers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.cluster.vq import kmeans2
+
+from viscal.calibrate.evaluate import stats
+from viscal.calibrate.problem import Problem, all_residuals
+
+
+def fold_labels(q: np.ndarray, sessions: np.ndarray, k: int, seed: int,
+                per_session: bool) -> np.ndarray:
+    """Fold index (0..k-1) of each sample: k-means clusters of the configurations, or,
+    with per-session mounts, a random split within each session."""
+    n = len(q)
+    rng = np.random.default_rng(seed)
+    if per_session:
+        out = np.empty(n, dtype=int)
+        for s in np.unique(sessions):
+            idx = np.flatnonzero(sessions == s)
+            out[idx] = rng.permutation(len(idx)) % k
+        return out
+    spread = q.std(axis=0)
+    z = q / np.where(spread > 1e-9, spread, 1.0)
+    _, lab = kmeans2(z, k, seed=seed, minit="++", missing="raise") if n > k else (None, np.arange(n) % k)
+    # clusters of very unequal size are fine; an empty one is not possible with "raise"
+    return np.asarray(lab, dtype=int)
+
+
+def predict(prob: Problem, x: np.ndarray, k: int = 5, seed: int = 0,
+            per_session: bool = False) -> dict | None:
+    """Cross-validated held-out error of the fit ``x`` of ``prob`` (its inliers, priors and
+    noise level): stats of the predicted held-out distances (m), and ``per_sample`` (N,)
+    with NaN for samples not predicted (outliers)."""
+    data, mask = prob.data, prob.mask
+    inl = np.flatnonzero(mask)
+    if len(inl) < 2 * k:
+        return None
+    r, j = prob.residuals(x), prob.jacobian(x)
+    n_data = prob.n_data()
+    w = data.width
+    rd, jd = r[:n_data].reshape(-1, w), j[:n_data].reshape(-1, w, len(x))
+    rp, jp = r[n_data:], j[n_data:]
+    folds = fold_labels(data.q[inl], data.session[inl], k, seed, per_session)
+    pred = np.full(len(data.q), np.nan)
+    norms = np.linalg.norm(j, axis=0)
+    norms = np.where(norms > 0, norms, 1.0)
+    for f in range(k):
+        test = folds == f
+        if not test.any() or test.all():
+            continue
+        jt = jd[~test].reshape(-1, len(x)) / norms
+        rt = rd[~test].ravel()
+        a = jt.T @ jt + (jp / norms).T @ (jp / norms)
+        g = jt.T @ rt + (jp / norms).T @ rp
+        step = -np.linalg.lstsq(a, g, rcond=1e-10)[0] / norms
+        sub = data.subset(inl[test])
+        pos, _ = all_residuals(prob.model, prob.layout, x + step, sub)
+        pred[inl[test]] = np.linalg.norm(pos, axis=1)
+    got = np.isfinite(pred)
+    if not got.any():
+        return None
+    out = stats(pred[got])
+    out.update({"folds": k, "method": "per-session random folds" if per_session else
+                "k-means clusters of the configurations", "per_sample": pred})
+    return out

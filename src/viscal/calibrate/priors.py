@@ -1,0 +1,156 @@
+"""Prior standard deviations of every parameter: what is known before calibrating.
+
+A calibration is the maximum a posteriori estimate: each free parameter ``p`` carries a
+Gaussian prior ``N(p0, sigma^2)`` around its initial value ``p0`` (the model it starts
+from), added to the least-squares problem as the residual ``s (p - p0) / sigma`` with ``s``
+the measurement noise the fit estimates. A parameter the data determine well is decided
+by the data; one they barely see stays near its prior instead of wandering off to a value
+nobody would believe (a 45 deg joint offset traded against a camera yaw).
+
+Defaults by kind (SI units; angles in rad, lengths in m), chosen as a robotics engineer
+would state them before looking at the data:
+
+============================  =============  ==========  =================================
+kind                          angles         lengths     what it covers
+============================  =============  ==========  =================================
+``offset``                    5 deg          5 mm        joint offsets (encoder zeros)
+``origin``                    0.5 deg        5 mm        URDF origin corrections (CAD)
+``design``                    10 deg         5 cm        DH rows and fixed transforms of
+                                                         a design table (Robonaut)
+``mount``                     10 deg         10 cm       camera and target mounting
+``compliance``                --             --          0.002 rad/(N m), 1e-4 m/N
+============================  =============  ==========  =================================
+
+Overrides, later ones winning: the model file's ``priors:`` mapping, then a ``--priors``
+YAML file. Both map a parameter name, a glob over names (``arm_*_joint.offset``) or a
+group name (``offsets``, ``camera``, ...) to a standard deviation in SI units, or to
+``.inf`` / ``null`` for no prior at all (a flat prior: the data alone decide).
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import math
+from pathlib import Path
+
+import numpy as np
+
+from viscal.errors import CalibrationError
+from viscal.kinematics.elements import ANGLE, LENGTH, URDFJoint
+from viscal.kinematics.model import RobotModel
+
+DEG = math.pi / 180.0
+DEFAULTS: dict[str, dict[str, float]] = {
+    "offset": {ANGLE: 5.0 * DEG, LENGTH: 0.005},
+    "origin": {ANGLE: 0.5 * DEG, LENGTH: 0.005},
+    "design": {ANGLE: 10.0 * DEG, LENGTH: 0.05},
+    "mount": {ANGLE: 10.0 * DEG, LENGTH: 0.10},
+    "compliance": {ANGLE: 0.002, LENGTH: 1e-4},
+}
+
+
+def prior_kind(model: RobotModel, name: str) -> str:
+    """Which row of the defaults table parameter ``name`` takes."""
+    info = model.infos[model.index[name]]
+    if info.group == "offsets":
+        return "offset"
+    if info.group in ("camera", "target"):
+        return "mount"
+    if info.group == "compliance":
+        return "compliance"
+    if info.chain is not None:
+        el = next(e for e in model.chains[info.chain].elements if e.name == info.element)
+        if isinstance(el, URDFJoint):
+            return "origin"
+    return "design"
+
+
+def default_sigmas(model: RobotModel) -> np.ndarray:
+    """The default prior standard deviation of every parameter (P,), SI units."""
+    out = np.empty(model.n_params)
+    for i, info in enumerate(model.infos):
+        table = DEFAULTS[prior_kind(model, info.name)]
+        out[i] = table.get(info.kind, table[LENGTH])
+    return out
+
+
+def match(model: RobotModel, pattern: str) -> list[int]:
+    """Indices of the parameters a name, glob or group name designates."""
+    groups = {i.group for i in model.infos}
+    if pattern in groups:
+        return [k for k, i in enumerate(model.infos) if i.group == pattern]
+    names = set(fnmatch.filter(model.names, pattern))
+    return [k for k, n in enumerate(model.names) if n in names]
+
+
+def check_sigma(value, where: str, path: str | None = None, line: int | None = None) -> float:
+    """A prior standard deviation from a file: a positive number, or inf / None (no prior)."""
+    if value is None:
+        return math.inf
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise CalibrationError(f"prior sigma must be a positive number (SI units) or .inf, "
+                               f"got {value!r}", path=path, line=line, column=where)
+    v = float(value)
+    if not v > 0:  # also refuses NaN
+        raise CalibrationError(f"prior sigma must be positive, got {value!r}", path=path,
+                               line=line, column=where)
+    return v
+
+
+def apply_overrides(model: RobotModel, sigmas: np.ndarray, overrides: dict[str, float],
+                    path: str | None = None, lines: dict[str, int] | None = None) -> np.ndarray:
+    """``sigmas`` with ``overrides`` (pattern -> sigma, in order) applied; a pattern that
+    names no parameter is an error (a typo must not silently leave the default)."""
+    out = sigmas.copy()
+    for pattern, value in overrides.items():
+        line = (lines or {}).get(pattern)
+        hits = match(model, pattern)
+        if not hits:
+            raise CalibrationError(f"prior {pattern!r} matches no parameter of model "
+                                   f"{model.name!r} (a name, a glob such as 'arm_*.offset', "
+                                   "or a group)", path=path, line=line, column=pattern)
+        out[hits] = check_sigma(value, pattern, path, line)
+    return out
+
+
+def read_priors(path: str | Path) -> tuple[dict[str, float], dict[str, int]]:
+    """A priors file: a YAML mapping of name / glob / group -> sigma (SI) or .inf.
+    Returns the mapping (file order) and the line of each key."""
+    import yaml
+
+    from viscal.fileio import compose_yaml
+    path = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise CalibrationError(f"cannot read priors file: {exc.strerror or exc}", path=path) from None
+    except UnicodeDecodeError:
+        raise CalibrationError("not a UTF-8 text file", path=path) from None
+    node = compose_yaml(text, path, CalibrationError)
+    if not isinstance(node, yaml.MappingNode):
+        raise CalibrationError("a priors file is a mapping of parameter name, glob or group "
+                               "to a standard deviation (SI units)", path=path)
+    out: dict[str, float] = {}
+    lines: dict[str, int] = {}
+    for k, v in node.value:
+        line = k.start_mark.line + 1
+        if not isinstance(k, yaml.ScalarNode) or not isinstance(v, yaml.ScalarNode):
+            raise CalibrationError("each entry is 'name: sigma'", path=path, line=line)
+        if k.value in out:
+            raise CalibrationError(f"{k.value!r} is given twice", path=path, line=line,
+                                   column=k.value)
+        value = yaml.SafeLoader("").construct_object(v) if v.tag != "tag:yaml.org,2002:str" else v.value
+        out[k.value] = check_sigma(value, k.value, path, line)
+        lines[k.value] = line
+    return out, lines
+
+
+def prior_sigmas(model: RobotModel, files: list[str] | None = None) -> np.ndarray:
+    """Prior standard deviation of every parameter (P,): defaults, then the model file's
+    ``priors``, then each priors file in order. ``inf`` means no prior."""
+    sig = default_sigmas(model)
+    sig = apply_overrides(model, sig, dict(model.priors))
+    for f in files or []:
+        mapping, lines = read_priors(f)
+        sig = apply_overrides(model, sig, mapping, path=str(f), lines=lines)
+    return sig
