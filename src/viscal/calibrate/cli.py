@@ -26,11 +26,21 @@ def _model(args):
     return load_robot_and_initial(args.robot, getattr(args, "initial", None))
 
 
-def _test_stats(model, calibrated, cs):
+def _test_stats(model, res, cs):
+    """Held-out errors before and after; with per-session mounts each test row uses its
+    session's mount, and a session never seen in training refits its mount first."""
+    from viscal.calibrate.sessions import test_distances
     idx = np.flatnonzero(cs.valid)
     q = cs.joint_matrix(model.joint_names)[idx]
     y = cs.measured[idx]
-    return stats(distances(model, q, y)), stats(distances(calibrated, q, y))
+    labels = getattr(cs, "sessions", None)
+    d_after, tested, refits = test_distances(res, q, y, None if labels is None else
+                                             np.asarray(labels)[idx])
+    before = stats(distances(model, q[tested], y[tested]))
+    after = stats(d_after[tested])
+    if refits:
+        after["refit"] = refits
+    return before, after
 
 
 def run_calibrate(args) -> int:
@@ -52,11 +62,15 @@ def run_calibrate(args) -> int:
         free, fixed, ties = free + spec["free"], fixed + spec["fixed"], ties + spec["ties"]
     sel = select(model, args.mode, free=free, fixed=fixed, ties=ties)
     opts = Options(solver=args.solver, loss=args.loss, reject=not args.no_reject,
-                   reject_k=args.reject_k, seed=args.seed)
-    res = calibrate_set(model, data, args.mode, sel, opts)
+                   reject_k=args.reject_k, seed=args.seed, priors=not args.no_priors,
+                   prior_files=tuple(args.priors or ()), folds=args.folds)
+    if args.no_priors and args.priors:
+        raise CalibrationError("give either --priors or --no-priors, not both")
+    per_session = tuple(_csv_list(args.per_session))
+    res = calibrate_set(model, data, args.mode, sel, opts, per_session=per_session)
     tb = ta = None
     if test is not None:
-        tb, ta = _test_stats(model, res.model, test)
+        tb, ta = _test_stats(model, res, test)
     if args.output:
         save_model(res.model, args.output)
     if args.report:
@@ -116,6 +130,18 @@ def register(sub) -> None:
     p.add_argument("--reject-k", type=float, default=8.0,
                    help="outlier threshold: residual distance in robust per-axis standard "
                         "deviations (default 8)")
+    p.add_argument("--priors", action="append", metavar="FILE",
+                   help="YAML of prior standard deviations (name, glob or group -> sigma, SI "
+                        "units, or .inf for none) over the defaults and the model's (repeatable)")
+    p.add_argument("--no-priors", action="store_true",
+                   help="plain least squares: no priors (parameters the data barely determine "
+                        "are then held at their initial values)")
+    p.add_argument("--per-session", metavar="GROUPS",
+                   help="give each session label of the set(s) its own mount: 'target', "
+                        "'camera' or 'target,camera'; robot parameters stay shared")
+    p.add_argument("--folds", type=int, default=5,
+                   help="k of the cross-validation that predicts the held-out error and "
+                        "chooses complete mode's parameters (0: none; default 5)")
     p.add_argument("--seed", type=int, default=0, help="seed of the holdout split and restarts")
     p.add_argument("-o", "--output", help="write the calibrated model (YAML) here")
     p.add_argument("--json", action="store_true", help="print one JSON object")

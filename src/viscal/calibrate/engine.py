@@ -243,7 +243,7 @@ def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotatio
     if n_eq < len(sel) and mode != "complete":
         raise CalibrationError(f"{len(q)} samples give {n_eq} equations, fewer than the "
                                f"{len(sel)} parameters of a {mode} calibration")
-    if mode == "complete" and opts.choose and opts.folds and selection is None:
+    if mode == "complete" and opts.choose and opts.folds:
         res = choose.complete(model, data, sel, opts, plan, fit)
     else:
         res = fit(model, data, sel, opts, plan, mode)

@@ -38,8 +38,17 @@ def result_dict(res: CalibrationResult, test_before: dict | None = None,
         "errors": errors,
         "parameters": [{"name": p.name, "value": p.value, "prior": p.prior,
                         "sigma": _clean(p.sigma), "free": p.free, "status": p.status,
-                        "tied_to": p.tied_to, "unit": "rad" if p.kind == ANGLE else "m"}
+                        "tied_to": p.tied_to, "unit": _unit(p),
+                        "prior_sigma": _clean(p.prior_sigma), "prior_share": p.prior_share,
+                        "decided_by": ("prior" if p in res.prior_decided else "data")
+                        if p.status == "free" else None}
                        for p in res.parameters],
+        "priors": res.priors,
+        "noise": _clean(res.noise),
+        "predicted": _predicted(res.predicted),
+        "prior_decided": [p.name for p in res.prior_decided],
+        "levels": [{k: _clean(v) for k, v in row.items()} for row in res.levels],
+        "sessions": res.sessions,
         "n_free": res.n_free,
         "unidentifiable": [{"name": n, "reason": r} for n, r in res.unidentifiable],
         "rejected": [{"index": i, "reason": r} for i, r in res.rejected],
@@ -49,6 +58,38 @@ def result_dict(res: CalibrationResult, test_before: dict | None = None,
         "seconds": res.seconds,
         "message": res.message,
     }
+
+
+def _unit(p) -> str:
+    return {"angle": "rad", "length": "m"}.get(p.kind, p.kind)
+
+
+def _predicted(pred: dict | None) -> dict | None:
+    if not pred:
+        return None
+    return {k: _clean(v) for k, v in pred.items() if k != "per_sample"}
+
+
+def _held_out_lines(res: CalibrationResult) -> list[str]:
+    """The predicted held-out error, the measurement noise and, for complete mode, the
+    ladder of parameter sets it chose from."""
+    out = []
+    if res.predicted:
+        p = res.predicted
+        out.append(error_line("  predicted held-out (CV)", p) +
+                   f"  [{p['folds']}-fold, {p['method']}]")
+    if math.isfinite(res.noise):
+        out.append(f"  measurement noise the fit estimates: {res.noise * 1000:.2f} mm per axis"
+                   + ("" if res.priors else " (no priors)"))
+    if res.levels:
+        out += ["", "Complete mode: parameter sets by predicted held-out error (cm):"]
+        for row in res.levels:
+            out.append(f"  {'*' if row['chosen'] else ' '} {row['level']:<16} {row['n_free']:3d} "
+                       f"free   training rms {row['train_rms'] * 100:6.2f}   predicted held-out "
+                       f"rms {row['predicted_rms'] * 100:6.2f}")
+        out.append("  (* chosen: a richer set is taken only if it predicts better by more than "
+                   "one standard error)")
+    return out
 
 
 def result_text(res: CalibrationResult, title: str, test_before: dict | None = None,
@@ -74,6 +115,10 @@ def result_text(res: CalibrationResult, title: str, test_before: dict | None = N
     if test_before is not None:
         out += [error_line("  before, held-out samples", test_before),
                 error_line("  after,  held-out samples", test_after)]
+        for lab, n in (test_after or {}).get("refit", {}).items():
+            out.append(f"  (held-out session {lab!r}: its mount refitted on its first {n} "
+                       "samples, tested on the rest)")
+    out += _held_out_lines(res)
     ob = res.observability
     out += ["", f"{res.n_free} parameters estimated in {res.seconds * 1000:.1f} ms "
                 f"({res.nfev} evaluations); condition number {ob.get('condition', float('nan')):.1f}, "
@@ -81,6 +126,18 @@ def result_text(res: CalibrationResult, title: str, test_before: dict | None = N
     if res.unidentifiable:
         out += ["", "Not determined by these data (held at their prior values):"]
         out += [f"  {n}: {r}" for n, r in res.unidentifiable]
+    if res.prior_decided:
+        out += ["", "Decided by the prior, not the data (the prior's share of the posterior "
+                    "variance > 50 %):"]
+        out += [f"  {p.name}: {_fmt(p, p.value)} +- {_fmt(p, p.sigma)} (prior sigma "
+                f"{_fmt(p, p.prior_sigma)}, prior share {p.prior_share:.0%})"
+                for p in res.prior_decided]
+    if res.sessions:
+        out += ["", "Per-session mounts (cm, deg):"]
+        for lab, vals in res.sessions.items():
+            out.append(f"  {lab}: " + ", ".join(
+                f"{n} {_fmt(next(q for q in res.parameters if q.name == n), v)}"
+                for n, v in vals.items()))
     if res.correlated:
         out += ["", "Strongly correlated estimates (|rho| > 0.95):"]
         out += [f"  {a} ~ {b}: rho = {rho:+.3f}" for a, b, rho in res.correlated[:10]]
@@ -90,6 +147,17 @@ def result_text(res: CalibrationResult, title: str, test_before: dict | None = N
     if res.message:
         out += ["", f"Note: {res.message}"]
     return "\n".join(out)
+
+
+def _fmt(p, v: float) -> str:
+    """A value for display: degrees for angles, cm for lengths, SI otherwise."""
+    if not math.isfinite(v):
+        return "none"
+    if p.kind == ANGLE:
+        return f"{math.degrees(v):.3g} deg"
+    if p.kind == "length":
+        return f"{v * 100:.3g} cm"
+    return f"{v:.3g}"
 
 
 def _is_dh(res: CalibrationResult, name: str) -> bool:
