@@ -262,3 +262,66 @@ def corrections(model: RobotModel) -> dict:
     f = model.fixture
     out[f.name] = {"x": f.x, "y": f.y, "z": f.z, "rx": f.rx, "ry": f.ry, "rz": f.rz}
     return out
+
+
+# ----- forward kinematics of the whole tree -------------------------------------------------
+
+def link_poses(source: str | Path | URDF, joints: dict[str, np.ndarray],
+               links: list[str] | None = None, root: str | None = None) -> dict[str, np.ndarray]:
+    """Poses (N, 4, 4) of URDF links in the frame of ``root`` (default: the tree's root),
+    for N configurations: ``joints`` maps joint names to (N,) values (rad, or m for
+    prismatic joints); a moving joint it does not name is at 0, a ``<mimic>`` joint follows
+    its leader (``multiplier * q + offset``). ``links``: which to return (default: all
+    below ``root``). Every joint of the tree is read (any link, not only the two chains
+    of a hand-eye model), so a calibrated URDF can be compared link by link with the
+    original -- e.g. that the tool centre point the data never saw has not moved.
+    Vectorised over the configurations; ``<calibration>`` elements are ignored."""
+    urdf = source if isinstance(source, URDF) else URDF(source)
+    sizes = {np.asarray(v, dtype=float).reshape(-1).size for v in joints.values()}
+    if len(sizes) > 1:
+        raise ModelError(f"joint values of different lengths {sorted(sizes)}", path=urdf.path)
+    n = sizes.pop() if sizes else 1
+    unknown = sorted(set(joints) - set(urdf.joints))
+    if unknown:
+        raise ModelError(f"no joint {unknown[0]!r} in the URDF", path=urdf.path)
+    wanted = sorted(urdf.links) if links is None else list(links)
+    top = root if root is not None else urdf.lineage(wanted[0])[0] if wanted else None
+    cache: dict[str, np.ndarray] = {}
+
+    def value(name: str, seen: tuple = ()) -> np.ndarray:
+        if name in joints:
+            return np.broadcast_to(np.asarray(joints[name], dtype=float).reshape(-1), (n,))
+        mimic = urdf.joints[name].find("mimic")
+        if mimic is None or name in seen or mimic.get("joint") not in urdf.joints:
+            return np.zeros(n)
+        return (float(mimic.get("multiplier", 1.0)) * value(mimic.get("joint"), seen + (name,))
+                + float(mimic.get("offset", 0.0)))
+
+    def pose(link: str) -> np.ndarray:
+        if link in cache:
+            return cache[link]
+        if link == top:
+            out = np.broadcast_to(np.eye(4), (n, 4, 4))
+        elif link not in urdf.by_child:
+            raise ModelError(f"link {link!r} is not below {top!r}", path=urdf.path)
+        else:
+            j = urdf.by_child[link]
+            el = urdf.element(j)
+            motion = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+            if el.moving:
+                v = value(j.get("name"))
+                axis = np.asarray(el.axis, dtype=float)
+                axis = axis / np.linalg.norm(axis)
+                if el.kind == "prismatic":
+                    motion[:, :3, 3] = v[:, None] * axis
+                else:
+                    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]],
+                                  [-axis[1], axis[0], 0]])
+                    motion[:, :3, :3] = (np.eye(3) + np.sin(v)[:, None, None] * k
+                                         + (1 - np.cos(v))[:, None, None] * (k @ k))
+            parent = pose(j.find("parent").get("link"))
+            out = parent @ _origin_matrix(el.xyz, el.rpy) @ motion
+        cache[link] = out
+        return out
+
+    return {link: pose(link) for link in wanted}
