@@ -131,12 +131,12 @@ def exported_vs_truth(calibrated: RobotModel, truth: RobotModel, setup: str, n: 
                 link_differences(cal, s["urdf"], calibrated.joint_names, q, links, root))
 
 
-def corrected_fixed_joints(result) -> list[str]:
-    """Fixed URDF joints whose origin correction the calibration changed."""
-    fixed = {e.name for c in result.model.chains.values() for e in c.elements
-             if hasattr(e, "moving") and not e.moving}
+def corrected_mounts(result) -> list[str]:
+    """Joints whose origin correction in a mount group (``base``, ``camera``, ``target``)
+    the calibration changed: where the camera's and the target's corrections landed."""
     return sorted({p.name.rsplit(".", 1)[0] for p in result.parameters
-                   if p.free and p.name.rsplit(".", 1)[0] in fixed and p.value != p.prior})
+                   if p.free and p.group in ("base", "camera", "target")
+                   and not p.name.startswith("fixture.") and p.value != p.prior})
 
 
 def main():

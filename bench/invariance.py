@@ -33,7 +33,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from handeye_sim import (SETUPS, TCP, corrected_fixed_joints, exported_vs_truth,  # noqa: E402
+from handeye_sim import (SETUPS, TCP, corrected_mounts, exported_vs_truth,  # noqa: E402
                          panda, simulate, strip_pose)
 from viscal.calibrate.engine import calibrate_set  # noqa: E402
 from viscal.calibrate.selection import select  # noqa: E402
@@ -98,14 +98,14 @@ def panda_row(setup: str, case: str, level: str, pose: bool, n: int, seed: int) 
     base, _ = exported_vs_truth(res.model, truth, setup)
     hand, _ = exported_vs_truth(res.model, truth, setup, links=[TCP], root="panda_link7")
     return {"train": res.after["rms"], "tcp": base[TCP], "tcp7": hand[TCP],
-            "worst": max(v[0] for v in base.values()), "where": corrected_fixed_joints(res)}
+            "worst": max(v[0] for v in base.values()), "where": corrected_mounts(res)}
 
 
 def run_panda(args) -> None:
     print(f"(ii) Panda, simulated, {args.n} training configurations (seed {args.seed}), "
           "noise 1 mm / 0.2 deg per axis; exported URDF vs the truth's, 20 configurations\n")
     print("| setup | truth errors | level | meas. | train RMS mm | TCP in base mm / deg | "
-          "TCP in link7 mm | worst unseen link mm | fixed joints corrected |")
+          "TCP in link7 mm | worst unseen link mm | mount corrections on |")
     print("|---|---|---|---|---|---|---|---|---|")
     for setup in SETUPS:
         for case in CASES:
@@ -115,7 +115,7 @@ def run_panda(args) -> None:
                         r = panda_row(setup, case, level, pose, args.n, args.seed)
                     except ViscalError as exc:
                         print(f"| {setup} | {case} | {level} | {'pose' if pose else 'point'} | "
-                              f"refused: {exc} | | | | |")
+                              f"refused: {str(exc).split(' (groups')[0]} | | | | |")
                         continue
                     print(f"| {setup} | {case} | {level} | {'pose' if pose else 'point'} | "
                           f"{r['train'] * 1000:.2f} | {r['tcp'][0] * 1000:.2f} / "
