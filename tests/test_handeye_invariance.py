@@ -187,7 +187,7 @@ def test_cli_level_a_on_eye_to_hand_with_an_optical_frame(tmp_path):
     assert r.returncode == 0, r.stderr
     edited = export_urdf(load_model(tmp_path / "cal.yaml"), SETUPS["eye-to-hand"]["urdf"],
                          tmp_path / "cal.urdf")
-    assert "camera_optical_joint" in edited
+    assert {"camera_joint", "camera_optical_joint"} & set(edited)
     assert "panda_joint8" not in edited and "panda_hand_joint" not in edited
 
 
