@@ -85,11 +85,14 @@ def simulate(setup: str, case: str, n: int = 60, seed: int = 0, noise=(0.001, 0.
 
 
 def unseen_links(setup: str) -> list[str]:
-    """Links on neither the camera's nor the target's path from the root: what the
-    measurements never see (the hand's fingers, the tool centre point, ...)."""
+    """Links on neither the camera's nor the target's path from the root, nor rigidly part
+    of the camera or the target (below their links): what the measurements never see (the
+    hand's fingers, the tool centre point, ...)."""
     s = SETUPS[setup]
     u = URDF(s["urdf"])
-    seen = set(u.lineage(s["camera_link"])) | set(u.lineage(s["target_link"]))
+    ends = (s["camera_link"], s["target_link"])
+    seen = set(u.lineage(ends[0])) | set(u.lineage(ends[1]))
+    seen |= {l for l in u.links if set(ends) & set(u.lineage(l))}
     return sorted(u.links - seen)
 
 

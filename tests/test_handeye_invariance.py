@@ -6,9 +6,8 @@ and board (eye-in-hand, eye-to-hand; ``tests/data/panda/``) and the real TIAGo d
 * The answer does not depend on which link of one rigid body names the target.
 * A camera fixed in the world is the ``camera`` group.
 
-Tests marked ``xfail(strict=True)`` fail on the engine before issue 11's fix (measured; see
-``bench/README.md``, "before the fix"): they flip to passing -- and then strict makes the
-xfail marker itself fail -- when the fix lands; remove the marker then.
+Before issue 11's fix most of these failed (measured; ``bench/README.md``, "before the
+fix"); they pass since.
 """
 
 import os
@@ -116,12 +115,7 @@ def _fit(model, cs, free):
     return calibrate_set(model, cs, mode, select(model, mode, free=free))
 
 
-EYE_IN_HAND_XFAIL = pytest.mark.xfail(strict=True, reason=ISSUE + "the camera correction lands on "
-                                      "panda_joint8, which the gripper also hangs from")
-EYE_TO_HAND_LINK_XFAIL = pytest.mark.xfail(strict=True, reason=ISSUE + "a world camera joint is "
-                                           "group base: 'camera' matches nothing")
-SETUP_PARAMS = [pytest.param("eye-in-hand", marks=EYE_IN_HAND_XFAIL), "eye-to-hand",
-                pytest.param("eye-to-hand-link", marks=EYE_TO_HAND_LINK_XFAIL)]
+SETUP_PARAMS = ["eye-in-hand", "eye-to-hand", "eye-to-hand-link"]
 
 
 @pytest.mark.parametrize("setup", SETUP_PARAMS)
@@ -158,7 +152,6 @@ def test_unseen_links_are_off_both_paths():
 
 # ----- (c) a camera fixed in the world is the camera group -----------------------------------
 
-@pytest.mark.xfail(strict=True, reason=ISSUE + "the world camera joint is put in group base")
 def test_world_camera_mount_is_the_camera_group():
     m = panda("eye-to-hand")
     groups = {i.name: i.group for i in m.infos}
@@ -191,16 +184,12 @@ def test_cli_level_a_on_eye_to_hand_with_an_optical_frame(tmp_path):
     assert "panda_joint8" not in edited and "panda_hand_joint" not in edited
 
 
-@pytest.mark.xfail(strict=True, reason=ISSUE + "'camera' matches no parameter when the world "
-                   "camera joint is group base")
 def test_cli_level_a_accepted_for_eye_to_hand_without_an_optical_frame(tmp_path):
     model, data = _write_case(tmp_path, "eye-to-hand-link")
     r = _calibrate(model, data, "offsets,camera,target", tmp_path)
     assert r.returncode == 0, r.stderr
 
 
-@pytest.mark.xfail(strict=True, reason=ISSUE + "joint offsets take priority over the camera "
-                   "mount (panda_joint1.offset kept instead of the camera yaw)")
 def test_mount_keeps_priority_over_joint_offsets_with_a_glob():
     """Data with zero joint offsets; the world camera's yaw about the base z axis and the
     joint-1 offset are confounded: the mount must be kept, the offset held."""
@@ -216,8 +205,6 @@ def test_mount_keeps_priority_over_joint_offsets_with_a_glob():
 
 @pytest.mark.skipif(not TIAGO.exists() and not os.environ.get("CI"),
                     reason="shared/ (the TIAGo data) is not beside this checkout")
-@pytest.mark.xfail(strict=True, reason=ISSUE + "identifiability judged at the prior, where the "
-                   "target sits on the wrist axes of arm_7_link (held-out 21.5 vs 14.2 mm)")
 def test_tiago_heldout_error_does_not_depend_on_the_target_link_name():
     from invariance import tiago_heldout
     a7 = tiago_heldout("arm_7_link", "a", pose=False, only_fold=0)[0]
