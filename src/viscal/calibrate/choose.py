@@ -25,6 +25,7 @@ import math
 import numpy as np
 
 from viscal.calibrate.selection import Selection
+from viscal.errors import CalibrationError
 
 LADDER = (("offsets+mounts", {"offsets", "camera", "target"}),
           ("+base", {"offsets", "camera", "target", "base"}),
@@ -53,8 +54,13 @@ def complete(model, data, sel: Selection, opts, plan, fit):
             seen.add(tuple(keep))
             rungs.append((name, sel.restrict(keep)))
     results, start = [], None
-    for name, s in rungs:
-        res = fit(model, data, s, opts, plan, "complete", start=start)
+    for k, (name, s) in enumerate(rungs):
+        try:
+            res = fit(model, data, s, opts, plan, "complete", start=start)
+        except CalibrationError:
+            if k == 0:
+                raise
+            break  # too few samples for the richer sets: the ladder stops here
         results.append((name, res))
         start = res.model.values
     chosen = 0

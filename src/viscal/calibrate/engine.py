@@ -312,7 +312,9 @@ def fit(model: RobotModel, data: Data, sel: Selection, opts: Options, plan, mode
     held = {d.name: d.reason() for d in dependent}
     cur = full.restrict(kept)
     n_eq = data.width * len(data.q)
-    if n_eq <= len(cur) and not opts.priors:
+    if n_eq <= len(cur):
+        # even with priors: a fit that merely interpolates the samples has no noise
+        # estimate, so neither the priors' weight nor any sigma would mean anything
         raise CalibrationError(f"{len(data.q)} samples give {n_eq} equations, no more than the "
                                f"{len(cur)} identifiable parameters of a {mode} calibration")
     x = x_start[kept]
