@@ -24,6 +24,8 @@ import numpy as np
 from viscal.errors import ModelError
 
 ANGLE, LENGTH = "angle", "length"
+# joint compliance: rad per N m (revolute) or m per N (prismatic), see kinematics.gravity
+COMPLIANCE = "compliance"
 
 
 @dataclass
@@ -178,7 +180,10 @@ class URDFJoint:
     Calibration parameters: ``offset`` (rad or m, added to the joint reading; not for fixed
     joints) and the origin correction ``dx, dy, dz`` (m), ``drx, dry, drz`` (rad), applied
     after the nominal origin. ``group`` overrides the correction's parameter group
-    (``camera``, ``target``, ``base``; default ``geometry``)."""
+    (``camera``, ``target``, ``base``; default ``geometry``). ``compliance`` (rad per N m,
+    or m per N if prismatic; None = not modelled) is the joint's deflection per unit
+    gravity torque (group ``compliance``, see :mod:`viscal.kinematics.gravity`); it has
+    no operation of its own: the model adds ``compliance * torque(q)`` to the joint."""
 
     name: str
     xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -195,6 +200,7 @@ class URDFJoint:
     dry: float = 0.0
     drz: float = 0.0
     group: str | None = None
+    compliance: float | None = None
 
     def __post_init__(self):
         if self.kind not in ("revolute", "continuous", "prismatic", "fixed"):
@@ -209,6 +215,8 @@ class URDFJoint:
                 self.joint = self.name
         else:
             self.joint = None
+            if self.compliance is not None:
+                raise ModelError(f"URDF joint {self.name!r}: a fixed joint has no compliance")
 
     @property
     def moving(self) -> bool:
@@ -217,8 +225,10 @@ class URDFJoint:
     def fields(self) -> list[tuple[str, float, str]]:
         out = [("offset", self.offset, LENGTH if self.kind == "prismatic" else ANGLE)] \
             if self.moving else []
-        return out + [("dx", self.dx, LENGTH), ("dy", self.dy, LENGTH), ("dz", self.dz, LENGTH),
-                      ("drz", self.drz, ANGLE), ("dry", self.dry, ANGLE), ("drx", self.drx, ANGLE)]
+        out += [("dx", self.dx, LENGTH), ("dy", self.dy, LENGTH), ("dz", self.dz, LENGTH),
+                ("drz", self.drz, ANGLE), ("dry", self.dry, ANGLE), ("drx", self.drx, ANGLE)]
+        return out + ([("compliance", self.compliance, COMPLIANCE)]
+                      if self.compliance is not None else [])
 
     def op_specs(self) -> list[OpSpec]:
         x, y, z = self.xyz

@@ -11,6 +11,11 @@ last element the camera mounting) and ``P_e`` the fixture centre in the hand fra
 Every parameter has a dotted name: ``<chain>.<row>.<theta|d|a|alpha|beta>`` for DH rows,
 ``<transform>.<x|y|z|rx|ry|rz>`` for fixed transforms, ``fixture.<x|y|z>``. A parameter
 vector is a float array in :attr:`RobotModel.names` order (SI units).
+
+Joint compliance (URDF joints with a ``compliance`` value and a model with ``gravity``,
+see :mod:`viscal.kinematics.gravity`): parameter ``<joint>.compliance`` (group
+``compliance``, rad per N m) and the chains see ``q + compliance * tau(q)`` instead of
+``q``, ``tau`` the gravity torque at the nominal geometry (cached per configuration set).
 """
 
 from __future__ import annotations
@@ -23,13 +28,16 @@ import numpy as np
 
 from viscal.errors import ModelError
 from viscal.kinematics.chain import AXES, Op, forward, point_jacobian
-from viscal.kinematics.elements import ChainSpec, DHJoint, Fixture, FixedTransform, Tie, URDFJoint
+from viscal.kinematics.elements import (COMPLIANCE, ChainSpec, DHJoint, Fixture, FixedTransform,
+                                       Tie, URDFJoint)
+from viscal.kinematics.gravity import Gravity
 
 
 @dataclass
 class ParamInfo:
-    """What a parameter is: its name, unit kind (ANGLE or LENGTH), group (offsets,
-    geometry, base, camera, target), and the element and field it belongs to."""
+    """What a parameter is: its name, unit kind (ANGLE, LENGTH or COMPLIANCE), group
+    (offsets, geometry, base, camera, target, compliance), and the element and field it
+    belongs to."""
 
     name: str
     kind: str
@@ -58,7 +66,8 @@ class RobotModel:
 
     ``arm`` and ``head`` name the chains in ``chains``; ``base_names`` and ``camera_names``
     name the fixed transforms that are the chains' base transforms and the camera mounting
-    (used for parameter groups); ``ties`` are the model's designed symmetric pairs."""
+    (used for parameter groups); ``ties`` are the model's designed symmetric pairs;
+    ``gravity`` the lumped masses for joint compliance (needed when a joint has one)."""
 
     name: str
     chains: dict[str, ChainSpec]
@@ -71,6 +80,7 @@ class RobotModel:
     camera_names: tuple[str, ...] = ()
     camera: dict | None = None
     meta: dict = field(default_factory=dict)
+    gravity: Gravity | None = None
 
     def __post_init__(self):
         self._compile()
@@ -83,6 +93,7 @@ class RobotModel:
         names, values, infos = [], [], []
         joints: list[str] = []
         limits: list[tuple[float, float]] = []
+        compliance: list[tuple[int, int]] = []  # (parameter index, joint index)
         self._ops: dict[str, list[Op]] = {}
         for cname in (self.arm, self.head):
             ops: list[Op] = []
@@ -102,6 +113,8 @@ class RobotModel:
                     if pname in names:
                         raise ModelError(f"model {self.name!r}: parameter {pname!r} is defined twice")
                     field_index[fname] = len(names)
+                    if kind == COMPLIANCE:
+                        compliance.append((len(names), jidx))
                     names.append(pname)
                     values.append(float(val))
                     infos.append(ParamInfo(pname, kind, self._group(el, fname), cname, el.name, fname))
@@ -128,6 +141,13 @@ class RobotModel:
         self.index: dict[str, int] = {n: i for i, n in enumerate(names)}
         self.joint_names: list[str] = joints
         self.joint_limits: np.ndarray = np.array(limits, dtype=float).reshape(-1, 2)
+        self._compliance = compliance
+        self._tau_cache: tuple[np.ndarray, np.ndarray] | None = None
+        if self._compliance and self.gravity is None:
+            raise ModelError(f"model {self.name!r}: joint compliance needs gravity data "
+                             "(masses and centres of mass)")
+        if self.gravity is not None:
+            self.gravity.check([self.chains[self.arm], self.chains[self.head]])
         for t in self.ties:
             for n in (t.follower, t.leader):
                 if n not in self.index:
@@ -140,6 +160,8 @@ class RobotModel:
             return "offsets" if (fname == offset_field and el.joint is not None) or \
                 (fname == "theta" and el.joint is None) else "geometry"
         if isinstance(el, URDFJoint):
+            if fname == "compliance":
+                return "compliance"
             return "offsets" if fname == "offset" else (el.group or "geometry")
         if el.name in self.base_names:
             return "base"
@@ -216,17 +238,43 @@ class RobotModel:
                              f"(N, {len(self.joint_names)}), got {q.shape}")
         return q
 
+    def joint_torques(self, q: np.ndarray) -> np.ndarray:
+        """Gravity torques (N, J) in N m (N for prismatic joints) at configurations ``q``
+        (N, J) rad; the last configuration set's are cached (they depend on ``q`` only)."""
+        if self.gravity is None:
+            raise ModelError(f"model {self.name!r} has no gravity data")
+        q = self.check_joints(q)
+        hit = self._tau_cache
+        if hit is not None and hit[0].shape == q.shape and np.array_equal(hit[0], q):
+            return hit[1]
+        tau = self.gravity.torques([self.chains[self.arm], self.chains[self.head]],
+                                   self.joint_names, q)
+        self._tau_cache = (q.copy(), tau)
+        return tau
+
+    def _deflected(self, q: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The joint angles the chains see, ``q + c * tau(q)`` for every joint with a
+        compliance ``c``, and the torques (None without compliance: ``q`` itself)."""
+        if not self._compliance:
+            return q, None
+        tau = self.joint_torques(q)
+        k, j = np.array(self._compliance).T
+        q = q.copy()
+        q[:, j] += tau[:, j] * p[k]
+        return q, tau
+
     def chain_frames(self, q: np.ndarray, params: np.ndarray | None = None, keep: bool = True):
         """Frames of the arm and head chains: (arm Frames, head Frames)."""
         p = self.values if params is None else params
-        q = self.check_joints(q)
+        q, _ = self._deflected(self.check_joints(q), p)
         return (forward(self._ops[self.arm], p, q, keep=keep),
                 forward(self._ops[self.head], p, q, keep=keep))
 
     def hand_point_base(self, q: np.ndarray, params: np.ndarray | None = None) -> np.ndarray:
         """Fixture centre in the base (chest) frame, (N, 3) m."""
         p = self.values if params is None else params
-        return forward(self._target_ops, p, self.check_joints(q), keep=False).pos
+        q, _ = self._deflected(self.check_joints(q), p)
+        return forward(self._target_ops, p, q, keep=False).pos
 
     def predict(self, q: np.ndarray, params: np.ndarray | None = None,
                 jacobian: bool = False, wrt: np.ndarray | None = None,
@@ -239,9 +287,13 @@ class RobotModel:
 
         With ``orientation`` the target frame's rotation in the eye frame is predicted too
         (``rotations`` (N, 3, 3)), and with ``jacobian`` its derivatives ``d_rot_params``
-        (N, 3, P): the eye-frame rotation vector per unit parameter change."""
+        (N, 3, P): the eye-frame rotation vector per unit parameter change.
+
+        With joint compliance the chains see the deflected angles (see the module doc);
+        a compliance column is ``d point / d q_j * tau_j`` (exact: the torques do not depend
+        on the parameters) and ``d_joints`` is with respect to the deflected angles."""
         p = self.values if params is None else np.asarray(params, dtype=float)
-        q = self.check_joints(q)
+        q, tau = self._deflected(self.check_joints(q), p)
         if not jacobian:
             arm = forward(self._target_ops, p, q, keep=False)
             head = forward(self._ops[self.head], p, q, keep=False)
@@ -249,9 +301,10 @@ class RobotModel:
             return Prediction(points=y, rotations=rot_t @ arm.rot if orientation else None)
         cols = np.arange(self.n_params) if wrt is None else np.asarray(wrt, dtype=int)
         col_of = {int(c): k for k, c in enumerate(cols)}
+        comp_of = {j: col_of[k] for k, j in self._compliance if k in col_of}  # joint -> column
         chains = ((self._target_ops, 1.0), (self._ops[self.head], -1.0))
-        plans = [[k for k, op in enumerate(ops)
-                  if op.param in col_of or (wrt is None and op.joint is not None)]
+        plans = [[k for k, op in enumerate(ops) if op.param in col_of or op.joint in comp_of
+                  or (wrt is None and op.joint is not None)]
                  for ops, _ in chains]
         arm = forward(self._target_ops, p, q, keep=plans[0])
         head = forward(self._ops[self.head], p, q, keep=plans[1])
@@ -276,6 +329,12 @@ class RobotModel:
                         jr[:, :, c] += w_ops[:, :, k]
                 if jq is not None and op.joint is not None:
                     jq[:, :, op.joint] += op.scale * j_ops[:, :, k]
+                c = comp_of.get(op.joint)
+                if c is not None:
+                    lever = op.scale * tau[:, op.joint, None]
+                    jp[:, :, c] += lever * j_ops[:, :, k]
+                    if orientation:
+                        jr[:, :, c] += lever * w_ops[:, :, k]
         return Prediction(points=y, d_params=jp, d_joints=jq,
                           rotations=rot_t @ arm.rot if orientation else None, d_rot_params=jr)
 
