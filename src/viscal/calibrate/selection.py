@@ -31,12 +31,12 @@ from viscal.kinematics.elements import Tie, URDFJoint
 from viscal.kinematics.model import RobotModel
 
 MODES = ("daily", "full", "complete", "custom")
-GROUPS = ("offsets", "geometry", "base", "camera", "target")
+GROUPS = ("offsets", "geometry", "base", "camera", "target", "compliance")
 # When parameters are confounded, the one earlier in this order is kept (estimated): the
 # target's and the camera's mounting are unknown nuisances with a large prior uncertainty,
 # joint offsets are small encoder errors, so a joint offset that acts exactly like a
 # rotation of the target (or camera) mounting is the one held at its prior.
-PRIORITY = {"target": 0, "camera": 1, "offsets": 2, "geometry": 3, "base": 4}
+PRIORITY = {"target": 0, "camera": 1, "offsets": 2, "geometry": 3, "compliance": 3.5, "base": 4}
 
 
 @dataclass

@@ -36,7 +36,8 @@ def run_export(args) -> int:
 def run_from_urdf(args) -> int:
     from viscal.robots.urdf import model_from_urdf
     m = model_from_urdf(args.urdf, args.camera_link, args.target_link, args.base_link,
-                        name=args.name, target_pose=args.target_pose)
+                        name=args.name, target_pose=args.target_pose,
+                        compliance=args.compliance)
     save_model(m, args.output)
     print(f"{m.name}: {len(m.joint_names)} joints ({', '.join(m.joint_names)}), "
           f"{m.n_params} parameters, chains from {m.meta['base_link']} -> {args.output}")
@@ -55,9 +56,16 @@ def run_to_urdf(args) -> int:
         raise ModelError("the model does not name its URDF: give --urdf", path=args.model)
     edited = export_urdf(m, source, args.output, offsets=args.offsets)
     print(f"{len(edited)} joints calibrated ({', '.join(edited) or 'none'}) -> {args.output}")
+    compliant = [e.name for s in m.chains.values() for e in s.elements
+                 if getattr(e, "compliance", None)]
+    if compliant:
+        print(f"joint compliance of {', '.join(compliant)} has no URDF element: the URDF carries "
+              "the geometry only; " + ("the compliance is in the corrections file" if args.corrections
+                                       else "write it with --corrections FILE"))
     if args.corrections:
         atomic_write_text(args.corrections, yaml.safe_dump(
-            {"viscal-corrections": 1, "model": m.name, "urdf": str(source), "units": "m, rad",
+            {"viscal-corrections": 1, "model": m.name, "urdf": str(source),
+             "units": "m, rad; compliance rad/(N m), m/N if prismatic",
              "joints": corrections(m)}, sort_keys=False))
         print(f"corrections -> {args.corrections}")
     return 0
@@ -98,6 +106,9 @@ def register(sub) -> None:
                                         "common ancestor either way)")
     u.add_argument("--target-pose", action="store_true",
                    help="the target's full pose is measured (e.g. a chessboard), not only its centre")
+    u.add_argument("--compliance", action="store_true",
+                   help="give every moving joint a gravity-compliance parameter (group "
+                        "compliance; torques from the URDF's <inertial> elements)")
     u.add_argument("--name", help="model name")
     u.add_argument("-o", "--output", required=True, help="model file (YAML)")
     u.set_defaults(func=run_from_urdf)

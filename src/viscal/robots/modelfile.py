@@ -17,6 +17,7 @@ import yaml
 from viscal.errors import ModelError
 from viscal.fileio import atomic_write_text, compose_yaml
 from viscal.kinematics.elements import ChainSpec, DHJoint, Fixture, FixedTransform, Tie, URDFJoint
+from viscal.kinematics.gravity import STANDARD_GRAVITY, Body, Gravity
 from viscal.kinematics.model import RobotModel
 
 SCHEMA = 1
@@ -45,6 +46,8 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
                               "limits": [float(el.limits[0]), float(el.limits[1])],
                               "offset": el.offset})
                 d.update({f: getattr(el, f) for f in _CORRECTIONS})
+                if el.compliance is not None:
+                    d["compliance"] = el.compliance
                 if el.group:
                     d["group"] = el.group
             else:
@@ -69,6 +72,11 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
         "ties": [{"follower": t.follower, "leader": t.leader, "factor": t.factor}
                  for t in model.ties],
     }
+    if model.gravity is not None:
+        gr = model.gravity
+        out["gravity"] = {"g": list(gr.g), "source": gr.source,
+                          "bodies": {n: {"mass": b.mass, "com": list(b.com)}
+                                     for n, b in gr.bodies.items()}}
     if model.camera is not None:
         out["camera"] = model.camera
     if model.meta:
@@ -165,11 +173,13 @@ _CORRECTIONS = ("dx", "dy", "dz", "drx", "dry", "drz")
 
 
 _TOP = {"viscal-model", "name", "description", "units", "arm", "head", "fixture",
-        "base_transforms", "camera_transforms", "chains", "ties", "camera", "meta"}
+        "base_transforms", "camera_transforms", "chains", "ties", "camera", "meta", "gravity"}
 _DH = {"dh", "convention", "theta", "d", "a", "alpha", "beta", "joint", "type", "limits"}
 _FIXED = {"fixed", "x", "y", "z", "rx", "ry", "rz"}
 _URDF = {"urdf", "type", "xyz", "rpy", "axis", "joint", "limits", "offset", "group",
-         "dx", "dy", "dz", "drx", "dry", "drz"}
+         "dx", "dy", "dz", "drx", "dry", "drz", "compliance"}
+_GRAVITY = {"g", "source", "bodies"}
+_BODY = {"mass", "com"}
 _FIXTURE = {"name", "x", "y", "z", "radius", "rx", "ry", "rz", "rpy0"}
 _TIE = {"follower", "leader", "factor"}
 
@@ -217,9 +227,32 @@ def _urdf_element(doc: _Located, w: tuple, item: dict) -> URDFJoint:
                          axis=_vector(doc, w, "axis", [1, 0, 0]),
                          kind=kind, joint=joint, limits=limits,
                          offset=doc.get(w, "offset", float, 0.0),
-                         group=doc.get(w, "group", str, None), **corr)
+                         group=doc.get(w, "group", str, None),
+                         compliance=doc.get(w, "compliance", float, None), **corr)
     except ModelError as exc:
         raise doc.error(w, exc.detail) from None
+
+
+def _gravity(doc: _Located) -> Gravity:
+    """The ``gravity`` section: g (m/s^2, base frame), source, bodies by element name."""
+    w = ("gravity",)
+    doc.get((), "gravity", dict)
+    doc.only(w, _GRAVITY)
+    bodies = {}
+    for name in doc.get(w, "bodies", dict, {}):
+        wb = w + ("bodies", name)
+        doc.get(w + ("bodies",), name, dict)
+        doc.only(wb, _BODY)
+        mass = doc.get(wb, "mass", float)
+        if mass < 0:
+            raise doc.error(wb + ("mass",), f"mass {mass} kg is negative")
+        bodies[str(name)] = Body(mass, _vector(doc, wb, "com", [0, 0, 0]))
+        for v in bodies[str(name)].com:
+            _length_check(doc, wb, "com", v)
+    g = _vector(doc, w, "g", [0.0, 0.0, -STANDARD_GRAVITY])
+    if not 0 < math.hypot(*g) < 100:
+        raise doc.error(w + ("g",), f"gravity {list(g)} is not a plausible acceleration in m/s^2")
+    return Gravity(g, bodies, doc.get(w, "source", str, "urdf"))
 
 
 def load_model(path: str | Path) -> RobotModel:
@@ -300,6 +333,7 @@ def load_model(path: str | Path) -> RobotModel:
         doc.only(w, _TIE)
         ties.append(Tie(doc.get(w, "follower", str), doc.get(w, "leader", str),
                         doc.get(w, "factor", float, 1.0)))
+    gravity = _gravity(doc) if "gravity" in doc.data else None
     try:
         return RobotModel(name=name, chains=chains, fixture=fixture,
                           arm=doc.get((), "arm", str, "arm"), head=doc.get((), "head", str, "neck"),
@@ -307,6 +341,6 @@ def load_model(path: str | Path) -> RobotModel:
                           base_names=tuple(doc.get((), "base_transforms", list, [])),
                           camera_names=tuple(doc.get((), "camera_transforms", list, [])),
                           camera=doc.get((), "camera", dict, None),
-                          meta=doc.get((), "meta", dict, {}))
+                          meta=doc.get((), "meta", dict, {}), gravity=gravity)
     except ModelError as exc:
         raise ModelError(exc.detail, path=path) from None

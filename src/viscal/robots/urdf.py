@@ -372,13 +372,16 @@ def _set_calibration(block: str, offset: float) -> str:
 
 
 def corrections(model: RobotModel) -> dict:
-    """The calibration as plain data (SI): per joint, its offset and origin correction."""
+    """The calibration as plain data (SI): per joint, its offset and origin correction
+    (and its compliance, rad per N m, which a URDF cannot carry)."""
     out = {}
     for spec in model.chains.values():
         for el in spec.elements:
             if isinstance(el, URDFJoint):
                 out[el.name] = {"offset": el.offset if el.moving else None,
                                 **{f: getattr(el, f) for f in ("dx", "dy", "dz", "drx", "dry", "drz")}}
+                if el.compliance is not None:
+                    out[el.name]["compliance"] = el.compliance  # rad/(N m); not in the URDF
     f = model.fixture
     out[f.name] = {"x": f.x, "y": f.y, "z": f.z, "rx": f.rx, "ry": f.ry, "rz": f.rz}
     return out
