@@ -18,7 +18,10 @@ Levels:
   point measurements;
 * ``b``  -- complete: every identifiable parameter (FIGAROH's full level), point measurements;
 * ``a6``, ``b6`` -- the same with the 6-D pose (position + orientation, weighted by the noise
-  each shows); ``b6-cauchy`` -- with a Cauchy loss as well.
+  each shows); ``b6-cauchy`` -- with a Cauchy loss as well;
+* ``LEVEL+compliance`` (e.g. ``a+compliance``, ``b+compliance``) -- the same on the model
+  with joint compliance under gravity (torques from the URDF's inertials): ``a`` frees the
+  group ``compliance`` too, ``b`` (complete) includes it anyway.
 """
 
 from __future__ import annotations
@@ -64,10 +67,13 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--folds", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--levels", default="a,b,a6,b6", help=f"of {', '.join(LEVELS)}")
+    ap.add_argument("--levels", default="a,b,a6,b6",
+                    help=f"of {', '.join(LEVELS)}, each optionally with +compliance")
     args = ap.parse_args()
-    model = model_from_urdf(DATA / "tiago_hey5.urdf", "xtion_rgb_optical_frame",
-                            "hand_tool_link", target_pose=True)
+    models = {c: model_from_urdf(DATA / "tiago_hey5.urdf", "xtion_rgb_optical_frame",
+                                 "hand_tool_link", target_pose=True, compliance=c)
+              for c in (False, True)}
+    model = models[False]
     data = import_csv(DATA / "palhey5_401.csv", model, parse_mapping(MAP), orientation="rpy")
     perm = np.random.default_rng(args.seed).permutation(len(data))
     folds = np.array_split(perm, args.folds)
@@ -77,7 +83,14 @@ def main():
     print("| level | free | train RMS (all / inliers) mm | held-out RMS mm | rejected (train) | s per solve |")
     print("|---|---|---|---|---|---|")
     for level in args.levels.split(","):
-        free, pose, opts = LEVELS[level]
+        base, _, extra = level.partition("+")
+        if base not in LEVELS or extra not in ("", "compliance"):
+            raise SystemExit(f"unknown level {level!r} (of {', '.join(LEVELS)}, each optionally "
+                             "with +compliance)")
+        free, pose, opts = LEVELS[base]
+        model = models[bool(extra)]
+        if free and extra:
+            free = free + ["compliance"]
         train_all, train_in, test, times, nfree, nrej = [], [], [], [], [], []
         for k in range(args.folds):
             test_idx = folds[k]
