@@ -26,6 +26,9 @@ from viscal.errors import ModelError
 ANGLE, LENGTH = "angle", "length"
 # joint compliance: rad per N m (revolute) or m per N (prismatic), see kinematics.gravity
 COMPLIANCE = "compliance"
+SI_UNIT = {ANGLE: "rad", LENGTH: "m", COMPLIANCE: "rad/(N m)"}
+# paper-style displays: (factor from SI, unit)
+DISPLAY = {ANGLE: (180.0 / np.pi, "deg"), LENGTH: (100.0, "cm"), COMPLIANCE: (180.0 / np.pi, "deg/(N m)")}
 
 
 @dataclass

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import base64
 import html
-import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -26,7 +25,7 @@ from viscal import __version__
 from viscal.calibrate.engine import CalibrationResult
 from viscal.errors import ViscalError
 from viscal.fileio import atomic_write_bytes
-from viscal.kinematics.elements import ANGLE
+from viscal.kinematics.elements import ANGLE, DISPLAY
 from viscal.report import figures
 from viscal.report.tables import DH_ROWS, dh_columns
 
@@ -54,7 +53,7 @@ def _e(s) -> str:
 
 
 def _disp(kind: str, v: float) -> float:
-    return math.degrees(v) if kind == ANGLE else v * 100.0
+    return v * DISPLAY[kind][0]
 
 
 def _fmt(v: float, digits: int = 3) -> str:
@@ -152,7 +151,7 @@ def build_report(res: CalibrationResult, cs, *, title: str | None = None,
         rows = "".join(
             f"<tr><th>{_e(p.name)}</th><td>{_fmt(_disp(p.kind, p.prior))}</td>"
             f"<td>{_fmt(_disp(p.kind, p.value))}</td><td>±{_fmt(_disp(p.kind, p.sigma))}</td>"
-            f"<td>{'deg' if p.kind == ANGLE else 'cm'}</td></tr>" for p in others)
+            f"<td>{DISPLAY[p.kind][1]}</td></tr>" for p in others)
         parts.append("<h3>Other estimated parameters</h3><table class='num'><tr><th>parameter</th>"
                      f"<th>before</th><th>after</th><th>σ</th><th>unit</th></tr>{rows}</table>")
     # identifiability

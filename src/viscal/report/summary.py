@@ -8,7 +8,7 @@ import numpy as np
 
 from viscal.calibrate.engine import CalibrationResult
 from viscal.calibrate.evaluate import stats
-from viscal.kinematics.elements import ANGLE, DHJoint
+from viscal.kinematics.elements import SI_UNIT, DHJoint
 from viscal.report.tables import dh_table, error_line, other_parameters, urdf_table
 
 
@@ -38,7 +38,7 @@ def result_dict(res: CalibrationResult, test_before: dict | None = None,
         "errors": errors,
         "parameters": [{"name": p.name, "value": p.value, "prior": p.prior,
                         "sigma": _clean(p.sigma), "free": p.free, "status": p.status,
-                        "tied_to": p.tied_to, "unit": "rad" if p.kind == ANGLE else "m"}
+                        "tied_to": p.tied_to, "unit": SI_UNIT[p.kind]}
                        for p in res.parameters],
         "n_free": res.n_free,
         "unidentifiable": [{"name": n, "reason": r} for n, r in res.unidentifiable],

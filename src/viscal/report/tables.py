@@ -3,11 +3,9 @@ the other parameters and error summaries. Displays only: every API and file stay
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from viscal.kinematics.elements import ANGLE, DHJoint
+from viscal.kinematics.elements import ANGLE, DISPLAY, DHJoint
 from viscal.kinematics.model import RobotModel
 
 DH_ROWS = (("theta", "θ_j", "deg"), ("d", "d_j", "cm"), ("alpha", "α_j", "deg"),
@@ -19,7 +17,7 @@ def _title(name: str) -> str:
 
 
 def _display(kind: str, v: float) -> float:
-    return math.degrees(v) if kind == ANGLE else v * 100.0
+    return v * DISPLAY[kind][0]
 
 
 def dh_columns(model: RobotModel) -> list[tuple[str, str, DHJoint]]:
@@ -85,7 +83,7 @@ def other_parameters(model: RobotModel, names: list[str] | None = None,
             continue
         if names is not None and info.name not in names:
             continue
-        unit = "deg" if info.kind == ANGLE else "cm"
+        unit = DISPLAY[info.kind][1]
         s = (sigmas or {}).get(info.name, float("nan"))
         sig = f" ± {_display(info.kind, s):.3f}" if np.isfinite(s) else ""
         rows.append(f"  {info.name:<22} {_display(info.kind, v):>10.3f}{sig} {unit}")
