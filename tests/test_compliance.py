@@ -236,3 +236,30 @@ def test_cli_from_urdf_compliance_and_to_urdf_corrections(tmp_path):
     corr = yaml.safe_load((tmp_path / "corr.yaml").read_text())
     assert corr["joints"]["j2"]["compliance"] == 3e-3
     assert (tmp_path / "cal.urdf").read_text() == planar_urdf()        # nothing to write in it
+
+
+@needs_tiago
+def test_cli_calibrate_frees_the_compliance_group(tmp_path):
+    import json
+    viscal = str(Path(sys.executable).with_name("viscal"))
+
+    def run(*a):
+        r = subprocess.run([viscal, *map(str, a)], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        return r.stdout
+    run("model", "from-urdf", URDF_FILE, "--camera-link", "xtion_rgb_optical_frame",
+        "--target-link", "hand_tool_link", "--compliance", "-o", tmp_path / "t.yaml")
+    run("import-csv", DATA / "palhey5_401.csv", "--robot", tmp_path / "t.yaml",
+        "--map", "x=x1,y=y1,z=z1", "-o", tmp_path / "t.csv")
+    out = json.loads(run("calibrate", tmp_path / "t.csv", "--robot", tmp_path / "t.yaml",
+                         "--mode", "custom", "--free", "offsets,camera,target,compliance",
+                         "--json", "-o", tmp_path / "cal.yaml"))
+    p = {q["name"]: q for q in out["parameters"]}
+    assert p["head_2_joint.compliance"]["status"] == "free"
+    assert p["head_2_joint.compliance"]["unit"] == "rad/(N m)"
+    assert p["arm_1_joint.compliance"]["status"] == "held"
+    cal = load_model(tmp_path / "cal.yaml")
+    assert cal.value("head_2_joint.compliance") == p["head_2_joint.compliance"]["value"]
+    text = run("calibrate", tmp_path / "t.csv", "--robot", tmp_path / "t.yaml",
+               "--mode", "custom", "--free", "compliance,target")
+    assert "deg/(N m)" in text

@@ -103,12 +103,15 @@ def error_line(label: str, st: dict) -> str:
 
 
 def urdf_table(model: RobotModel, title: str, sigmas: dict[str, float] | None = None) -> str:
-    """URDF joints, one row each: offset (deg, or cm for prismatic joints) and origin
-    correction (cm, deg), with ± sigma where estimated; given ``sigmas``, only the joints
+    """URDF joints, one row each: offset (deg, or cm for prismatic joints), origin
+    correction (cm, deg) and, if modelled, compliance (deg per N m), with ± sigma where estimated; given ``sigmas``, only the joints
     with an estimated parameter. Empty for models without (such) URDF joints."""
     from viscal.kinematics.elements import URDFJoint
     rows = []
     fields = ("offset", "dx", "dy", "dz", "drx", "dry", "drz")
+    compliance = any(i.field == "compliance" for i in model.infos)
+    if compliance:
+        fields += ("compliance",)
     for cname in (model.arm, model.head):
         for el in model.chains[cname].elements:
             if not isinstance(el, URDFJoint):
@@ -131,5 +134,6 @@ def urdf_table(model: RobotModel, title: str, sigmas: dict[str, float] | None = 
     if not rows:
         return ""
     head = f"  {'joint':<26}" + "".join(f"{h:>16}" for h in (
-        "offset (deg)", "dx (cm)", "dy (cm)", "dz (cm)", "drx (deg)", "dry (deg)", "drz (deg)"))
+        "offset (deg)", "dx (cm)", "dy (cm)", "dz (cm)", "drx (deg)", "dry (deg)", "drz (deg)",
+        *(("c (deg/(N m))",) if compliance else ())))
     return "\n".join([title, "", head, *rows])
