@@ -263,3 +263,13 @@ def test_cli_calibrate_frees_the_compliance_group(tmp_path):
     text = run("calibrate", tmp_path / "t.csv", "--robot", tmp_path / "t.yaml",
                "--mode", "custom", "--free", "compliance,target")
     assert "deg/(N m)" in text
+
+
+def test_dh_conversion_refuses_a_compliant_model(tmp_path):
+    from viscal.robots.convert import dh_from_urdf
+    m = planar(tmp_path)
+    dh_from_urdf(m)                                   # zero compliance: the same kinematics
+    values = m.values.copy()
+    values[m.index["j1.compliance"]] = 1e-3
+    with pytest.raises(ModelError, match="cannot carry joint compliance"):
+        dh_from_urdf(m.with_values(values))

@@ -113,7 +113,12 @@ def _dh_chain(name: str, model: RobotModel, chain: str) -> list:
 
 
 def dh_from_urdf(model: RobotModel, name: str | None = None) -> RobotModel:
-    """The standard-DH model with the same kinematics as ``model`` (URDF joints)."""
+    """The standard-DH model with the same kinematics as ``model`` (URDF joints; joint
+    compliance, which DH rows cannot carry, must be zero and is dropped)."""
+    bent = [i.name for i, v in zip(model.infos, model.values) if i.group == "compliance" and v != 0]
+    if bent:
+        raise ModelError(f"model {model.name!r}: DH rows cannot carry joint compliance "
+                         f"({', '.join(bent)}); not converted")
     chains = {c: ChainSpec(c, _dh_chain(c, model, c)) for c in (model.arm, model.head)}
     f = model.fixture
     out = RobotModel(name=name or f"{model.name} (DH)", chains=chains,

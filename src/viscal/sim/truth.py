@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from viscal.errors import CalibrationError
-from viscal.kinematics.elements import ANGLE
+from viscal.kinematics.elements import ANGLE, COMPLIANCE
 from viscal.kinematics.model import RobotModel
 
 DEG = math.pi / 180
@@ -52,7 +52,8 @@ class View:
 
 def as_built(nominal: RobotModel, seed: int, unmodelled_length: float = 0.001,
              unmodelled_angle: float = 0.1 * DEG) -> RobotModel:
-    """The true robot's kinematics (day 0) for ``seed``."""
+    """The true robot's kinematics (day 0) for ``seed`` (joint compliances, if modelled,
+    stay at the nominal model's values)."""
     rng = np.random.default_rng([seed, 0x5EED])
     values = nominal.values.copy()
     if nominal.name.startswith("robonaut"):
@@ -68,7 +69,8 @@ def as_built(nominal: RobotModel, seed: int, unmodelled_length: float = 0.001,
                 values[i] += rng.normal(0.0, unmodelled_angle if kind == ANGLE else unmodelled_length)
     else:
         for i, info in enumerate(nominal.infos):
-            values[i] += rng.normal(0.0, 2 * DEG if info.kind == ANGLE else 0.01)
+            if info.kind != COMPLIANCE:
+                values[i] += rng.normal(0.0, 2 * DEG if info.kind == ANGLE else 0.01)
     return nominal.with_values(values, name=f"{nominal.name} (simulated truth, seed {seed})")
 
 
