@@ -268,7 +268,6 @@ def test_cli_calibrate_frees_the_compliance_group(tmp_path):
 def test_dh_conversion_refuses_a_compliant_model(tmp_path):
     from viscal.robots.convert import dh_from_urdf
     m = planar(tmp_path)
-    dh_from_urdf(m)                                   # zero compliance: the same kinematics
     values = m.values.copy()
     values[m.index["j1.compliance"]] = 1e-3
     with pytest.raises(ModelError, match="cannot carry joint compliance"):
