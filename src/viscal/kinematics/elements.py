@@ -28,7 +28,8 @@ ANGLE, LENGTH = "angle", "length"
 COMPLIANCE = "compliance"
 SI_UNIT = {ANGLE: "rad", LENGTH: "m", COMPLIANCE: "rad/(N m)"}
 # paper-style displays: (factor from SI, unit)
-DISPLAY = {ANGLE: (180.0 / np.pi, "deg"), LENGTH: (100.0, "cm"), COMPLIANCE: (180.0 / np.pi, "deg/(N m)")}
+DISPLAY = {ANGLE: (180.0 / np.pi, "deg"), LENGTH: (100.0, "cm"),
+           COMPLIANCE: (180.0 / np.pi, "deg/(N m)")}
 
 
 @dataclass

@@ -103,7 +103,8 @@ class Gravity:
                 body = self.bodies.get(el.name)
                 if body is not None and body.mass > 0:
                     s = slot[marks[k]]
-                    com = fr.origin[:, s] + sum(c * fr.axis[:, s + a] for a, c in enumerate(body.com))
+                    com = fr.origin[:, s] + sum(c * fr.axis[:, s + a]
+                                                for a, c in enumerate(body.com))
                     mass += body.mass
                     moment += body.mass * com
                 if k in motion and mass > 0:
