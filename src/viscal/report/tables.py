@@ -105,8 +105,8 @@ def error_line(label: str, st: dict) -> str:
 def urdf_table(model: RobotModel, title: str, sigmas: dict[str, float] | None = None) -> str:
     """URDF joints, one row each: offset (deg, or cm for prismatic joints), origin
     correction (cm, deg) and, if modelled, compliance (deg per N m), with ± sigma where
-    estimated; given ``sigmas``, only the joints
-    with an estimated parameter. Empty for models without (such) URDF joints."""
+    estimated; given ``sigmas``, only the joints with an estimated parameter. Empty for
+    models without (such) URDF joints."""
     from viscal.kinematics.elements import URDFJoint
     rows = []
     fields = ("offset", "dx", "dy", "dz", "drx", "dry", "drz")
