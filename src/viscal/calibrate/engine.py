@@ -45,7 +45,7 @@ from viscal.calibrate.problem import (Data, Layout, Problem, all_residuals, post
                                       robust_sigma, solve)
 from viscal.calibrate.selection import Selection, select
 from viscal.errors import CalibrationError
-from viscal.kinematics.elements import ANGLE
+from viscal.kinematics.elements import ANGLE, COMPLIANCE, DISPLAY
 from viscal.kinematics.model import RobotModel
 
 LOSSES = ("linear", "huber", "soft_l1", "cauchy")
@@ -167,7 +167,9 @@ class CalibrationResult:
 
 
 def _fmt_sigma(kind: str, s: float) -> str:
-    return f"{math.degrees(s):.3g} deg" if kind == ANGLE else f"{s * 100:.3g} cm"
+    """A standard deviation for a message, in display units (deg, cm, deg/(N m))."""
+    scale, unit = DISPLAY[kind]
+    return f"{s * scale:.3g} {unit}"
 
 
 def _check_inputs(model, q, measured, rotations):
@@ -266,7 +268,11 @@ def _sigmas(model: RobotModel, opts: Options) -> np.ndarray:
 
 
 def _hold_sigma(model: RobotModel, name: str, opts: Options) -> float:
+    """Without priors: the sigma beyond which a parameter is held at its initial value."""
     kind = model.infos[model.index[name]].kind
+    if kind == COMPLIANCE:
+        from viscal.calibrate.priors import DEFAULTS
+        return DEFAULTS["compliance"][COMPLIANCE]
     return opts.prior_sigma_angle if kind == ANGLE else opts.prior_sigma_length
 
 

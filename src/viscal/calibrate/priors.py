@@ -18,7 +18,8 @@ kind                          angles         lengths     what it covers
 ``design``                    10 deg         5 cm        DH rows and fixed transforms of
                                                          a design table (Robonaut)
 ``mount``                     10 deg         10 cm       camera and target mounting
-``compliance``                --             --          0.002 rad/(N m), 1e-4 m/N
+``compliance``                0.02 rad/(N m) (any joint: a soft servo deflects ~1 deg
+                                                         under 1 N m; a harmonic drive far less)
 ============================  =============  ==========  =================================
 
 Overrides, later ones winning: the model file's ``priors:`` mapping, then a ``--priors``
@@ -36,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from viscal.errors import CalibrationError
-from viscal.kinematics.elements import ANGLE, LENGTH, URDFJoint
+from viscal.kinematics.elements import ANGLE, COMPLIANCE, LENGTH, URDFJoint
 from viscal.kinematics.model import RobotModel
 
 DEG = math.pi / 180.0
@@ -45,7 +46,7 @@ DEFAULTS: dict[str, dict[str, float]] = {
     "origin": {ANGLE: 0.5 * DEG, LENGTH: 0.005},
     "design": {ANGLE: 10.0 * DEG, LENGTH: 0.05},
     "mount": {ANGLE: 10.0 * DEG, LENGTH: 0.10},
-    "compliance": {ANGLE: 0.002, LENGTH: 1e-4},
+    "compliance": {COMPLIANCE: 0.02},
 }
 
 
@@ -70,7 +71,7 @@ def default_sigmas(model: RobotModel) -> np.ndarray:
     out = np.empty(model.n_params)
     for i, info in enumerate(model.infos):
         table = DEFAULTS[prior_kind(model, info.name)]
-        out[i] = table.get(info.kind, table[LENGTH])
+        out[i] = table.get(info.kind, next(iter(table.values())))
     return out
 
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from viscal.calibrate.engine import CalibrationResult
 from viscal.calibrate.evaluate import stats
-from viscal.kinematics.elements import ANGLE, DHJoint
+from viscal.kinematics.elements import DISPLAY, SI_UNIT, DHJoint
 from viscal.report.tables import dh_table, error_line, other_parameters, urdf_table
 
 
@@ -38,7 +38,7 @@ def result_dict(res: CalibrationResult, test_before: dict | None = None,
         "errors": errors,
         "parameters": [{"name": p.name, "value": p.value, "prior": p.prior,
                         "sigma": _clean(p.sigma), "free": p.free, "status": p.status,
-                        "tied_to": p.tied_to, "unit": _unit(p),
+                        "tied_to": p.tied_to, "unit": SI_UNIT[p.kind],
                         "prior_sigma": _clean(p.prior_sigma), "prior_share": p.prior_share,
                         "decided_by": ("prior" if p in res.prior_decided else "data")
                         if p.status == "free" else None}
@@ -58,10 +58,6 @@ def result_dict(res: CalibrationResult, test_before: dict | None = None,
         "seconds": res.seconds,
         "message": res.message,
     }
-
-
-def _unit(p) -> str:
-    return {"angle": "rad", "length": "m"}.get(p.kind, p.kind)
 
 
 def _predicted(pred: dict | None) -> dict | None:
@@ -150,14 +146,11 @@ def result_text(res: CalibrationResult, title: str, test_before: dict | None = N
 
 
 def _fmt(p, v: float) -> str:
-    """A value for display: degrees for angles, cm for lengths, SI otherwise."""
+    """A value for display: degrees for angles, cm for lengths, deg/(N m) for compliance."""
     if not math.isfinite(v):
         return "none"
-    if p.kind == ANGLE:
-        return f"{math.degrees(v):.3g} deg"
-    if p.kind == "length":
-        return f"{v * 100:.3g} cm"
-    return f"{v:.3g}"
+    scale, unit = DISPLAY[p.kind]
+    return f"{v * scale:.3g} {unit}"
 
 
 def _is_dh(res: CalibrationResult, name: str) -> bool:

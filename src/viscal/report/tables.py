@@ -3,11 +3,9 @@ the other parameters and error summaries. Displays only: every API and file stay
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from viscal.kinematics.elements import ANGLE, DHJoint
+from viscal.kinematics.elements import ANGLE, DISPLAY, DHJoint
 from viscal.kinematics.model import RobotModel
 
 DH_ROWS = (("theta", "θ_j", "deg"), ("d", "d_j", "cm"), ("alpha", "α_j", "deg"),
@@ -19,7 +17,7 @@ def _title(name: str) -> str:
 
 
 def _display(kind: str, v: float) -> float:
-    return math.degrees(v) if kind == ANGLE else v * 100.0
+    return v * DISPLAY[kind][0]
 
 
 def dh_columns(model: RobotModel) -> list[tuple[str, str, DHJoint]]:
@@ -85,7 +83,7 @@ def other_parameters(model: RobotModel, names: list[str] | None = None,
             continue
         if names is not None and info.name not in names:
             continue
-        unit = "deg" if info.kind == ANGLE else "cm"
+        unit = DISPLAY[info.kind][1]
         s = (sigmas or {}).get(info.name, float("nan"))
         sig = f" ± {_display(info.kind, s):.3f}" if np.isfinite(s) else ""
         rows.append(f"  {info.name:<22} {_display(info.kind, v):>10.3f}{sig} {unit}")
@@ -105,12 +103,16 @@ def error_line(label: str, st: dict) -> str:
 
 
 def urdf_table(model: RobotModel, title: str, sigmas: dict[str, float] | None = None) -> str:
-    """URDF joints, one row each: offset (deg, or cm for prismatic joints) and origin
-    correction (cm, deg), with ± sigma where estimated; given ``sigmas``, only the joints
-    with an estimated parameter. Empty for models without (such) URDF joints."""
+    """URDF joints, one row each: offset (deg, or cm for prismatic joints), origin
+    correction (cm, deg) and, if modelled, compliance (deg per N m), with ± sigma where
+    estimated; given ``sigmas``, only the joints with an estimated parameter. Empty for
+    models without (such) URDF joints."""
     from viscal.kinematics.elements import URDFJoint
     rows = []
     fields = ("offset", "dx", "dy", "dz", "drx", "dry", "drz")
+    compliance = any(i.field == "compliance" for i in model.infos)
+    if compliance:
+        fields += ("compliance",)
     for cname in (model.arm, model.head):
         for el in model.chains[cname].elements:
             if not isinstance(el, URDFJoint):
@@ -133,5 +135,6 @@ def urdf_table(model: RobotModel, title: str, sigmas: dict[str, float] | None = 
     if not rows:
         return ""
     head = f"  {'joint':<26}" + "".join(f"{h:>16}" for h in (
-        "offset (deg)", "dx (cm)", "dy (cm)", "dz (cm)", "drx (deg)", "dry (deg)", "drz (deg)"))
+        "offset (deg)", "dx (cm)", "dy (cm)", "dz (cm)", "drx (deg)", "dry (deg)", "drz (deg)",
+        *(("c (deg/(N m))",) if compliance else ())))
     return "\n".join([title, "", head, *rows])
