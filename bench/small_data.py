@@ -62,8 +62,10 @@ def draws(kind: str, n_draws: int, seed: int) -> list[tuple[str, np.ndarray, np.
         q = data.joint_matrix(model.joint_names)
         z = q / q.std(axis=0)
         _, lab = kmeans2(z, 10, seed=seed, minit="++")
-        for d in range(n_draws):
-            pick = rng.choice(10, 3, replace=False)
+        from itertools import combinations
+        combos = list(combinations(range(10), 3))
+        for c in rng.choice(len(combos), n_draws, replace=False):
+            pick = np.array(combos[c])
             tr = np.flatnonzero(np.isin(lab, pick))
             out.append((f"clusters {sorted(pick.tolist())}", tr, np.setdiff1d(np.arange(n), tr)))
         return out

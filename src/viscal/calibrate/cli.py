@@ -139,9 +139,10 @@ def register(sub) -> None:
     p.add_argument("--per-session", metavar="GROUPS",
                    help="give each session label of the set(s) its own mount: 'target', "
                         "'camera' or 'target,camera'; robot parameters stay shared")
-    p.add_argument("--folds", type=int, default=5,
-                   help="k of the cross-validation that predicts the held-out error and "
-                        "chooses complete mode's parameters (0: none; default 5)")
+    p.add_argument("--folds", type=int, default=3,
+                   help="k of the cross-validation over workspace regions that predicts the "
+                        "held-out error and chooses complete mode's parameters (0: none; "
+                        "default 3)")
     p.add_argument("--seed", type=int, default=0, help="seed of the holdout split and restarts")
     p.add_argument("-o", "--output", help="write the calibrated model (YAML) here")
     p.add_argument("--json", action="store_true", help="print one JSON object")

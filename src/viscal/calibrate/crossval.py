@@ -2,8 +2,8 @@
 
 The folds hold out *regions of the workspace*, not random rows: the inlier samples'
 configurations are clustered (k-means in joint space, each joint scaled by its spread) into
-``k`` groups and each group is held out in turn, so a sample never has a near-copy of
-itself in its training part. That predicts the error on configurations unlike the
+``k`` groups (3 by default: each a third of the workspace the data cover) and each group
+is held out in turn, so a sample never has a near-copy of itself in its training part. That predicts the error on configurations unlike the
 training ones -- what a robot meets when it reaches somewhere new -- and is what exposes
 a rich model that only fits the poses it was trained on. (Random rows would not: on
 clustered data every held-out row has neighbours in training.) With per-session mounts,
@@ -44,7 +44,7 @@ def fold_labels(q: np.ndarray, sessions: np.ndarray, k: int, seed: int,
     return np.asarray(lab, dtype=int)
 
 
-def predict(prob: Problem, x: np.ndarray, k: int = 5, seed: int = 0,
+def predict(prob: Problem, x: np.ndarray, k: int = 3, seed: int = 0,
             per_session: bool = False) -> dict | None:
     """Cross-validated held-out error of the fit ``x`` of ``prob`` (its inliers, priors and
     noise level): stats of the predicted held-out distances (m), and ``per_sample`` (N,)

@@ -77,7 +77,7 @@ class Options:
     prior_sigma_angle: float = math.radians(10.0)
     prior_sigma_length: float = 0.05
     noise_guess: float = 0.01
-    folds: int = 5
+    folds: int = 3
     choose: bool = True
     max_nfev: int | None = None
     nm_restarts: int = 3
