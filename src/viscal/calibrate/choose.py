@@ -8,8 +8,9 @@ sets --
 
 1. ``offsets+mounts``: joint offsets, camera and target mounting (FIGAROH's joint-offset
    level, the paper's daily calibration plus the mounts);
-2. ``+base``: and the chains' base transforms;
-3. ``complete``: every parameter (origin corrections / DH geometry, compliance, ...)
+2. ``+vision``: and the camera's measurement strain (where the model has one);
+3. ``+base``: and the chains' base transforms;
+4. ``complete``: every parameter (origin corrections / DH geometry, compliance, ...)
 
 -- each warm-started from the one before, predicts each one's held-out error by
 cross-validation over workspace regions (:mod:`viscal.calibrate.crossval`), and moves up a
@@ -28,7 +29,8 @@ from viscal.calibrate.selection import Selection
 from viscal.errors import CalibrationError
 
 LADDER = (("offsets+mounts", {"offsets", "camera", "target"}),
-          ("+base", {"offsets", "camera", "target", "base"}),
+          ("+vision", {"offsets", "camera", "target", "vision"}),
+          ("+base", {"offsets", "camera", "target", "vision", "base"}),
           ("complete", None))
 
 

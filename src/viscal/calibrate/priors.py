@@ -20,6 +20,9 @@ kind                          angles         lengths     what it covers
 ``mount``                     10 deg         10 cm       camera and target mounting
 ``compliance``                0.02 rad/(N m) (any joint: a soft servo deflects ~1 deg
                                                          under 1 N m; a harmonic drive far less)
+``vision``                    0.02 (2 %, dimensionless: the camera's measurement strain --
+                                                         focal lengths, principal point, board
+                                                         scale a fraction of a percent off)
 ============================  =============  ==========  =================================
 
 Overrides, later ones winning: the model file's ``priors:`` mapping, then a ``--priors``
@@ -37,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from viscal.errors import CalibrationError
-from viscal.kinematics.elements import ANGLE, COMPLIANCE, LENGTH, URDFJoint
+from viscal.kinematics.elements import ANGLE, COMPLIANCE, LENGTH, RATIO, URDFJoint
 from viscal.kinematics.model import RobotModel
 
 DEG = math.pi / 180.0
@@ -47,6 +50,7 @@ DEFAULTS: dict[str, dict[str, float]] = {
     "design": {ANGLE: 10.0 * DEG, LENGTH: 0.05},
     "mount": {ANGLE: 10.0 * DEG, LENGTH: 0.10},
     "compliance": {COMPLIANCE: 0.02},
+    "vision": {RATIO: 0.02},
 }
 
 
@@ -57,8 +61,8 @@ def prior_kind(model: RobotModel, name: str) -> str:
         return "offset"
     if info.group in ("camera", "target"):
         return "mount"
-    if info.group == "compliance":
-        return "compliance"
+    if info.group in ("compliance", "vision"):
+        return info.group
     if info.chain is not None:
         el = next(e for e in model.chains[info.chain].elements if e.name == info.element)
         if isinstance(el, URDFJoint):

@@ -14,7 +14,7 @@ Modes:
 * ``complete`` -- every parameter: DH, base transforms, camera mounting, fixture offset;
   identifiability analysis then keeps those the data can determine;
 * ``custom``   -- names the user frees: group names (``offsets``, ``geometry``, ``base``,
-  ``camera``, ``target``, ``compliance``) and glob patterns over names (``arm.*.theta``), minus ``fixed``
+  ``camera``, ``target``, ``compliance``, ``vision``) and glob patterns over names (``arm.*.theta``), minus ``fixed``
   patterns, with the user's ties.
 """
 
@@ -31,12 +31,16 @@ from viscal.kinematics.elements import Tie, URDFJoint
 from viscal.kinematics.model import RobotModel
 
 MODES = ("daily", "full", "complete", "custom")
-GROUPS = ("offsets", "geometry", "base", "camera", "target", "compliance")
+GROUPS = ("offsets", "geometry", "base", "camera", "target", "compliance", "vision")
 # When parameters are confounded, the one earlier in this order is kept (estimated): the
 # target's and the camera's mounting are unknown nuisances with a large prior uncertainty,
 # joint offsets are small encoder errors, so a joint offset that acts exactly like a
 # rotation of the target (or camera) mounting is the one held at its prior.
-PRIORITY = {"target": 0, "camera": 1, "offsets": 2, "geometry": 3, "compliance": 3.5, "base": 4}
+# The camera's measurement strain (vision) comes before the geometry: an isotropic scale of
+# the measurements is also every length scaled, and a camera a fraction of a percent off in
+# focal length is likelier than every link made too long by the same fraction.
+PRIORITY = {"target": 0, "camera": 1, "offsets": 2, "vision": 2.5, "geometry": 3,
+            "compliance": 3.5, "base": 4}
 
 
 @dataclass

@@ -26,10 +26,12 @@ from viscal.errors import ModelError
 ANGLE, LENGTH = "angle", "length"
 # joint compliance: rad per N m (revolute) or m per N (prismatic), see kinematics.gravity
 COMPLIANCE = "compliance"
-SI_UNIT = {ANGLE: "rad", LENGTH: "m", COMPLIANCE: "rad/(N m)"}
+# dimensionless (a strain of the measured points, see Strain)
+RATIO = "ratio"
+SI_UNIT = {ANGLE: "rad", LENGTH: "m", COMPLIANCE: "rad/(N m)", RATIO: "1"}
 # paper-style displays: (factor from SI, unit)
 DISPLAY = {ANGLE: (180.0 / np.pi, "deg"), LENGTH: (100.0, "cm"),
-           COMPLIANCE: (180.0 / np.pi, "deg/(N m)")}
+           COMPLIANCE: (180.0 / np.pi, "deg/(N m)"), RATIO: (100.0, "%")}
 
 
 @dataclass
@@ -248,6 +250,30 @@ class URDFJoint:
             motion = ("r" if self.kind != "prismatic" else "t", "z", "offset", True, 0.0)
             ops += align + [motion] + [(k, a, None, False, -v) for k, a, _, _, v in reversed(align)]
         return ops
+
+
+@dataclass
+class Strain:
+    """A small symmetric strain ``S`` of the camera's 3-D measurements (dimensionless): the
+    camera measures ``(I + S) p`` for a target at ``p`` in the eye frame. It is the
+    first-order effect of what a rigid mount cannot express -- focal lengths and principal
+    point a fraction of a percent off (PnP or stereo depth), a board printed at the wrong
+    scale: anisotropic scales (``sxx``, ``syy``, ``szz``) and shears (``sxy``, ``sxz``,
+    ``syz``). Its rotation part would be the camera mount's, so ``S`` is symmetric.
+    Parameters ``vision.sxx`` ...; group ``vision``."""
+
+    name: str = "vision"
+    sxx: float = 0.0
+    syy: float = 0.0
+    szz: float = 0.0
+    sxy: float = 0.0
+    sxz: float = 0.0
+    syz: float = 0.0
+
+    FIELDS = ("sxx", "syy", "szz", "sxy", "sxz", "syz")
+
+    def fields(self) -> list[tuple[str, float, str]]:
+        return [(f, getattr(self, f), RATIO) for f in self.FIELDS]
 
 
 Element = DHJoint | FixedTransform | URDFJoint

@@ -29,7 +29,7 @@ import numpy as np
 from viscal.errors import ModelError
 from viscal.kinematics.chain import AXES, Op, forward, point_jacobian
 from viscal.kinematics.elements import (COMPLIANCE, ChainSpec, DHJoint, Fixture, FixedTransform,
-                                       Tie, URDFJoint)
+                                       Strain, Tie, URDFJoint)
 from viscal.kinematics.gravity import Gravity
 
 
@@ -84,6 +84,7 @@ class RobotModel:
     meta: dict = field(default_factory=dict)
     priors: dict = field(default_factory=dict)  # name / glob / group -> prior sigma (SI)
     gravity: Gravity | None = None
+    strain: Strain | None = None  # the camera's measurement strain (group vision), if modelled
 
     def __post_init__(self):
         self._compile()
@@ -138,6 +139,14 @@ class RobotModel:
                const=const)
             for kind, axis, fname, _, const in self.fixture.op_specs()]
         self._fixture_index = first
+        self._strain_index = None
+        if self.strain is not None:
+            self._strain_index = len(names)
+            for fname, val, kind in self.strain.fields():
+                pname = f"{self.strain.name}.{fname}"
+                names.append(pname)
+                values.append(float(val))
+                infos.append(ParamInfo(pname, kind, "vision", None, self.strain.name, fname))
         self.names: list[str] = names
         self.values: np.ndarray = np.array(values)
         self.infos: list[ParamInfo] = infos
@@ -199,6 +208,8 @@ class RobotModel:
         new.chains = {c: ChainSpec(spec.name, [dataclasses.replace(e) for e in spec.elements])
                       for c, spec in self.chains.items()}
         new.fixture = dataclasses.replace(self.fixture)
+        if self.strain is not None:
+            new.strain = dataclasses.replace(self.strain)
         new.ties = list(self.ties)
         new.priors = dict(self.priors)
         if name is not None:
@@ -206,7 +217,7 @@ class RobotModel:
         elements = {(c, e.name): e for c, spec in new.chains.items() for e in spec.elements}
         for info, v in zip(self.infos, values):
             if info.chain is None:
-                setattr(new.fixture, info.field, float(v))
+                setattr(new.strain if info.group == "vision" else new.fixture, info.field, float(v))
             else:
                 setattr(elements[(info.chain, info.element)], info.field, float(v))
         new._compile()
@@ -302,6 +313,8 @@ class RobotModel:
             arm = forward(self._target_ops, p, q, keep=False)
             head = forward(self._ops[self.head], p, q, keep=False)
             y, _, rot_t = self._eye_point(arm, head)
+            if self._strain_index is not None:
+                y = y @ (np.eye(3) + self._strain_matrix(p)).T
             return Prediction(points=y, rotations=rot_t @ arm.rot if orientation else None)
         cols = np.arange(self.n_params) if wrt is None else np.asarray(wrt, dtype=int)
         col_of = {int(c): k for k, c in enumerate(cols)}
@@ -339,8 +352,31 @@ class RobotModel:
                     jp[:, :, c] += lever * j_ops[:, :, k]
                     if orientation:
                         jr[:, :, c] += lever * w_ops[:, :, k]
+        if self._strain_index is not None:
+            y, jp, jq = self._strained(p, y, jp, jq, col_of)
         return Prediction(points=y, d_params=jp, d_joints=jq,
                           rotations=rot_t @ arm.rot if orientation else None, d_rot_params=jr)
+
+    def _strain_matrix(self, p: np.ndarray) -> np.ndarray:
+        xx, yy, zz, xy, xz, yz = p[self._strain_index:self._strain_index + 6]
+        return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+    def _strained(self, p, y, jp, jq, col_of):
+        """Points and Jacobians through the measurement strain ``(I + S)``; the strain's own
+        columns are ``d (S y) / d s``. Orientations are not strained."""
+        m = np.eye(3) + self._strain_matrix(p)
+        jp = m @ jp
+        if jq is not None:
+            jq = m @ jq
+        zero = np.zeros(len(y))
+        basis = {"sxx": (y[:, 0], zero, zero), "syy": (zero, y[:, 1], zero),
+                 "szz": (zero, zero, y[:, 2]), "sxy": (y[:, 1], y[:, 0], zero),
+                 "sxz": (y[:, 2], zero, y[:, 0]), "syz": (zero, y[:, 2], y[:, 1])}
+        for k, f in enumerate(Strain.FIELDS):
+            c = col_of.get(self._strain_index + k)
+            if c is not None:
+                jp[:, :, c] = np.stack(basis[f], axis=1)
+        return y @ m.T, jp, jq
 
     def _eye_point(self, arm, head):
         """(eye-frame point, base-frame point, eye-from-base rotation) of target frames."""
