@@ -196,7 +196,7 @@ def test_malformed_camera_yaml_names_the_field(tmp_path, text, field):
 def test_malformed_yaml_syntax_and_missing_file(tmp_path):
     path = tmp_path / "broken.yaml"
     path.write_text("width: [640\nheight: 480\n")
-    with pytest.raises(VisionError, match="malformed YAML") as info:
+    with pytest.raises(VisionError, match="not valid YAML") as info:
         load_camera(path)
     assert info.value.line is not None
     with pytest.raises(VisionError, match="not found"):

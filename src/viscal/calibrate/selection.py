@@ -21,6 +21,7 @@ Modes:
 from __future__ import annotations
 
 import fnmatch
+import math
 import re
 from dataclasses import dataclass, field
 
@@ -103,10 +104,43 @@ def parse_tie(text: str, model: RobotModel) -> Tie:
             factor = float(factor_txt)
         except ValueError:
             raise CalibrationError(f"cannot read the factor {factor_txt!r} of tie {text!r}") from None
+    if not math.isfinite(factor) or factor == 0.0:
+        raise CalibrationError(f"the factor of tie {text!r} must be finite and non-zero")
     for n in (follower, leader):
         if n not in model.index:
             raise CalibrationError(f"tie {text!r} names unknown parameter {n!r}")
+    if follower == leader:
+        raise CalibrationError(f"tie {text!r} ties {follower!r} to itself")
     return Tie(follower, leader, factor)
+
+
+def tie_problem(ties: list[Tie], i: int) -> str | None:
+    """Why ``ties[i]`` cannot join the others, or None: a parameter tied to itself, a
+    follower tied twice, or a leader that is itself a follower (a chain or a cycle of
+    ties: tie every follower to one leader instead)."""
+    t = ties[i]
+    if t.follower == t.leader:
+        return f"tie {t.follower} = {t.factor:g} * {t.leader} ties a parameter to itself"
+    for j, u in enumerate(ties):
+        if j == i:
+            continue
+        if u.follower == t.follower and j < i:
+            return f"{t.follower!r} is tied twice (to {u.leader!r} and {t.leader!r})"
+        if u.follower == t.leader:
+            kind = "a cycle" if u.leader == t.follower else "a chain"
+            return (f"tie {t.follower} = {t.factor:g} * {t.leader}: its leader is itself tied "
+                    f"to {u.leader!r} ({kind} of ties); tie every follower to one leader")
+    return None
+
+
+def check_ties(ties: list[Tie]) -> list[Tie]:
+    """``ties`` if they form leader-follower pairs a :class:`Selection` can use, else a
+    CalibrationError naming the first bad one (see :func:`tie_problem`)."""
+    for i in range(len(ties)):
+        problem = tie_problem(ties, i)
+        if problem:
+            raise CalibrationError(problem)
+    return ties
 
 
 def expand_patterns(model: RobotModel, patterns: list[str]) -> list[str]:
@@ -162,7 +196,7 @@ def select(model: RobotModel, mode: str, free: list[str] | None = None,
         if not free:
             raise CalibrationError("custom mode needs the parameters to free (--free GROUP,PATTERN,...)")
         names = expand_patterns(model, free)
-        tie_list = [parse_tie(t, model) for t in (ties or [])]
+        tie_list = check_ties([parse_tie(t, model) for t in (ties or [])])
     if fixed:
         drop = set(expand_patterns(model, fixed))
         names = [n for n in names if n not in drop]
@@ -178,28 +212,25 @@ def select(model: RobotModel, mode: str, free: list[str] | None = None,
 def read_selection_file(path: str) -> dict[str, list[str]]:
     """A custom selection from YAML: ``free``, ``fixed`` (groups or glob patterns) and
     ``ties`` (``"follower = [factor*]leader"``) lists, each optional."""
-    import yaml
+    from viscal.yamlfile import read_yaml
 
-    from viscal.errors import DataError
-    try:
-        with open(path, encoding="utf-8") as fh:
-            doc = yaml.safe_load(fh)
-    except OSError as exc:
-        raise CalibrationError(f"cannot read parameter file: {exc.strerror or exc}", path=path) from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise DataError(f"not valid YAML: {getattr(exc, 'problem', exc)}", path=path,
-                        line=mark.line + 1 if mark else None) from None
-    if not isinstance(doc, dict):
+    doc = read_yaml(path, CalibrationError, "parameter file")
+    data = doc.data
+    if not isinstance(data, dict):
         raise CalibrationError("a parameter file is a mapping with free, fixed and ties lists",
-                               path=path)
+                               path=path, line=doc.line(()))
+    unknown = sorted(set(data) - {"free", "fixed", "ties"})
+    if unknown:
+        raise doc.error((unknown[0],), f"unknown key {unknown[0]!r} (free, fixed, ties)")
     out = {}
     for key in ("free", "fixed", "ties"):
-        val = doc.get(key, [])
-        if not isinstance(val, list) or not all(isinstance(v, str) for v in val):
-            raise CalibrationError(f"{key!r} must be a list of strings", path=path, column=key)
+        val = data.get(key, [])
+        if val is None:
+            val = []
+        if not isinstance(val, list):
+            raise doc.error((key,), f"{key!r} must be a list of strings, got {val!r}")
+        for i, v in enumerate(val):
+            if not isinstance(v, str):
+                raise doc.error((key, i), f"{key!r} must be a list of strings, got {v!r}")
         out[key] = val
-    unknown = set(doc) - {"free", "fixed", "ties"}
-    if unknown:
-        raise CalibrationError(f"unknown keys {sorted(unknown)} (free, fixed, ties)", path=path)
     return out

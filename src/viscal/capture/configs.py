@@ -10,8 +10,9 @@ YAML, schema 1, joint angles in radians by joint name::
     - ...
 
 Extra top-level keys (e.g. ``planner``, ``criterion``, ``predicted``) are kept as
-metadata. Reading checks that every configuration names every joint of the robot, with
-finite values that look like radians, and reports the file, the line and the field.
+metadata. Reading (through :mod:`viscal.yamlfile`) checks that every configuration names
+every joint of the robot and no other name, with finite values that look like radians,
+and reports the file, the line and the field.
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ import numpy as np
 import yaml
 
 from viscal.errors import DataError
-from viscal.fileio import atomic_write_text, compose_yaml
+from viscal.fileio import atomic_write_text
+from viscal.yamlfile import read_yaml
 
 SCHEMA_KEY = "viscal-configurations"
 SCHEMA = 1
@@ -47,31 +49,38 @@ def write_configs(path: str | Path, joint_names: list[str], q: np.ndarray,
 def read_configs(path: str | Path, joint_names: list[str]) -> tuple[np.ndarray, dict]:
     """Configurations (N, J) rad in ``joint_names`` order, and the file's metadata."""
     path = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise DataError(f"cannot read configuration file: {exc.strerror or exc}", path=path) from None
-    root = compose_yaml(text, path, DataError)
-    if not isinstance(root, yaml.MappingNode):
-        raise DataError("a configuration file is a YAML mapping", path=path)
-    doc = yaml.safe_load(text)
-    if doc.get(SCHEMA_KEY) != SCHEMA:
-        raise DataError(f"not a viscal configuration file (needs '{SCHEMA_KEY}: {SCHEMA}')", path=path,
-                        line=1)
-    items = doc.get("configurations")
-    nodes = dict((k.value, v) for k, v in root.value).get("configurations")
+    doc = read_yaml(path, DataError, "configuration file")
+    data = doc.data
+    if not isinstance(data, dict):
+        raise DataError("a configuration file is a YAML mapping", path=path, line=doc.line(()))
+    version = data.get(SCHEMA_KEY)
+    if isinstance(version, bool) or version != SCHEMA:
+        raise doc.error((SCHEMA_KEY,), f"not a viscal configuration file (needs "
+                                       f"'{SCHEMA_KEY}: {SCHEMA}', got {version!r})")
+    units = data.get("units", "rad")
+    if not isinstance(units, str) or units.strip().lower() not in ("rad", "m, rad"):
+        raise doc.error(("units",), f"units {units!r} are not supported: configuration files "
+                                    "are in rad")
+    items = data.get("configurations")
     if not isinstance(items, list) or not items:
-        raise DataError("'configurations' must be a non-empty list", path=path)
+        raise doc.error(("configurations",), "'configurations' must be a non-empty list")
+    wanted = set(joint_names)
     q = np.empty((len(items), len(joint_names)))
-    for i, (item, node) in enumerate(zip(items, nodes.value)):
-        line = node.start_mark.line + 1
+    for i, item in enumerate(items):
+        w = ("configurations", i)
         if not isinstance(item, dict):
-            raise DataError("a configuration maps joint names to angles (rad)", path=path, line=line)
+            raise doc.error(w, f"configuration {i} must map joint names to angles (rad), "
+                               f"got {item!r}")
+        extra = [k for k in item if k not in wanted]
+        if extra:
+            raise doc.error(w + (extra[0],), f"configuration {i} names {extra[0]!r}, which is "
+                                             "not a joint of the robot")
         for j, name in enumerate(joint_names):
             if name not in item:
-                raise DataError(f"configuration {i} has no joint {name!r}", path=path, line=line,
-                                column=name)
+                raise DataError(f"configuration {i} has no joint {name!r}", path=path,
+                                line=doc.line(w), column=name)
             v = item[name]
+            line = doc.line(w + (name,))
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise DataError(f"configuration {i}: {v!r} is not a finite angle", path=path,
                                 line=line, column=name)
@@ -79,5 +88,5 @@ def read_configs(path: str | Path, joint_names: list[str]) -> tuple[np.ndarray, 
                 raise DataError(f"configuration {i}: {v} looks like degrees; configuration files "
                                 "are in radians", path=path, line=line, column=name)
             q[i, j] = float(v)
-    meta = {k: v for k, v in doc.items() if k not in (SCHEMA_KEY, "configurations", "units")}
+    meta = {k: v for k, v in data.items() if k not in (SCHEMA_KEY, "configurations", "units")}
     return q, meta

@@ -15,7 +15,8 @@ from typing import Any
 import yaml
 
 from viscal.errors import ModelError
-from viscal.fileio import atomic_write_text, compose_yaml
+from viscal.fileio import atomic_write_text
+from viscal.yamlfile import YamlDoc, read_yaml
 from viscal.kinematics.elements import ChainSpec, DHJoint, Fixture, FixedTransform, Tie, URDFJoint
 from viscal.kinematics.model import RobotModel
 
@@ -82,54 +83,35 @@ def save_model(model: RobotModel, path: str | Path) -> None:
     atomic_write_text(path, text, ModelError)
 
 
-class _Located:
-    """Plain data from a YAML document with the line of every mapping key and sequence item."""
+class _Located(YamlDoc):
+    """The model file's plain data with the line of every key and item (the hardened
+    reader of :mod:`viscal.yamlfile`), and typed field access."""
 
-    def __init__(self, text: str, path: str):
-        self.path = path
-        self.lines: dict[tuple, int] = {}
-        node = compose_yaml(text, path, ModelError)
-        if node is None:
+    def __init__(self, path: str):
+        located = read_yaml(path, ModelError, "model file")
+        self.__dict__.update(located.__dict__)
+        if self.data is None:
             raise ModelError("empty model file", path=path)
-        self.data = self._build(node, ())
 
-    def _build(self, node, where: tuple):
-        self.lines[where] = node.start_mark.line + 1
-        if isinstance(node, yaml.MappingNode):
-            out = {}
-            for k, v in node.value:
-                key = k.value
-                self.lines[where + (key,)] = k.start_mark.line + 1
-                out[key] = self._build(v, where + (key,))
-            return out
-        if isinstance(node, yaml.SequenceNode):
-            return [self._build(v, where + (i,)) for i, v in enumerate(node.value)]
-        return yaml.SafeLoader("").construct_object(node, deep=True)
-
-    def error(self, where: tuple, message: str) -> ModelError:
-        line = None
-        w = where
-        while line is None and w is not None:
-            line = self.lines.get(w)
-            w = w[:-1] if w else None
-        field = ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in where).replace(".[", "[")
-        return ModelError(message, path=self.path, line=line, column=field or None)
+    def at(self, where: tuple):
+        obj = self.data
+        for p in where:
+            obj = obj[p]
+        return obj
 
     def only(self, where: tuple, allowed) -> None:
         """Refuse keys a mapping may not have: a typo (``dd: 0.3`` for ``d``) must not
         silently leave a parameter at its default."""
-        obj = self.data
-        for p in where:
-            obj = obj[p]
+        obj = self.at(where)
+        if not isinstance(obj, dict):
+            raise self.error(where, f"expected a mapping, got {obj!r}")
         for key in obj:
             if key not in allowed:
                 raise self.error(where + (key,), f"unknown field {key!r} (expected one of "
                                                  f"{', '.join(sorted(allowed))})")
 
     def get(self, where: tuple, key: str, kind: type | tuple, default=...):
-        obj = self.data
-        for p in where:
-            obj = obj[p]
+        obj = self.at(where)
         if not isinstance(obj, dict):
             raise self.error(where, "expected a mapping")
         if key not in obj:
@@ -144,8 +126,13 @@ class _Located:
             if not math.isfinite(val):
                 raise self.error(where + (key,), f"value {val} is not finite")
             return val
+        if kind is int and isinstance(val, bool):
+            raise self.error(where + (key,), f"expected an integer, got {val!r}")
         if not isinstance(val, kind):
-            raise self.error(where + (key,), f"expected {getattr(kind, '__name__', kind)}, got {val!r}")
+            names = kind if isinstance(kind, tuple) else (kind,)
+            what = {"str": "text", "dict": "a mapping", "list": "a list", "int": "an integer"}
+            raise self.error(where + (key,), f"expected {' or '.join(what.get(k.__name__, k.__name__) for k in names)}, "
+                                             f"got {val!r}")
         return val
 
 
@@ -157,7 +144,7 @@ def _angle_check(doc: _Located, where: tuple, key: str, val: float) -> float:
 
 def _length_check(doc: _Located, where: tuple, key: str, val: float) -> float:
     if abs(val) > 20.0:
-        raise doc.error(where + (key,), f"length {val} looks like millimetres; model files are in metres")
+        raise doc.error(where + (key,), f"length {val} looks like millimetres or centimetres; model files are in metres")
     return val
 
 
@@ -174,8 +161,14 @@ _FIXTURE = {"name", "x", "y", "z", "radius", "rx", "ry", "rz", "rpy0"}
 _TIE = {"follower", "leader", "factor"}
 
 
+MAX_CHAIN_LENGTH = 8.0  # m: the lengths of one chain add up to at most this (cm/dm?)
+
+
 def _limits(doc: _Located, w: tuple, item: dict, angular: bool) -> tuple[float, float]:
-    limits = item.get("limits", [-math.pi, math.pi])
+    if "limits" not in item:
+        raise doc.error(w + ("limits",), "missing field 'limits' ([lower, upper] of the joint, "
+                                         + ("rad" if angular else "m") + ")")
+    limits = item["limits"]
     if (not isinstance(limits, list) or len(limits) != 2
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                        for v in limits)):
@@ -186,11 +179,11 @@ def _limits(doc: _Located, w: tuple, item: dict, angular: bool) -> tuple[float, 
     return lo, hi
 
 
-def _vector(doc: _Located, w: tuple, key: str, default) -> tuple[float, float, float]:
-    val = doc.data
-    for p in w:
-        val = val[p]
-    val = val.get(key, default)
+def _vector(doc: _Located, w: tuple, key: str) -> tuple[float, float, float]:
+    item = doc.at(w)
+    if key not in item:
+        raise doc.error(w + (key,), f"missing field {key!r} (three numbers)")
+    val = item[key]
     if (not isinstance(val, list) or len(val) != 3 or
             not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                     for v in val)):
@@ -198,38 +191,112 @@ def _vector(doc: _Located, w: tuple, key: str, default) -> tuple[float, float, f
     return tuple(float(v) for v in val)
 
 
+def _joint_name(doc: _Located, w: tuple, item: dict) -> str | None:
+    if "joint" not in item:
+        raise doc.error(w + ("joint",), "missing field 'joint' (the joint's name in "
+                                        "calibration sets, or null for a passive row)")
+    joint = item["joint"]
+    if joint is not None and (not isinstance(joint, str) or not joint.strip()):
+        raise doc.error(w + ("joint",), f"joint must be a name or null, got {joint!r}")
+    return joint
+
+
 def _urdf_element(doc: _Located, w: tuple, item: dict) -> URDFJoint:
-    xyz = _vector(doc, w, "xyz", [0, 0, 0])
-    for k, v in zip("xyz", xyz):
+    doc.only(w, _URDF)
+    name = doc.get(w, "urdf", str)
+    kind = doc.get(w, "type", str)
+    xyz = _vector(doc, w, "xyz")
+    for v in xyz:
         _length_check(doc, w, "xyz", v)
-    rpy = _vector(doc, w, "rpy", [0, 0, 0])
+    rpy = _vector(doc, w, "rpy")
     for v in rpy:
         _angle_check(doc, w, "rpy", v)
-    doc.only(w, _URDF)
-    corr = {k: doc.get(w, k, float, 0.0) for k in _CORRECTIONS}
-    kind = doc.get(w, "type", str, "fixed")
-    limits = _limits(doc, w, item, angular=kind != "prismatic")
-    joint = item.get("joint")
-    if joint is not None and not isinstance(joint, str):
-        raise doc.error(w + ("joint",), f"joint must be a name or null, got {joint!r}")
+    corr = {k: doc.get(w, k, float) for k in _CORRECTIONS}
+    for k in _CORRECTIONS:
+        (_angle_check if k.startswith("dr") else _length_check)(doc, w, k, corr[k])
+    moving = kind != "fixed"
+    if moving:
+        joint = _joint_name(doc, w, item)
+        if joint is None:
+            raise doc.error(w + ("joint",), f"a {kind} URDF joint needs a joint name")
+        axis = _vector(doc, w, "axis")
+        limits = _limits(doc, w, item, angular=kind != "prismatic")
+        offset = doc.get(w, "offset", float)
+        (_length_check if kind == "prismatic" else _angle_check)(doc, w, "offset", offset)
+    else:
+        for key in ("axis", "joint", "limits", "offset"):
+            if key in item and not (key == "joint" and item[key] is None):
+                raise doc.error(w + (key,), f"a fixed URDF joint has no {key!r}")
+        joint, axis, limits, offset = None, (1.0, 0.0, 0.0), (-math.pi, math.pi), 0.0
     try:
-        return URDFJoint(doc.get(w, "urdf", str), xyz=xyz, rpy=rpy,
-                         axis=_vector(doc, w, "axis", [1, 0, 0]),
-                         kind=kind, joint=joint, limits=limits,
-                         offset=doc.get(w, "offset", float, 0.0),
-                         group=doc.get(w, "group", str, None), **corr)
+        return URDFJoint(name, xyz=xyz, rpy=rpy, axis=axis, kind=kind, joint=joint,
+                         limits=limits, offset=offset, group=doc.get(w, "group", str, None),
+                         **corr)
     except ModelError as exc:
         raise doc.error(w, exc.detail) from None
 
 
-def load_model(path: str | Path) -> RobotModel:
-    """Read a model file, validating every field (errors name the file, line and field)."""
-    path = str(path)
+def _dh_element(doc: _Located, w: tuple, item: dict) -> DHJoint:
+    doc.only(w, _DH)
+    name = doc.get(w, "dh", str)
+    convention = doc.get(w, "convention", str)
+    ang = {k: _angle_check(doc, w, k, doc.get(w, k, float)) for k in ("theta", "alpha")}
+    lens = {k: _length_check(doc, w, k, doc.get(w, k, float)) for k in ("d", "a")}
+    beta = item.get("beta")
+    if beta is not None:
+        beta = _angle_check(doc, w, "beta", doc.get(w, "beta", float))
+    joint = _joint_name(doc, w, item)
+    if joint is None:
+        for key in ("type", "limits"):
+            if key in item:
+                raise doc.error(w + (key,), f"a passive row (joint: null) has no {key!r}: "
+                                            "name its joint, or delete the field")
+        kind, limits = "revolute", (-math.pi, math.pi)
+    else:
+        kind = doc.get(w, "type", str)
+        limits = _limits(doc, w, item, angular=kind != "prismatic")
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ModelError(f"cannot read model file: {exc.strerror or exc}", path=path) from None
-    doc = _Located(text, path)
+        return DHJoint(name, beta=beta, convention=convention, joint=joint, kind=kind,
+                       limits=limits, **ang, **lens)
+    except ModelError as exc:
+        raise doc.error(w, exc.detail) from None
+
+
+def _fixed_element(doc: _Located, w: tuple) -> FixedTransform:
+    doc.only(w, _FIXED)
+    vals = {k: doc.get(w, k, float) for k in ("x", "y", "z", "rx", "ry", "rz")}
+    for k in ("x", "y", "z"):
+        _length_check(doc, w, k, vals[k])
+    for k in ("rx", "ry", "rz"):
+        _angle_check(doc, w, k, vals[k])
+    return FixedTransform(doc.get(w, "fixed", str), **vals)
+
+
+def _chain_length(el) -> float:
+    """The lengths an element adds to its chain (m)."""
+    if isinstance(el, DHJoint):
+        return abs(el.d) + abs(el.a)
+    if isinstance(el, URDFJoint):
+        return math.hypot(*el.xyz) + math.hypot(el.dx, el.dy, el.dz)
+    return math.hypot(el.x, el.y, el.z)
+
+
+def _names(doc: _Located, key: str) -> tuple[str, ...]:
+    val = doc.get((), key, list, [])
+    for i, v in enumerate(val):
+        if not isinstance(v, str):
+            raise doc.error((key, i), f"expected a transform name, got {v!r}")
+    return tuple(val)
+
+
+def load_model(path: str | Path) -> RobotModel:
+    """Read a model file, validating every field (errors name the file, line and field).
+
+    Every field that changes the kinematics is required (docs/model-file.md lists the few
+    with a documented default); a length sum of a chain above :data:`MAX_CHAIN_LENGTH`
+    is refused as centimetres or decimetres."""
+    path = str(path)
+    doc = _Located(path)
     if not isinstance(doc.data, dict):
         raise doc.error((), "a model file is a YAML mapping")
     doc.only((), _TOP)
@@ -238,75 +305,81 @@ def load_model(path: str | Path) -> RobotModel:
         raise doc.error(("viscal-model",), f"unsupported model schema version {version} "
                                            f"(this viscal reads {SCHEMA})")
     name = doc.get((), "name", str)
+    units = doc.get((), "units", str, "m, rad")
+    if units.replace(" ", "").lower() != "m,rad":
+        raise doc.error(("units",), f"units {units!r} are not supported: model files are in "
+                                    "'m, rad'")
     chains_raw = doc.get((), "chains", dict)
+    if not chains_raw:
+        raise doc.error(("chains",), "no chains")
     chains = {}
     for cname, items in chains_raw.items():
-        if not isinstance(items, list):
-            raise doc.error(("chains", cname), "a chain is a list of elements")
+        if not isinstance(items, list) or not items:
+            raise doc.error(("chains", cname), "a chain is a non-empty list of elements")
         elements = []
         for i, item in enumerate(items):
             w = ("chains", cname, i)
             if not isinstance(item, dict):
-                raise doc.error(w, "an element is a mapping with 'dh' or 'fixed'")
-            if "dh" in item:
-                doc.only(w, _DH)
-                ang = {k: _angle_check(doc, w, k, doc.get(w, k, float, 0.0)) for k in ("theta", "alpha")}
-                lens = {k: _length_check(doc, w, k, doc.get(w, k, float, 0.0)) for k in ("d", "a")}
-                beta = item.get("beta")
-                if beta is not None:
-                    beta = _angle_check(doc, w, "beta", doc.get(w, "beta", float))
-                joint = item.get("joint")
-                if joint is not None and not isinstance(joint, str):
-                    raise doc.error(w + ("joint",), f"joint must be a name or null, got {joint!r}")
-                limits = _limits(doc, w, item, angular=item.get("type", "revolute") != "prismatic")
-                try:
-                    elements.append(DHJoint(doc.get(w, "dh", str), beta=beta,
-                                            convention=doc.get(w, "convention", str, "standard"),
-                                            joint=joint, kind=doc.get(w, "type", str, "revolute"),
-                                            limits=limits, **ang, **lens))
-                except ModelError as exc:
-                    raise doc.error(w, exc.detail) from None
-            elif "fixed" in item:
-                doc.only(w, _FIXED)
-                vals = {k: doc.get(w, k, float, 0.0) for k in ("x", "y", "z", "rx", "ry", "rz")}
-                for k in ("x", "y", "z"):
-                    _length_check(doc, w, k, vals[k])
-                for k in ("rx", "ry", "rz"):
-                    _angle_check(doc, w, k, vals[k])
-                elements.append(FixedTransform(doc.get(w, "fixed", str), **vals))
-            elif "urdf" in item:
-                elements.append(_urdf_element(doc, w, item))
+                raise doc.error(w, "an element is a mapping with 'dh', 'fixed' or 'urdf'")
+            kinds = [k for k in ("dh", "fixed", "urdf") if k in item]
+            if len(kinds) != 1:
+                raise doc.error(w, "an element needs exactly one of the keys 'dh', 'fixed', "
+                                   f"'urdf' (has {kinds or 'none'})")
+            if kinds[0] == "dh":
+                elements.append(_dh_element(doc, w, item))
+            elif kinds[0] == "fixed":
+                elements.append(_fixed_element(doc, w))
             else:
-                raise doc.error(w, "an element needs a 'dh', 'fixed' or 'urdf' key")
+                elements.append(_urdf_element(doc, w, item))
+        total = sum(_chain_length(el) for el in elements)
+        if total > MAX_CHAIN_LENGTH:
+            raise doc.error(("chains", cname), f"the lengths of chain {cname!r} add up to "
+                                               f"{total:.3g} m (more than {MAX_CHAIN_LENGTH:g} m): "
+                                               "centimetres or decimetres? model files are in metres")
         chains[cname] = ChainSpec(cname, elements)
-    fw = ("fixture",)
-    doc.get((), "fixture", dict)
-    doc.only(fw, _FIXTURE)
-    fixture = Fixture(doc.get(fw, "name", str, "fixture"),
-                      *(_length_check(doc, fw, k, doc.get(fw, k, float, 0.0)) for k in ("x", "y", "z")),
-                      radius=doc.get(fw, "radius", float, 0.035))
-    if not 0 < fixture.radius <= 1.0:
-        raise doc.error(fw + ("radius",), f"fixture radius {fixture.radius} m is not in (0, 1] m "
-                                          "(metres, not millimetres)")
-    if "rx" in doc.data["fixture"]:
-        fixture.rx, fixture.ry, fixture.rz = (
-            _angle_check(doc, fw, k, doc.get(fw, k, float)) for k in ("rx", "ry", "rz"))
-        fixture.rpy0 = _vector(doc, fw, "rpy0", [0, 0, 0])
-        for v in fixture.rpy0:
-            _angle_check(doc, fw, "rpy0", v)
+    fixture = _fixture(doc)
     ties = []
     for i, t in enumerate(doc.get((), "ties", list, [])):
         w = ("ties", i)
         doc.only(w, _TIE)
         ties.append(Tie(doc.get(w, "follower", str), doc.get(w, "leader", str),
                         doc.get(w, "factor", float, 1.0)))
+    from viscal.calibrate.selection import tie_problem
+    for i, t in enumerate(ties):
+        problem = tie_problem(ties, i)
+        if problem:
+            raise doc.error(("ties", i), problem)
+    camera = doc.get((), "camera", dict, None)
     try:
         return RobotModel(name=name, chains=chains, fixture=fixture,
                           arm=doc.get((), "arm", str, "arm"), head=doc.get((), "head", str, "neck"),
                           description=doc.get((), "description", str, ""), ties=ties,
-                          base_names=tuple(doc.get((), "base_transforms", list, [])),
-                          camera_names=tuple(doc.get((), "camera_transforms", list, [])),
-                          camera=doc.get((), "camera", dict, None),
-                          meta=doc.get((), "meta", dict, {}))
+                          base_names=_names(doc, "base_transforms"),
+                          camera_names=_names(doc, "camera_transforms"),
+                          camera=camera, meta=doc.get((), "meta", dict, {}))
     except ModelError as exc:
         raise ModelError(exc.detail, path=path) from None
+
+
+def _fixture(doc: _Located) -> Fixture:
+    fw = ("fixture",)
+    doc.get((), "fixture", dict)
+    doc.only(fw, _FIXTURE)
+    fixture = Fixture(doc.get(fw, "name", str, "fixture"),
+                      *(_length_check(doc, fw, k, doc.get(fw, k, float)) for k in ("x", "y", "z")),
+                      radius=doc.get(fw, "radius", float))
+    if not 0 < fixture.radius <= 1.0:
+        raise doc.error(fw + ("radius",), f"fixture radius {fixture.radius} m is not in (0, 1] m "
+                                          "(metres, not millimetres)")
+    oriented = [k for k in ("rx", "ry", "rz", "rpy0") if k in doc.data["fixture"]]
+    if oriented and len(oriented) != 4:
+        missing = sorted({"rx", "ry", "rz", "rpy0"} - set(oriented))
+        raise doc.error(fw + (missing[0],), f"a pose target needs rx, ry, rz and rpy0; "
+                                            f"missing {', '.join(missing)}")
+    if oriented:
+        fixture.rx, fixture.ry, fixture.rz = (
+            _angle_check(doc, fw, k, doc.get(fw, k, float)) for k in ("rx", "ry", "rz"))
+        fixture.rpy0 = _vector(doc, fw, "rpy0")
+        for v in fixture.rpy0:
+            _angle_check(doc, fw, "rpy0", v)
+    return fixture

@@ -513,32 +513,28 @@ def from_camera_info(K: Sequence[float], D: Sequence[float] | None = None,
 # ---------------------------------------------------------------------- files
 
 def _read_yaml(path: str | Path) -> tuple[Any, dict[str, int]]:
-    import yaml
+    """The camera file's data (through the hardened reader of :mod:`viscal.yamlfile`) and
+    the line of each top-level key."""
+    from viscal.yamlfile import parse_yaml
 
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        raw = p.read_bytes()
     except FileNotFoundError:
         raise VisionError("camera file not found", path=str(path)) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise VisionError(f"cannot read camera file: {exc.__class__.__name__}: {exc}",
+    except OSError as exc:
+        raise VisionError(f"cannot read camera file: {exc.strerror or exc}",
                           path=str(path)) from None
-    if text.startswith("%YAML:1."):  # OpenCV FileStorage header; PyYAML rejects it
-        text = text.split("\n", 1)[1] if "\n" in text else ""
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = mark.line + 1 if mark is not None else None
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise VisionError(f"malformed YAML: {problem}", path=str(path), line=line) from None
-    lines: dict[str, int] = {}
-    if node is not None and isinstance(node, yaml.MappingNode):
-        for key_node, _value in node.value:
-            if isinstance(key_node, yaml.ScalarNode):
-                lines[key_node.value] = key_node.start_mark.line + 1
-    return data, lines
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise VisionError(f"camera file is not UTF-8 text (byte 0x{raw[exc.start]:02x})",
+                          path=str(path), line=raw[:exc.start].count(b"\n") + 1) from None
+    if text.startswith("%YAML:1."):  # OpenCV FileStorage header; PyYAML rejects it
+        text = "\n" + text.split("\n", 1)[1] if "\n" in text else ""
+    doc = parse_yaml(text, str(path), VisionError)
+    lines = {w[0]: line for w, line in doc.lines.items() if len(w) == 1}
+    return doc.data, lines
 
 
 def load_camera(path: str | Path, *, rectified: bool | None = None) -> PinholeCamera:
