@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from viscal.report.tables import dh_table, other_parameters, urdf_table
 from viscal.robots import load_robot, save_model
 
@@ -35,8 +37,12 @@ def run_export(args) -> int:
 
 def run_from_urdf(args) -> int:
     from viscal.robots.urdf import model_from_urdf
+    warnings: list[str] = []
     m = model_from_urdf(args.urdf, args.camera_link, args.target_link, args.base_link,
-                        name=args.name, target_pose=args.target_pose)
+                        name=args.name, target_pose=args.target_pose, force=args.force,
+                        warnings=warnings)
+    for w in warnings:
+        print(f"viscal model from-urdf: warning: {args.urdf}: {w}", file=sys.stderr)
     save_model(m, args.output)
     print(f"{m.name}: {len(m.joint_names)} joints ({', '.join(m.joint_names)}), "
           f"{m.n_params} parameters, chains from {m.meta['base_link']} -> {args.output}")
@@ -99,6 +105,9 @@ def register(sub) -> None:
     u.add_argument("--target-pose", action="store_true",
                    help="the target's full pose is measured (e.g. a chessboard), not only its centre")
     u.add_argument("--name", help="model name")
+    u.add_argument("--force", action="store_true",
+                   help="write a faithful substitute, with a warning, for doubtful URDF values "
+                        "(angles beyond +-2 pi, infinite or empty limits) instead of refusing")
     u.add_argument("-o", "--output", required=True, help="model file (YAML)")
     u.set_defaults(func=run_from_urdf)
     c = msub.add_parser("convert", help="a URDF-joint model as standard DH, or a DH model as URDF")

@@ -16,7 +16,7 @@ import yaml
 
 from viscal.errors import ModelError
 from viscal.fileio import atomic_write_text
-from viscal.yamlfile import YamlDoc, read_yaml
+from viscal.yamlfile import YamlDoc, parse_yaml, read_yaml
 from viscal.kinematics.elements import ChainSpec, DHJoint, Fixture, FixedTransform, Tie, URDFJoint
 from viscal.kinematics.model import RobotModel
 
@@ -78,8 +78,15 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
 
 
 def save_model(model: RobotModel, path: str | Path) -> None:
-    """Write ``model`` to a YAML file atomically."""
+    """Write ``model`` to a YAML file atomically, after reading the text back with
+    :func:`load_model`'s checks: viscal never writes a model file it would refuse."""
     text = yaml.safe_dump(model_to_dict(model), sort_keys=False, default_flow_style=None, width=100)
+    try:
+        _model_of(_Located(str(path), text=text))
+    except ModelError as exc:
+        raise ModelError(f"refusing to write a model file viscal would not read back: "
+                         f"{exc.column + ': ' if exc.column else ''}{exc.detail}",
+                         path=str(path)) from None
     atomic_write_text(path, text, ModelError)
 
 
@@ -87,8 +94,9 @@ class _Located(YamlDoc):
     """The model file's plain data with the line of every key and item (the hardened
     reader of :mod:`viscal.yamlfile`), and typed field access."""
 
-    def __init__(self, path: str):
-        located = read_yaml(path, ModelError, "model file")
+    def __init__(self, path: str, text: str | None = None):
+        located = (read_yaml(path, ModelError, "model file") if text is None
+                   else parse_yaml(text, path, ModelError))
         self.__dict__.update(located.__dict__)
         if self.data is None:
             raise ModelError("empty model file", path=path)
@@ -295,8 +303,11 @@ def load_model(path: str | Path) -> RobotModel:
     Every field that changes the kinematics is required (docs/model-file.md lists the few
     with a documented default); a length sum of a chain above :data:`MAX_CHAIN_LENGTH`
     is refused as centimetres or decimetres."""
-    path = str(path)
-    doc = _Located(path)
+    return _model_of(_Located(str(path)))
+
+
+def _model_of(doc: _Located) -> RobotModel:
+    path = doc.path
     if not isinstance(doc.data, dict):
         raise doc.error((), "a model file is a YAML mapping")
     doc.only((), _TOP)

@@ -56,6 +56,34 @@ def normalize_depth(raw: np.ndarray, *, depth_scale: float = 0.001,
     raise VisionError(f"unsupported depth dtype {a.dtype}", path=path)
 
 
+def _quiet_imread(cv2, path: Path, flags: int | None = None) -> tuple[np.ndarray | None, str]:
+    """``cv2.imread`` with what libpng, libtiff and OpenCV print on the process's stderr
+    caught (so a bad file gives one line, not C-library chatter before it): the image (or
+    None) and the first line the libraries printed."""
+    import os
+    import sys
+    import tempfile
+
+    if flags is None:
+        flags = cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):  # no usable fd 2: read without capturing
+        return cv2.imread(str(path), flags), ""
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            raw = cv2.imread(str(path), flags)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        sink.seek(0)
+        said = sink.read(4096).decode("utf-8", "replace")
+    first = next((line.strip() for line in said.splitlines() if line.strip()), "")
+    return raw, first[:200]
+
+
 def read_depth(path: str | Path, *, depth_scale: float = 0.001) -> np.ndarray:
     """Read a depth image (16-bit PNG/TIFF in mm, float ``.npy``/TIFF in m) as float32 metres."""
     import cv2
@@ -75,9 +103,10 @@ def read_depth(path: str | Path, *, depth_scale: float = 0.001) -> np.ndarray:
         if not isinstance(raw, np.ndarray):
             raise VisionError("a .npy depth file must hold one array", path=str(path))
     elif ext in _PNG | _TIFF:
-        raw = cv2.imread(str(p), cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH)
+        raw, said = _quiet_imread(cv2, p)
         if raw is None:
-            raise VisionError("cannot decode depth image (corrupt or not an image)",
+            why = f" ({said})" if said else ""
+            raise VisionError(f"cannot decode depth image (corrupt or not an image){why}",
                               path=str(path))
         if ext in _PNG and raw.dtype != np.uint16:
             raise VisionError(f"a PNG depth image must be 16-bit (16UC1, mm), got {raw.dtype} "
@@ -126,9 +155,10 @@ def read_image(path: str | Path, camera: PinholeCamera | None = None) -> np.ndar
     p = Path(path)
     if not p.is_file():
         raise VisionError("image file not found", path=str(path))
-    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    img, said = _quiet_imread(cv2, p, cv2.IMREAD_UNCHANGED)
     if img is None:
-        raise VisionError("cannot decode image", path=str(path))
+        raise VisionError("cannot decode image" + (f" ({said})" if said else ""),
+                          path=str(path))
     if img.dtype == np.uint16:
         img = (img >> 8).astype(np.uint8)
     if img.dtype != np.uint8:
