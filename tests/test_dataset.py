@@ -174,14 +174,21 @@ def test_read_good_file(tmp_path):
     np.testing.assert_array_equal(cs.stamp, [1.5, 1.6, 1.7])
 
 
-def test_undeclared_extra_columns_are_joints_unless_joint_names_given(tmp_path):
+def test_undeclared_extra_columns_are_joints_the_model_must_use_or_ignore(tmp_path):
     text = HEAD.replace("# quality: rms\n", "") + COLUMNS + ROWS
     path = put(tmp_path, text)
     assert read_set(path).joint_names == ["arm.j1", "neck.yaw", "rms"]
-    cs = read_set(path, joint_names=["neck.yaw", "arm.j1"])
+    # an undeclared column the model does not use is a joint it would silently drop
+    with pytest.raises(DataError, match="'rms' is not a joint of the model") as e:
+        read_set(path, joint_names=["neck.yaw", "arm.j1"])
+    assert e.value.column == "rms" and e.value.line == text.count("\n", 0, text.index(COLUMNS)) + 1
+    cs = read_set(path, joint_names=["neck.yaw", "arm.j1"], ignore=["rms"])
     assert cs.joint_names == ["neck.yaw", "arm.j1"]
-    assert list(cs.quality) == ["rms"]
+    assert list(cs.quality) == []
     np.testing.assert_array_equal(cs.joints[2], [-0.2, 0.3])
+    # declared quality columns are quality
+    cs = read_set(put(tmp_path, HEAD + COLUMNS + ROWS), joint_names=["neck.yaw", "arm.j1"])
+    assert list(cs.quality) == ["rms"]
 
 
 def test_minimal_foreign_csv(tmp_path):

@@ -134,8 +134,9 @@ def test_bad_urdf_and_csv_inputs(tmp_path, tiago):
     assert e.value.line == 1
     csv = tmp_path / "f.csv"
     csv.write_text("x1,y1,z1,arm_1_joint,\n0.1,0.2,oops,0.3,\n")
-    with pytest.raises(DataError, match="missing column 'arm_2_joint'"):
+    with pytest.raises(DataError, match="missing columns 'arm_2_joint'") as e:
         import_csv(csv, tiago, MAP)
+    assert "'arm_7_joint'" in str(e.value) and "'phix1' (for rx)" in str(e.value)
     names = ",".join(tiago.joint_names)
     csv.write_text(f"x1,y1,z1,{names},\n0.1,0.2,oops,{','.join(['0'] * 9)},\n")
     with pytest.raises(DataError, match="'oops' is not a number") as e:

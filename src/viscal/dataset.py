@@ -155,11 +155,15 @@ class CalibrationSet:
         return cs
 
 
-def read_set(path, joint_names: list[str] | None = None) -> CalibrationSet:
+def read_set(path, joint_names: list[str] | None = None,
+             ignore: list[str] | tuple[str, ...] = ()) -> CalibrationSet:
     """Read and validate a calibration set file.
 
-    ``joint_names`` (the model's joints) selects and orders the joint columns; any
-    other extra column is then a quality column. Without it, every column that is
+    ``joint_names`` (the model's joints) selects and orders the joint columns. Every other
+    column must be a fixed column, declared in ``# quality:``, or named in ``ignore``
+    (columns the caller says it leaves out, e.g. a joint its model does not have): an
+    undeclared column is a joint the model does not use, and reading it as quality would
+    silently calibrate a different robot. Without ``joint_names``, every column that is
     neither a fixed column nor declared in ``# quality:`` is a joint.
     """
     path = os.fspath(path)
@@ -169,7 +173,7 @@ def read_set(path, joint_names: list[str] | None = None) -> CalibrationSet:
         raise DataError("line has no line end: the file was cut off while being written "
                         "(SetWriter(..., resume=True) drops such a line)",
                         path=path, line=text.count("\n") + 1)
-    return _parse(text, path, joint_names)[0]
+    return _parse(text, path, joint_names, ignore)[0]
 
 
 def concat_sets(sets: list[CalibrationSet]) -> CalibrationSet:
@@ -490,7 +494,7 @@ def _decode(data: bytes, path: str) -> str:
                         line=data[:exc.start].count(b"\n") + 1) from None
 
 
-def _parse(text: str, path: str, joint_names) -> tuple[CalibrationSet, list[str], int]:
+def _parse(text: str, path: str, joint_names, ignore=None) -> tuple[CalibrationSet, list[str], int]:
     """Parse and validate a set file's text; also return its columns and header line."""
     if not text.strip():
         raise DataError("file is empty", path=path)
@@ -564,6 +568,18 @@ def _parse(text: str, path: str, joint_names) -> tuple[CalibrationSet, list[str]
             if name not in names:
                 raise DataError(f"missing joint column {name!r}", path=path,
                                 line=header_line, column=name)
+        if ignore is not None:  # read_set: every column accounted for
+            ignored = set(ignore)
+            stray = [n for n in extra if n not in joint_names and n not in declared
+                     and n not in ignored]
+            if stray:
+                raise DataError(
+                    f"column{'s' if len(stray) > 1 else ''} {', '.join(map(repr, stray))} "
+                    f"{'are' if len(stray) > 1 else 'is'} not a joint of the model and not "
+                    "declared in '# quality:' (a joint the model does not have? declare "
+                    "quality columns in the header, or name the columns to ignore)",
+                    path=path, line=header_line, column=stray[0])
+            extra = [n for n in extra if n not in ignored or n in joint_names]
         quality_names = [n for n in extra if n not in joint_names]
     if not joint_names:
         raise DataError("no joint columns", path=path, line=header_line)

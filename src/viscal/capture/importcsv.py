@@ -4,7 +4,10 @@ Columns map to the set's columns by ``mapping`` (set column -> foreign column, e
 ``x=x1``); columns already named like the model's joints, or ``x, y, z`` (m) and
 ``rx, ry, rz`` (rotation vector, rad, of a pose target), map themselves. A trailing
 comma on every line (an empty last column) is tolerated. Every number is checked; a bad
-cell is reported with its file, line and column.
+cell is reported with its file, line and column. Refused: duplicate or empty column
+names, missing columns (all listed at once), a partial orientation (some of rx, ry, rz
+mapped or present but not all), an orientation component beyond 2 pi rad (degrees), a
+file with a header and no rows.
 """
 
 from __future__ import annotations
@@ -21,6 +24,11 @@ from viscal.errors import DataError
 from viscal.kinematics.model import RobotModel
 
 POSE = ("rx", "ry", "rz")
+MAX_ANGLE = 2 * math.pi + 0.01  # rad, as for joint angles: anything larger is degrees
+
+
+def column_text(table: np.ndarray, i: int, j: int) -> str:
+    return repr(str(table[i, j]).strip())
 
 
 def parse_mapping(text: str | None) -> dict[str, str]:
@@ -60,6 +68,11 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
     header = [h.strip() for h in rows[0]]
     if header and header[-1] == "":
         header = header[:-1]
+    for k, h in enumerate(header):
+        if not h:
+            raise DataError(f"column {k + 1} has no name", path=path, line=lines[0])
+        if h in header[:k]:
+            raise DataError("duplicate column name", path=path, line=lines[0], column=h)
     where = {h: k for k, h in enumerate(header)}
     mapping = dict(mapping or {})
     unknown = [k for k in mapping if k not in (*model.joint_names, "x", "y", "z", *POSE)]
@@ -67,17 +80,20 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
         raise DataError(f"--map names {unknown}, which are neither joints of {model.name!r} "
                         "nor x, y, z, rx, ry, rz", path=path)
     wanted = [*model.joint_names, "x", "y", "z"]
-    pose = all(mapping.get(k, k) in where for k in POSE)
+    # the orientation is read when it is mapped or any of rx, ry, rz is a column; then
+    # all three must be there (a missing one must not silently drop the orientations)
+    pose = any(k in mapping for k in POSE) or any(k in where for k in POSE)
     if pose:
         wanted += list(POSE)
-    cols = {}
-    for name in wanted:
-        src = mapping.get(name, name)
-        if src not in where:
-            hint = f" (map it with --map {name}=COLUMN)"
-            raise DataError(f"missing column {src!r} for {name!r}{hint}", path=path,
-                            line=lines[0], column=src)
-        cols[name] = where[src]
+    missing = [(name, mapping.get(name, name)) for name in wanted
+               if mapping.get(name, name) not in where]
+    if missing:
+        shown = ", ".join(f"{src!r}" + (f" (for {name})" if src != name else "")
+                          for name, src in missing)
+        raise DataError(f"missing column{'s' if len(missing) > 1 else ''} {shown} (map "
+                        "with --map NAME=COLUMN)", path=path, line=lines[0],
+                        column=missing[0][1])
+    cols = {name: where[mapping.get(name, name)] for name in wanted}
     body = []
     for i, row in enumerate(rows[1:]):
         cells = row[:len(header)] if len(row) > len(header) and not any(c.strip() for c in row[len(header):]) else row
@@ -85,6 +101,8 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
             raise DataError(f"{len(cells)} fields, the header has {len(header)}", path=path,
                             line=lines[i + 1])
         body.append(cells)
+    if not body:
+        raise DataError("no data rows (only a header)", path=path, line=lines[0])
     table = np.array(body, dtype=object).reshape(len(body), len(header))
     data = np.empty((len(body), len(wanted)))
     for j, name in enumerate(wanted):
@@ -107,6 +125,13 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
     quality = None
     if pose:
         rot = data[:, nj + 3:nj + 6]
+        big = np.abs(rot) > MAX_ANGLE
+        if big.any():
+            i, m = (int(v[0]) for v in np.nonzero(big))
+            raise DataError(f"orientation {column_text(table, i, cols[POSE[m]])} looks like "
+                            f"degrees ({orientation} angles are in radians, at most "
+                            "2 pi in magnitude)", path=path, line=lines[i + 1],
+                            column=header[cols[POSE[m]]])
         if orientation == "rpy":
             rot = Rotation.from_euler("xyz", rot).as_rotvec()
         quality = {k: rot[:, m] for m, k in enumerate(POSE)}
