@@ -66,9 +66,11 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
                        if f.oriented else {})},
         "base_transforms": list(model.base_names),
         "camera_transforms": list(model.camera_names),
-        "chains": chains,
+        # ties before chains: a file cut at a line end inside the chains then loses rows
+        # the read checks miss less often than a lost tail of ties (see docs/model-file.md)
         "ties": [{"follower": t.follower, "leader": t.leader, "factor": t.factor}
                  for t in model.ties],
+        "chains": chains,
     }
     if model.camera is not None:
         out["camera"] = model.camera
@@ -350,7 +352,7 @@ def _model_of(doc: _Located) -> RobotModel:
         chains[cname] = ChainSpec(cname, elements)
     fixture = _fixture(doc)
     ties = []
-    for i, t in enumerate(doc.get((), "ties", list, [])):
+    for i, t in enumerate(doc.get((), "ties", list)):
         w = ("ties", i)
         doc.only(w, _TIE)
         ties.append(Tie(doc.get(w, "follower", str), doc.get(w, "leader", str),
@@ -360,13 +362,25 @@ def _model_of(doc: _Located) -> RobotModel:
         problem = tie_problem(ties, i)
         if problem:
             raise doc.error(("ties", i), problem)
+    arm, head = doc.get((), "arm", str, "arm"), doc.get((), "head", str, "neck")
+    for cname in chains:
+        if cname not in (arm, head):
+            raise doc.error(("chains", cname), f"chain {cname!r} is neither the arm ({arm!r}) "
+                                               f"nor the head ({head!r})")
+    fixed = {el.name for c in chains.values() for el in c.elements
+             if isinstance(el, FixedTransform)}
+    base_names, camera_names = _names(doc, "base_transforms"), _names(doc, "camera_transforms")
+    for key, names in (("base_transforms", base_names), ("camera_transforms", camera_names)):
+        for i, n in enumerate(names):
+            if n not in fixed:
+                raise doc.error((key, i), f"{n!r} is not a fixed transform of the chains "
+                                          "(a file cut short?)")
     camera = doc.get((), "camera", dict, None)
     try:
         return RobotModel(name=name, chains=chains, fixture=fixture,
-                          arm=doc.get((), "arm", str, "arm"), head=doc.get((), "head", str, "neck"),
+                          arm=arm, head=head,
                           description=doc.get((), "description", str, ""), ties=ties,
-                          base_names=_names(doc, "base_transforms"),
-                          camera_names=_names(doc, "camera_transforms"),
+                          base_names=base_names, camera_names=camera_names,
                           camera=camera, meta=doc.get((), "meta", dict, {}))
     except ModelError as exc:
         raise ModelError(exc.detail, path=path) from None
