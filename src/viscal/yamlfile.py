@@ -55,13 +55,32 @@ def _tag_text(tag: str) -> str:
 
 
 def _loader_class():
-    """A SafeLoader whose composer enforces the depth and alias budgets (built lazily:
+    """A safe loader whose composer enforces the depth and alias budgets (built lazily:
     importing yaml costs start-up time for commands that read no YAML)."""
     import yaml
+    from yaml.composer import Composer
+    from yaml.constructor import SafeConstructor
+    from yaml.resolver import Resolver
 
-    class Loader(yaml.SafeLoader):
+    try:  # libyaml's parser (9x faster) under Python's composer, which counts the budgets
+        from yaml._yaml import CParser as Parser
+    except ImportError:
+        from yaml.parser import Parser
+        from yaml.reader import Reader
+        from yaml.scanner import Scanner
+
+        class Parser(Reader, Scanner, Parser):  # noqa: F811 - the pure-Python stack
+            def __init__(self, stream):
+                Reader.__init__(self, stream)
+                Scanner.__init__(self)
+                yaml.parser.Parser.__init__(self)
+
+    class Loader(Composer, Parser, SafeConstructor, Resolver):
         def __init__(self, stream):
-            super().__init__(stream)
+            Parser.__init__(self, stream)
+            Composer.__init__(self)
+            SafeConstructor.__init__(self)
+            Resolver.__init__(self)
             self.viscal_depth = 0
             self.viscal_aliases = 0
             self.viscal_nodes = 0
@@ -128,7 +147,7 @@ def parse_yaml(text: str, path: str, error: type[ViscalError] = ViscalError) -> 
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         line = mark.line + 1 if mark is not None else None
-        if isinstance(exc, yaml.reader.ReaderError):  # a control character
+        if isinstance(exc, yaml.reader.ReaderError) and isinstance(exc.character, int):
             problem = f"character #x{exc.character:04x} is not allowed in YAML text"
             line = text[:exc.position].count("\n") + 1
         raise error(f"not valid YAML: {problem}", path=path, line=line) from None
@@ -236,7 +255,7 @@ def _scalar(doc: YamlDoc, node, line: int):
         return doc.error_type(f"{shown!r} is not {what}", path=doc.path, line=line)
 
     if kind == "str":
-        if node.style is None and _FLOAT12.match(text):
+        if not node.style and _FLOAT12.match(text):  # plain (None; "" from libyaml)
             return _float(doc, text, text, line)
         return text
     if kind == "null":
