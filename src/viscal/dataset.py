@@ -488,10 +488,15 @@ def _read_bytes(path: str) -> bytes:
 
 def _decode(data: bytes, path: str) -> str:
     try:
-        return data.decode("utf-8-sig")
+        text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise DataError("not UTF-8 text", path=path,
                         line=data[:exc.start].count(b"\n") + 1) from None
+    nul = text.find("\0")
+    if nul >= 0:
+        raise DataError("NUL byte in the text (binary data?)", path=path,
+                        line=text.count("\n", 0, nul) + 1)
+    return text
 
 
 def _parse(text: str, path: str, joint_names, ignore=None) -> tuple[CalibrationSet, list[str], int]:

@@ -43,6 +43,8 @@ def run_from_urdf(args) -> int:
                         warnings=warnings)
     for w in warnings:
         print(f"viscal model from-urdf: warning: {args.urdf}: {w}", file=sys.stderr)
+    from viscal.robots.modelfile import check_model
+    check_model(m, args.urdf, "the URDF gives a model viscal would refuse")
     save_model(m, args.output)
     print(f"{m.name}: {len(m.joint_names)} joints ({', '.join(m.joint_names)}), "
           f"{m.n_params} parameters, chains from {m.meta['base_link']} -> {args.output}")

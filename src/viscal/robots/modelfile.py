@@ -82,14 +82,25 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
 def save_model(model: RobotModel, path: str | Path) -> None:
     """Write ``model`` to a YAML file atomically, after reading the text back with
     :func:`load_model`'s checks: viscal never writes a model file it would refuse."""
+    text = _checked_text(model, str(path), "refusing to write a model file viscal would not "
+                                            "read back")
+    atomic_write_text(path, text, ModelError)
+
+
+def check_model(model: RobotModel, source: str, why: str = "the model would not read back") -> None:
+    """Raise a ModelError naming ``source`` if ``model``'s file would be refused by
+    :func:`load_model` (e.g. a model converted from a URDF with lengths in millimetres)."""
+    _checked_text(model, source, why)
+
+
+def _checked_text(model: RobotModel, where: str, why: str) -> str:
     text = yaml.safe_dump(model_to_dict(model), sort_keys=False, default_flow_style=None, width=100)
     try:
-        _model_of(_Located(str(path), text=text))
+        _model_of(_Located(where, text=text))
     except ModelError as exc:
-        raise ModelError(f"refusing to write a model file viscal would not read back: "
-                         f"{exc.column + ': ' if exc.column else ''}{exc.detail}",
-                         path=str(path)) from None
-    atomic_write_text(path, text, ModelError)
+        raise ModelError(f"{why}: {exc.column + ': ' if exc.column else ''}{exc.detail}",
+                         path=where) from None
+    return text
 
 
 class _Located(YamlDoc):
