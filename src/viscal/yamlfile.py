@@ -21,8 +21,9 @@ expands to millions of nodes when walked. :func:`read_yaml` closes each of these
 * integers must fit in 64 bits, and a float literal that overflows a double (``1.0e999``)
   is refused; ``.inf`` and ``.nan`` written as such are kept for the reader's own
   finiteness checks;
-* a plain scalar written like ``1e-3`` or ``5E2`` (YAML 1.2 floats, which YAML 1.1 reads
-  as text) is read as a number;
+* scalars resolve as PyYAML writes them (YAML 1.1): ``1e-3`` without a dot is text, which
+  keeps a name such as ``1e5`` that viscal's writer leaves unquoted a name; readers that
+  want a number say so (:func:`number_hint`);
 * mapping keys must be scalars and unique; they are read as their text (``1: x`` has the
   key ``"1"``).
 
@@ -48,6 +49,16 @@ MAX_INT = 2 ** 63 - 1
 _CORE = "tag:yaml.org,2002:"
 _FLOAT12 = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)[eE][-+]?[0-9]+\Z")
 _INF_NAN = re.compile(r"[-+]?\.(?:inf|Inf|INF|nan|NaN|NAN)\Z")
+
+
+def number_hint(value) -> str:
+    """`` (write 1.0e-3: YAML reads 1e-3 as text)`` for text that reads as a float in
+    YAML 1.2 but not 1.1, else ""."""
+    if isinstance(value, str) and _FLOAT12.match(value.strip()):
+        mant, _, exp = value.strip().lower().partition("e")
+        fixed = (mant if "." in mant else mant + ".0") + "e" + (exp if exp[:1] in "+-" else "+" + exp)
+        return f" (write {fixed}: YAML reads {value.strip()} as text)"
+    return ""
 
 
 def _tag_text(tag: str) -> str:
@@ -255,8 +266,6 @@ def _scalar(doc: YamlDoc, node, line: int):
         return doc.error_type(f"{shown!r} is not {what}", path=doc.path, line=line)
 
     if kind == "str":
-        if not node.style and _FLOAT12.match(text):  # plain (None; "" from libyaml)
-            return _float(doc, text, text, line)
         return text
     if kind == "null":
         return None

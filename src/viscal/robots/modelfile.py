@@ -16,7 +16,7 @@ import yaml
 
 from viscal.errors import ModelError
 from viscal.fileio import atomic_write_text
-from viscal.yamlfile import YamlDoc, parse_yaml, read_yaml
+from viscal.yamlfile import YamlDoc, number_hint, parse_yaml, read_yaml
 from viscal.kinematics.elements import ChainSpec, DHJoint, Fixture, FixedTransform, Tie, URDFJoint
 from viscal.kinematics.model import RobotModel
 
@@ -142,7 +142,7 @@ class _Located(YamlDoc):
         val = obj[key]
         if kind is float:
             if isinstance(val, bool) or not isinstance(val, (int, float)):
-                raise self.error(where + (key,), f"expected a number, got {val!r}")
+                raise self.error(where + (key,), f"expected a number, got {val!r}{number_hint(val)}")
             val = float(val)
             if not math.isfinite(val):
                 raise self.error(where + (key,), f"value {val} is not finite")

@@ -33,6 +33,8 @@ __all__ = [
 FORMAT_KEY = "viscal_camera"
 FORMAT_VERSION = 1
 _DIST_MODELS = ("plumb_bob", "rational_polynomial", "none")
+_OUR_KEYS = (FORMAT_KEY, "name", "width", "height", "fx", "fy", "cx", "cy", "distortion_model",
+             "distortion", "baseline")
 
 
 @dataclass(frozen=True, eq=False)
@@ -394,6 +396,16 @@ def camera_from_dict(data: Mapping[str, Any], *, path: str | None = None,
     elif "fx" not in data:
         raise VisionError(f"not a camera file: neither our format ({FORMAT_KEY!r}, fx, ...) nor "
                           "a ROS camera_info (image_width, camera_matrix, ...)", path=path)
+    unknown = [k for k in data if k not in _OUR_KEYS]
+    if unknown:  # a typo (distortion -> distorsion) must not silently drop a field
+        raise VisionError(f"unknown field {unknown[0]!r} (expected one of "
+                          f"{', '.join(_OUR_KEYS)})", path=path, line=lines.get(unknown[0]),
+                          column=unknown[0])
+    if ("distortion_model" in data) != ("distortion" in data):
+        have, miss = (("distortion_model", "distortion") if "distortion_model" in data
+                      else ("distortion", "distortion_model"))
+        raise VisionError(f"field {have!r} without {miss!r} (viscal writes both or neither: "
+                          "a file cut short?)", path=path, line=lines.get(have), column=miss)
     kw: dict[str, Any] = {}
     for key in ("width", "height"):
         kw[key] = _field(data, key, int, path=path, lines=lines)
