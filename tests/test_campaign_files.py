@@ -11,7 +11,6 @@ model that the model reader reads back.
 from __future__ import annotations
 
 import collections
-import math
 import os
 import signal
 import subprocess
@@ -219,12 +218,6 @@ def test_report_counts(campaign, capsys):
             print(f"  {kind:11s} {sum(t.values()):5d} {t['rejected']:5d} {t['same']:5d} "
                   f"{t['changed']:5d}")
     assert table
-
-
-CLI = {
-    "model": ["model", "show", "{}"],
-    "configs": ["calibrate"],  # not used: configs go through collect, see below
-}
 
 
 def _viscal() -> str:

@@ -3,7 +3,6 @@ one-line error naming the file (and line and field where there is one)."""
 
 from __future__ import annotations
 
-import math
 import re
 
 import numpy as np

@@ -54,15 +54,3 @@ def atomic_write_text(path: str | Path, text: str,
                       error: type[ViscalError] = ViscalError) -> None:
     """Replace ``path`` with ``text`` (UTF-8) atomically."""
     atomic_write_bytes(path, text.encode("utf-8"), error)
-
-
-def compose_yaml(text: str, path: str, error: type[ViscalError] = ViscalError):
-    """The YAML node tree of ``text`` (None for an empty document); invalid YAML becomes
-    ``error`` naming the file and the line of the problem."""
-    import yaml
-    try:
-        return yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise error(f"not valid YAML: {getattr(exc, 'problem', exc)}", path=path,
-                    line=mark.line + 1 if mark else None) from None
