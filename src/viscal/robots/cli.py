@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from viscal.report.tables import dh_table, other_parameters, urdf_table
 from viscal.robots import load_robot, save_model
 
@@ -35,9 +37,15 @@ def run_export(args) -> int:
 
 def run_from_urdf(args) -> int:
     from viscal.robots.urdf import model_from_urdf
+    warnings: list[str] = []
     m = model_from_urdf(args.urdf, args.camera_link, args.target_link, args.base_link,
                         name=args.name, target_pose=args.target_pose,
-                        compliance=args.compliance)
+                        compliance=args.compliance, vision=not args.no_vision, force=args.force,
+                        warnings=warnings)
+    for w in warnings:
+        print(f"viscal model from-urdf: warning: {args.urdf}: {w}", file=sys.stderr)
+    from viscal.robots.modelfile import check_model
+    check_model(m, args.urdf, "the URDF gives a model viscal would refuse")
     save_model(m, args.output)
     print(f"{m.name}: {len(m.joint_names)} joints ({', '.join(m.joint_names)}), "
           f"{m.n_params} parameters, chains from {m.meta['base_link']} -> {args.output}")
@@ -106,10 +114,16 @@ def register(sub) -> None:
                                         "common ancestor either way)")
     u.add_argument("--target-pose", action="store_true",
                    help="the target's full pose is measured (e.g. a chessboard), not only its centre")
+    u.add_argument("--no-vision", action="store_true",
+                   help="no measurement strain of the camera (group vision: 6 dimensionless "
+                        "scales and shears, the first-order effect of its intrinsics being off)")
     u.add_argument("--compliance", action="store_true",
                    help="give every moving joint a gravity-compliance parameter (group "
                         "compliance; torques from the URDF's <inertial> elements)")
     u.add_argument("--name", help="model name")
+    u.add_argument("--force", action="store_true",
+                   help="write a faithful substitute, with a warning, for doubtful URDF values "
+                        "(angles beyond +-2 pi, infinite or empty limits) instead of refusing")
     u.add_argument("-o", "--output", required=True, help="model file (YAML)")
     u.set_defaults(func=run_from_urdf)
     c = msub.add_parser("convert", help="a URDF-joint model as standard DH, or a DH model as URDF")
