@@ -80,7 +80,9 @@ def test_level_a_calibration_of_real_data(tiago, data):
 
 def test_complete_mode_holds_what_the_data_cannot_determine(tiago, data):
     res = calibrate_set(tiago, data, "complete")
-    assert 35 <= res.n_free <= 45
+    # 42 geometric parameters (pose measurements) and 5 of the camera's 6 strains (its
+    # isotropic scale is every length's)
+    assert 35 <= res.n_free <= 50
     for p in res.parameters:
         if p.status == "free":
             assert p.sigma < 0.2                                   # no 1e4 m garbage

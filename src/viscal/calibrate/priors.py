@@ -120,33 +120,23 @@ def apply_overrides(model: RobotModel, sigmas: np.ndarray, overrides: dict[str, 
 
 def read_priors(path: str | Path) -> tuple[dict[str, float], dict[str, int]]:
     """A priors file: a YAML mapping of name / glob / group -> sigma (SI) or .inf.
-    Returns the mapping (file order) and the line of each key."""
-    import yaml
-
-    from viscal.fileio import compose_yaml
+    Returns the mapping (file order) and the line of each key. The file goes through the
+    project's hardened YAML reader (encoding, tags, aliases, duplicate keys)."""
+    from viscal.yamlfile import read_yaml
     path = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise CalibrationError(f"cannot read priors file: {exc.strerror or exc}", path=path) from None
-    except UnicodeDecodeError:
-        raise CalibrationError("not a UTF-8 text file", path=path) from None
-    node = compose_yaml(text, path, CalibrationError)
-    if not isinstance(node, yaml.MappingNode):
+    doc = read_yaml(path, CalibrationError, "priors file")
+    if not isinstance(doc.data, dict) or not doc.data:
         raise CalibrationError("a priors file is a mapping of parameter name, glob or group "
                                "to a standard deviation (SI units)", path=path)
     out: dict[str, float] = {}
     lines: dict[str, int] = {}
-    for k, v in node.value:
-        line = k.start_mark.line + 1
-        if not isinstance(k, yaml.ScalarNode) or not isinstance(v, yaml.ScalarNode):
-            raise CalibrationError("each entry is 'name: sigma'", path=path, line=line)
-        if k.value in out:
-            raise CalibrationError(f"{k.value!r} is given twice", path=path, line=line,
-                                   column=k.value)
-        value = yaml.SafeLoader("").construct_object(v) if v.tag != "tag:yaml.org,2002:str" else v.value
-        out[k.value] = check_sigma(value, k.value, path, line)
-        lines[k.value] = line
+    for key, value in doc.data.items():
+        line = doc.line((key,))
+        if not isinstance(key, str):
+            raise CalibrationError(f"{key!r} is not a parameter name, glob or group",
+                                   path=path, line=line)
+        out[key] = check_sigma(value, key, path, line)
+        lines[key] = line
     return out, lines
 
 

@@ -286,10 +286,10 @@ def _gravity(doc: _Located) -> Gravity:
         mass = doc.get(wb, "mass", float)
         if mass < 0:
             raise doc.error(wb + ("mass",), f"mass {mass} kg is negative")
-        bodies[str(name)] = Body(mass, _vector(doc, wb, "com", [0, 0, 0]))
+        bodies[str(name)] = Body(mass, _vector(doc, wb, "com"))
         for v in bodies[str(name)].com:
             _length_check(doc, wb, "com", v)
-    g = _vector(doc, w, "g", [0.0, 0.0, -STANDARD_GRAVITY])
+    g = _vector(doc, w, "g") if "g" in doc.data["gravity"] else (0.0, 0.0, -STANDARD_GRAVITY)
     if not 0 < math.hypot(*g) < 100:
         raise doc.error(w + ("g",), f"gravity {list(g)} is not a plausible acceleration in m/s^2")
     return Gravity(g, bodies, doc.get(w, "source", str, "urdf"))
