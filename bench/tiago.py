@@ -54,12 +54,18 @@ def rms_error(model, cs) -> float:
     return float(np.sqrt(np.mean(d ** 2)))
 
 
-LEVELS = {
-    "a": (["offsets", "camera", "target"], False, Options()),
-    "b": (None, False, Options()),
-    "a6": (["offsets", "camera", "target"], True, Options()),
-    "b6": (None, True, Options()),
-    "b6-cauchy": (None, True, Options(loss="cauchy")),
+A_FREE = ["offsets", "camera", "target"]
+LEVELS = {  # name: (free groups or None for complete, pose measurements, options, vision group)
+    "a": (A_FREE, False, Options(), False),
+    "a-nopriors": (A_FREE, False, Options(priors=False), False),
+    "a_vision": (A_FREE + ["vision"], False, Options(), True),
+    "b": (None, False, Options(), True),
+    "b-novision": (None, False, Options(), False),
+    "b-nopriors": (None, False, Options(priors=False), True),
+    "b-all": (None, False, Options(choose=False), True),
+    "a6": (A_FREE, True, Options(), False),
+    "b6": (None, True, Options(), True),
+    "b6-cauchy": (None, True, Options(loss="cauchy"), True),
 }
 
 
@@ -70,28 +76,29 @@ def main():
     ap.add_argument("--levels", default="a,b,a6,b6",
                     help=f"of {', '.join(LEVELS)}, each optionally with +compliance")
     args = ap.parse_args()
-    models = {c: model_from_urdf(DATA / "tiago_hey5.urdf", "xtion_rgb_optical_frame",
-                                 "hand_tool_link", target_pose=True, compliance=c)
-              for c in (False, True)}
-    model = models[False]
+    models = {(c, v): model_from_urdf(DATA / "tiago_hey5.urdf", "xtion_rgb_optical_frame",
+                                      "hand_tool_link", target_pose=True, compliance=c, vision=v)
+              for c in (False, True) for v in (False, True)}
+    model = models[(False, False)]
     data = import_csv(DATA / "palhey5_401.csv", model, parse_mapping(MAP), orientation="rpy")
     perm = np.random.default_rng(args.seed).permutation(len(data))
     folds = np.array_split(perm, args.folds)
     nominal = rms_error(model, data)
     print(f"TIAGo, {len(data)} samples, {args.folds}-fold CV (seed {args.seed}); nominal URDF with "
           f"the target at the hand frame origin: {nominal * 1000:.1f} mm RMS\n")
-    print("| level | free | train RMS (all / inliers) mm | held-out RMS mm | rejected (train) | s per solve |")
-    print("|---|---|---|---|---|---|")
+    print("| level | free | train RMS (all / inliers) mm | held-out RMS mm | predicted held-out "
+          "(CV: random / regions) mm | rejected (train) | s per solve |")
+    print("|---|---|---|---|---|---|---|")
     for level in args.levels.split(","):
         base, _, extra = level.partition("+")
         if base not in LEVELS or extra not in ("", "compliance"):
             raise SystemExit(f"unknown level {level!r} (of {', '.join(LEVELS)}, each optionally "
                              "with +compliance)")
-        free, pose, opts = LEVELS[base]
-        model = models[bool(extra)]
+        free, pose, opts, vision = LEVELS[base]
+        model = models[(bool(extra), vision)]
         if free and extra:
             free = free + ["compliance"]
-        train_all, train_in, test, times, nfree, nrej = [], [], [], [], [], []
+        train_all, train_in, test, times, nfree, nrej, pred = [], [], [], [], [], [], []
         for k in range(args.folds):
             test_idx = folds[k]
             train_idx = np.concatenate([f for j, f in enumerate(folds) if j != k])
@@ -107,10 +114,12 @@ def main():
             test.append(rms_error(res.model, te))
             nfree.append(res.n_free)
             nrej.append(len(res.rejected))
+            pr = res.predicted or {}
+            pred.append((pr.get("rms", float("nan")), (pr.get("regions") or {}).get("rms", float("nan"))))
         print(f"| {level} | {statistics.median(nfree):.0f} | {np.mean(train_all) * 1000:.1f} / "
               f"{np.mean(train_in) * 1000:.1f} | {np.mean(test) * 1000:.1f} "
-              f"(folds {', '.join(f'{v * 1000:.1f}' for v in test)}) | "
-              f"{np.mean(nrej):.0f} | {statistics.median(times):.2f} |")
+              f"(folds {', '.join(f'{v * 1000:.1f}' for v in test)}) | {np.mean([p[0] for p in pred]) * 1000:.1f} / {np.mean([p[1] for p in pred]) * 1000:.1f} | "
+              f"{np.mean(nrej):.0f} | {statistics.median(times):.2f} |", flush=True)
 
 
 if __name__ == "__main__":

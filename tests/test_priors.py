@@ -130,7 +130,9 @@ def test_predicted_held_out_error_is_close_to_the_measured_one(robot):
     held = np.sqrt(np.mean(np.sum((res.model.predict(qt).points - yt) ** 2, axis=1)))
     assert res.predicted["n"] == 120 and res.predicted["folds"] == 3
     assert res.after["rms"] < res.predicted["rms"]
-    assert 0.8 * held < res.predicted["rms"] < 1.6 * held
+    assert 0.8 * held < res.predicted["rms"] < 1.3 * held
+    # regions unlike the training ones are harder to predict
+    assert res.predicted["regions"]["rms"] >= 0.95 * res.predicted["rms"]
 
 
 def test_folds_are_workspace_regions():
@@ -156,7 +158,7 @@ def test_complete_mode_climbs_only_when_it_predicts_better(robot):
     q2, y2 = _data(as_built(robot, 0), 150, 0.005, 7)
     res2 = calibrate(robot, q2, y2, "complete")
     assert res2.levels[-1]["chosen"] and res2.n_free > 30
-    assert res2.levels[-1]["predicted_rms"] < res2.levels[0]["predicted_rms"]
+    assert res2.levels[-1]["predicted_regions_rms"] < res2.levels[0]["predicted_regions_rms"]
 
 
 def test_cli_priors_flags(tmp_path):

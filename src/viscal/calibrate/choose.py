@@ -13,8 +13,9 @@ sets --
 4. ``complete``: every parameter (origin corrections / DH geometry, compliance, ...)
 
 -- each warm-started from the one before, predicts each one's held-out error by
-cross-validation over workspace regions (:mod:`viscal.calibrate.crossval`), and moves up a
-rung only if the richer set predicts better by more than the noise of that prediction:
+cross-validation over workspace regions (:mod:`viscal.calibrate.crossval`: configurations
+unlike the training ones, the harder test), and moves up a rung only if the richer set
+predicts better by more than the noise of that prediction:
 one standard error of the paired per-sample difference of squared errors. A richer
 result that cannot be told apart from a simpler one is not taken.
 """
@@ -45,6 +46,10 @@ def _better(rich: np.ndarray, simple: np.ndarray) -> tuple[bool, float, float]:
     return gain > se, gain, se
 
 
+def _regions(res) -> dict | None:
+    return (res.predicted or {}).get("regions")
+
+
 def complete(model, data, sel: Selection, opts, plan, fit):
     """The complete-mode result: the rung of :data:`LADDER` chosen by predicted held-out
     error, with the table of every rung in ``levels``."""
@@ -68,12 +73,13 @@ def complete(model, data, sel: Selection, opts, plan, fit):
     chosen = 0
     table = []
     for k, (name, res) in enumerate(results):
+        reg = _regions(res)
         row = {"level": name, "n_free": res.n_free, "train_rms": res.after_inliers["rms"],
                "predicted_rms": (res.predicted or {}).get("rms", math.nan),
+               "predicted_regions_rms": (reg or {}).get("rms", math.nan),
                "gain_m2": math.nan, "se_m2": math.nan}
-        if k > 0 and res.predicted and results[chosen][1].predicted:
-            up, gain, se = _better(res.predicted["per_sample"],
-                                   results[chosen][1].predicted["per_sample"])
+        if k > 0 and reg and _regions(results[chosen][1]):
+            up, gain, se = _better(reg["per_sample"], _regions(results[chosen][1])["per_sample"])
             row.update(gain_m2=gain, se_m2=se)
             if up:
                 chosen = k

@@ -1,6 +1,8 @@
 """Predicted held-out error: k-fold cross-validation of a calibration, in milliseconds.
 
-The folds hold out *regions of the workspace*, not random rows: the inlier samples'
+Two predictions. With *random folds* (rows dealt out at random), the error on new
+configurations like the training ones -- what a robot meets in the workspace it was
+calibrated in. With folds that hold out *regions of the workspace*: the inlier samples'
 configurations are clustered (k-means in joint space, each joint scaled by its spread) into
 ``k`` groups (3 by default: each a third of the workspace the data cover) and each group
 is held out in turn, so a sample never has a near-copy of itself in its training part. That predicts the error on configurations unlike the
@@ -44,11 +46,43 @@ def fold_labels(q: np.ndarray, sessions: np.ndarray, k: int, seed: int,
     return np.asarray(lab, dtype=int)
 
 
+def _held_out(prob: Problem, x: np.ndarray, folds: np.ndarray, k: int, inl: np.ndarray,
+              parts) -> np.ndarray:
+    """Predicted held-out distance (m) of every inlier, its fold left out in turn."""
+    rd, jd, rp, jp, norms = parts
+    data = prob.data
+    pred = np.full(len(data.q), np.nan)
+    nx = len(x)
+    for f in range(k):
+        test = folds == f
+        if not test.any() or test.all():
+            continue
+        jt = jd[~test].reshape(-1, nx) / norms
+        rt = rd[~test].ravel()
+        a = jt.T @ jt + (jp / norms).T @ (jp / norms)
+        g = jt.T @ rt + (jp / norms).T @ rp
+        step = -np.linalg.lstsq(a, g, rcond=1e-10)[0] / norms
+        pos, _ = all_residuals(prob.model, prob.layout, x + step, data.subset(inl[test]))
+        pred[inl[test]] = np.linalg.norm(pos, axis=1)
+    return pred
+
+
+def _stats(pred: np.ndarray, k: int, method: str) -> dict | None:
+    got = np.isfinite(pred)
+    if not got.any():
+        return None
+    out = stats(pred[got])
+    out.update({"folds": k, "method": method, "per_sample": pred})
+    return out
+
+
 def predict(prob: Problem, x: np.ndarray, k: int = 3, seed: int = 0,
             per_session: bool = False) -> dict | None:
     """Cross-validated held-out error of the fit ``x`` of ``prob`` (its inliers, priors and
-    noise level): stats of the predicted held-out distances (m), and ``per_sample`` (N,)
-    with NaN for samples not predicted (outliers)."""
+    noise level): stats of the predicted held-out distances (m) with random folds (new
+    configurations like the training ones), and under ``regions`` the same with
+    workspace-region folds (configurations unlike the training ones: what complete mode
+    chooses by); ``per_sample`` (N,) with NaN for samples not predicted (outliers)."""
     data, mask = prob.data, prob.mask
     inl = np.flatnonzero(mask)
     if len(inl) < 2 * k:
@@ -56,28 +90,16 @@ def predict(prob: Problem, x: np.ndarray, k: int = 3, seed: int = 0,
     r, j = prob.residuals(x), prob.jacobian(x)
     n_data = prob.n_data()
     w = data.width
-    rd, jd = r[:n_data].reshape(-1, w), j[:n_data].reshape(-1, w, len(x))
-    rp, jp = r[n_data:], j[n_data:]
-    folds = fold_labels(data.q[inl], data.session[inl], k, seed, per_session)
-    pred = np.full(len(data.q), np.nan)
     norms = np.linalg.norm(j, axis=0)
-    norms = np.where(norms > 0, norms, 1.0)
-    for f in range(k):
-        test = folds == f
-        if not test.any() or test.all():
-            continue
-        jt = jd[~test].reshape(-1, len(x)) / norms
-        rt = rd[~test].ravel()
-        a = jt.T @ jt + (jp / norms).T @ (jp / norms)
-        g = jt.T @ rt + (jp / norms).T @ rp
-        step = -np.linalg.lstsq(a, g, rcond=1e-10)[0] / norms
-        sub = data.subset(inl[test])
-        pos, _ = all_residuals(prob.model, prob.layout, x + step, sub)
-        pred[inl[test]] = np.linalg.norm(pos, axis=1)
-    got = np.isfinite(pred)
-    if not got.any():
+    parts = (r[:n_data].reshape(-1, w), j[:n_data].reshape(-1, w, len(x)), r[n_data:],
+             j[n_data:], np.where(norms > 0, norms, 1.0))
+    rng = np.random.default_rng(seed)
+    random_folds = rng.permutation(len(inl)) % k
+    out = _stats(_held_out(prob, x, random_folds, k, inl, parts), k, "random folds")
+    if out is None:
         return None
-    out = stats(pred[got])
-    out.update({"folds": k, "method": "per-session random folds" if per_session else
-                "k-means clusters of the configurations", "per_sample": pred})
+    region_folds = fold_labels(data.q[inl], data.session[inl], k, seed, per_session)
+    out["regions"] = _stats(_held_out(prob, x, region_folds, k, inl, parts), k,
+                            "per-session random folds" if per_session else
+                            "k-means regions of the configurations")
     return out

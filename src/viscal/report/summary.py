@@ -63,7 +63,8 @@ def result_dict(res: CalibrationResult, test_before: dict | None = None,
 def _predicted(pred: dict | None) -> dict | None:
     if not pred:
         return None
-    return {k: _clean(v) for k, v in pred.items() if k != "per_sample"}
+    return {k: (_predicted(v) if k == "regions" else _clean(v)) for k, v in pred.items()
+            if k != "per_sample"}
 
 
 def _held_out_lines(res: CalibrationResult) -> list[str]:
@@ -74,6 +75,9 @@ def _held_out_lines(res: CalibrationResult) -> list[str]:
         p = res.predicted
         out.append(error_line("  predicted held-out (CV)", p) +
                    f"  [{p['folds']}-fold, {p['method']}]")
+        if p.get("regions"):
+            out.append(error_line("  predicted, unlike the training", p["regions"]) +
+                       f"  [{p['folds']}-fold, {p['regions']['method']}]")
     if math.isfinite(res.noise):
         out.append(f"  measurement noise the fit estimates: {res.noise * 1000:.2f} mm per axis"
                    + ("" if res.priors else " (no priors)"))
@@ -81,10 +85,11 @@ def _held_out_lines(res: CalibrationResult) -> list[str]:
         out += ["", "Complete mode: parameter sets by predicted held-out error (cm):"]
         for row in res.levels:
             out.append(f"  {'*' if row['chosen'] else ' '} {row['level']:<16} {row['n_free']:3d} "
-                       f"free   training rms {row['train_rms'] * 100:6.2f}   predicted held-out "
-                       f"rms {row['predicted_rms'] * 100:6.2f}")
-        out.append("  (* chosen: a richer set is taken only if it predicts better by more than "
-                   "one standard error)")
+                       f"free   training rms {row['train_rms'] * 100:6.2f}   predicted rms "
+                       f"{row['predicted_rms'] * 100:6.2f}, unlike the training "
+                       f"{row['predicted_regions_rms'] * 100:6.2f}")
+        out.append("  (* chosen: a richer set is taken only if it predicts configurations unlike "
+                   "the training better by more than one standard error)")
     return out
 
 
