@@ -20,8 +20,10 @@ import io
 import math
 import os
 import re
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import PurePath
 
 import numpy as np
 
@@ -32,6 +34,9 @@ SCHEMA_KEY = "viscal-calibration-set"
 SCHEMA_VERSION = "1"
 UNITS = "m, rad"
 FIXED_COLUMNS = ("x", "y", "z", "valid", "reason", "stamp", "source")
+SESSION_COLUMN = "session"  # optional; written after `source` when a set has labels
+SESSION_CHARS = "A-Za-z0-9_.:-"
+SESSION_MAX = 64  # characters in a session label
 MAX_ANGLE = 2 * math.pi + 0.01  # rad; anything larger is taken to be degrees
 MAX_LENGTH = 20.0  # m; a fixture centre further from the eye is taken to be millimetres
 
@@ -41,6 +46,10 @@ _META_KEY = re.compile(r"[A-Za-z_][\w.\-]*\Z")
 _BAD_NAME = re.compile(r'[,"\r\n\0]|\A#|\A\s|\s\Z')
 _LINE_BREAK = re.compile(r"[\r\n\0]")
 _BOOLS = {"1": True, "0": False, "true": True, "false": False}
+_SESSION = re.compile(f"[{SESSION_CHARS}]{{1,{SESSION_MAX}}}\\Z")
+_SESSION_BAD_CHAR = re.compile(f"[^{SESSION_CHARS}]")
+_RESERVED = (*FIXED_COLUMNS, SESSION_COLUMN)
+DEFAULT_SESSION = "default"  # the one session of a set without labels (session_labels)  # names no joint or quality column may take
 
 
 @dataclass
@@ -62,6 +71,7 @@ class CalibrationSet:
     quality: dict[str, np.ndarray]  # name -> (N,) float64, e.g. n_points, rms
     meta: dict[str, str]            # robot and free keys (day, noise, created, ...)
     path: str | None = None         # where it was read from, for messages
+    sessions: np.ndarray | None = None  # (N,) object array of str labels, or None (no column)
 
     def __len__(self) -> int:
         return len(self.measured)
@@ -76,7 +86,8 @@ class CalibrationSet:
             reason=[self.reason[i] for i in rows], stamp=self.stamp[rows],
             source=[self.source[i] for i in rows],
             quality={k: v[rows] for k, v in self.quality.items()},
-            meta=dict(self.meta), path=self.path)
+            meta=dict(self.meta), path=self.path,
+            sessions=None if self.sessions is None else self.sessions[rows])
 
     def rotations(self) -> np.ndarray | None:
         """The measured target orientations (N, 3), rotation vectors in rad in the eye
@@ -114,7 +125,7 @@ class CalibrationSet:
 
         The sets must have the same joints (in any order; the first set's order is
         kept). Quality columns are united, NaN where a set lacks one. Metadata keeps
-        the keys on which every set agrees.
+        the keys on which every set agrees. Session labels as in :func:`concat_sets`.
         """
         sets = list(sets)
         if not sets:
@@ -137,19 +148,23 @@ class CalibrationSet:
             quality={q: np.concatenate([s.quality.get(q, np.full(len(s), np.nan))
                                         for s in sets]) for q in quality_names},
             meta={k: v for k, v in sets[0].meta.items()
-                  if all(s.meta.get(k) == v for s in sets)})
+                  if all(s.meta.get(k) == v for s in sets)},
+            sessions=_concat_sessions(sets))
 
     @classmethod
     def from_arrays(cls, joint_names, joints, measured, valid=None, reason=None, stamp=None,
-                    source=None, quality=None, meta=None, path=None) -> CalibrationSet:
+                    source=None, quality=None, meta=None, path=None,
+                    sessions=None) -> CalibrationSet:
         """A validated set from array-likes: joints (N, J) rad, measured (N, 3) m.
 
         Defaults: every sample valid, empty reason and source, NaN stamp, no quality
-        columns, no metadata. Raises DataError for wrong shapes, non-finite values in a
-        valid sample, angles that look like degrees or lengths like millimetres.
+        columns, no metadata, no session labels. ``sessions`` is one label per sample, or
+        a single str for all. Raises DataError for wrong shapes, non-finite values in a
+        valid sample, angles that look like degrees or lengths like millimetres, and
+        session labels that are not 1 to SESSION_MAX characters of SESSION_CHARS.
         """
         cs = _assemble(joint_names, joints, measured, valid, reason, stamp, source, quality,
-                       meta, path)
+                       meta, path, sessions)
         _check_form(cs)
         _check_values(cs)
         return cs
@@ -172,13 +187,18 @@ def read_set(path, joint_names: list[str] | None = None) -> CalibrationSet:
     return _parse(text, path, joint_names)[0]
 
 
-def concat_sets(sets: list[CalibrationSet]) -> CalibrationSet:
+def concat_sets(sets: list[CalibrationSet], file_sessions: bool = False) -> CalibrationSet:
     """One set of the samples of ``sets``, in order (e.g. a first collection and the
     configurations planned after calibrating on it). The sets must have the same joints
-    (in any column order); quality columns missing from a set are NaN for its samples."""
+    (in any column order); quality columns missing from a set are NaN for its samples.
+
+    Session labels: when at least one set has them (or ``file_sessions`` is True), every
+    set without them gets one label for all its rows, made from its file name
+    (:func:`file_session_label`), made unique against every other label; when no set
+    has them (and ``file_sessions`` is False) the result has none."""
     if not sets:
         raise DataError("no calibration set given")
-    if len(sets) == 1:
+    if len(sets) == 1 and (sets[0].sessions is not None or not file_sessions):
         return sets[0]
     names = list(sets[0].joint_names)
     for cs in sets[1:]:
@@ -196,7 +216,67 @@ def concat_sets(sets: list[CalibrationSet]) -> CalibrationSet:
         reason=[r for cs in sets for r in cs.reason],
         stamp=np.concatenate([cs.stamp for cs in sets]),
         source=[x for cs in sets for x in cs.source], quality=quality,
-        meta=dict(sets[0].meta), path=" + ".join(str(cs.path) for cs in sets))
+        meta=dict(sets[0].meta), path=" + ".join(str(cs.path) for cs in sets),
+        sessions=_concat_sessions(sets, file_sessions))
+
+
+def session_labels(cs: CalibrationSet) -> tuple[list[str], np.ndarray]:
+    """The distinct session labels of ``cs`` in order of first appearance, and for each
+    sample the index (N,) int64 of its label in that list.
+
+    A set without session labels is one session: ``([DEFAULT_SESSION], zeros(N))``
+    (check ``cs.sessions is None`` to tell it from a set that has labels)."""
+    if cs.sessions is None:
+        return [DEFAULT_SESSION], np.zeros(len(cs), dtype=np.int64)
+    labels, first, inverse = np.unique(cs.sessions.astype(str), return_index=True,
+                                       return_inverse=True)
+    order = np.argsort(first, kind="stable")          # sorted position -> appearance rank
+    rank = np.empty(len(order), dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    return [str(labels[k]) for k in order], rank[inverse.reshape(-1)]
+
+
+def check_session_label(label, what: str = "session label", path=None) -> str:
+    """``label`` if it is a valid session label, else a DataError naming ``what``: 1 to
+    SESSION_MAX characters of ``A-Z a-z 0-9 _ . : -``."""
+    if not isinstance(label, str) or not _SESSION.match(label):
+        raise DataError(f"{what} {label!r} must be 1 to {SESSION_MAX} characters of "
+                        f"{SESSION_CHARS}", path=path, column=SESSION_COLUMN)
+    return label
+
+
+def utc_session_label(when: float | None = None) -> str:
+    """The default label of a capture run: its start time (``when``, s since the epoch;
+    default now) in UTC as ``YYYYmmddTHHMMSSZ``."""
+    return time.strftime("%Y%m%dT%H%M%SZ", time.gmtime(time.time() if when is None else when))
+
+
+def file_session_label(path) -> str:
+    """A session label made from a file name: its stem with every character that a label
+    may not hold replaced by ``_``, cut to SESSION_MAX; ``set`` without a name."""
+    stem = PurePath(os.fspath(path)).stem if path else ""
+    return _SESSION_BAD_CHAR.sub("_", stem)[:SESSION_MAX] or "set"
+
+
+def _concat_sessions(sets, file_sessions: bool = False) -> np.ndarray | None:
+    """The labels of concatenated sets: sets without labels get a unique one from their
+    file (see concat_sets); None when no set has labels and file_sessions is False."""
+    if not file_sessions and all(cs.sessions is None for cs in sets):
+        return None
+    used = {str(x) for cs in sets if cs.sessions is not None for x in cs.sessions}
+    parts = []
+    for cs in sets:
+        if cs.sessions is not None:
+            parts.append(cs.sessions)
+            continue
+        base = file_session_label(cs.path)
+        label, k = base, 2
+        while label in used:
+            suffix = f"-{k}"
+            label, k = base[:SESSION_MAX - len(suffix)] + suffix, k + 1
+        used.add(label)
+        parts.append(np.full(len(cs), label, dtype=object))
+    return np.concatenate(parts).astype(object) if parts else None
 
 
 def write_set(path, cs: CalibrationSet) -> None:
@@ -206,7 +286,8 @@ def write_set(path, cs: CalibrationSet) -> None:
     _check_form(cs)
     _check_values(cs)
     _check_meta(cs.meta, cs.path)
-    text = _header_text(cs.joint_names, list(cs.quality), cs.meta) + _rows_text(cs)
+    text = (_header_text(cs.joint_names, list(cs.quality), cs.meta, cs.sessions is not None)
+            + _rows_text(cs))
     atomic_write_bytes(os.fspath(path), text.encode("utf-8"), DataError)
 
 
@@ -220,15 +301,27 @@ class SetWriter:
     validated, and a partial last line left by a killed writer is dropped (the file is
     rewritten atomically without it). The file's own metadata is kept. ``len(writer)``
     counts the samples in the file.
+
+    Session labels: every appended row gets :attr:`session`, which is ``session`` if
+    given, else (resuming a file with a session column) the label of the file's last
+    row, else ``default_session``; None means no session column. A file started without
+    a session column is continued without one (an explicit ``session`` is then an error).
     """
 
-    def __init__(self, path, joint_names, meta, quality_names=(), resume=False):
+    def __init__(self, path, joint_names, meta, quality_names=(), resume=False,
+                 session: str | None = None, default_session: str | None = None):
         self.path = os.fspath(path)
         self.joint_names = list(joint_names)
         self.quality_names = list(quality_names)
+        for label, what in ((session, "session"), (default_session, "default session")):
+            if label is not None:
+                check_session_label(label, what, self.path)
+        self.session = session if session is not None else default_session
+        self._explicit = session is not None
         empty = CalibrationSet.from_arrays(
             self.joint_names, np.empty((0, len(self.joint_names))), np.empty((0, 3)),
-            quality={q: [] for q in self.quality_names}, meta=meta, path=self.path)
+            quality={q: [] for q in self.quality_names}, meta=meta, path=self.path,
+            sessions=None if self.session is None else [])
         _check_meta(empty.meta, self.path)
         self.meta = empty.meta
         exists = os.path.lexists(self.path)
@@ -250,10 +343,23 @@ class SetWriter:
         end = data.rfind(b"\n") + 1
         cs, columns, header_line = _parse(_decode(data[:end], self.path), self.path,
                                           self.joint_names)
-        expected = _columns(self.joint_names, self.quality_names)
+        labelled = SESSION_COLUMN in columns
+        expected = _columns(self.joint_names, self.quality_names, labelled)
         if columns != expected:
             raise DataError(f"header {columns} does not match this capture's columns "
                             f"{expected}", path=self.path, line=header_line)
+        if not labelled and self._explicit:
+            raise DataError(f"the file has no {SESSION_COLUMN!r} column (it was started "
+                            f"without session labels): resume it without a session label, "
+                            f"or capture into a new file", path=self.path, line=header_line)
+        if not labelled:
+            self.session = None
+        elif not self._explicit and len(cs):
+            self.session = str(cs.sessions[-1])
+        elif self.session is None:
+            raise DataError(f"the file has a {SESSION_COLUMN!r} column but no rows to "
+                            f"continue the label of: give a session label", path=self.path,
+                            line=header_line)
         if cs.meta.get("robot", self.meta["robot"]) != self.meta["robot"]:
             raise DataError(f"file is for robot {cs.meta['robot']!r}, this capture for "
                             f"{self.meta['robot']!r}", path=self.path)
@@ -290,7 +396,8 @@ class SetWriter:
         cs = _assemble(self.joint_names, [joints], [measured], valid=[valid], reason=[reason],
                        stamp=[stamp], source=[source],
                        quality={q: [quality.get(q, math.nan)] for q in self.quality_names},
-                       meta=None, path=self.path)
+                       meta=None, path=self.path,
+                       sessions=None if self.session is None else [self.session])
         _check_form(cs)
         _check_values(cs, offset=self._n)
         try:
@@ -337,7 +444,7 @@ def _floats(value, what: str, path) -> np.ndarray:
 
 
 def _assemble(joint_names, joints, measured, valid, reason, stamp, source, quality, meta,
-              path) -> CalibrationSet:
+              path, sessions=None) -> CalibrationSet:
     """Coerce array-likes into a CalibrationSet (types only; shapes are _check_form's)."""
     joint_names = list(joint_names)
     joints = _floats(joints, "joints", path)
@@ -363,13 +470,23 @@ def _assemble(joint_names, joints, measured, valid, reason, stamp, source, quali
         quality={str(k): _floats(v, f"quality {k!r}", path)
                  for k, v in (quality or {}).items()},
         meta={str(k): str(v) for k, v in (meta or {}).items()},
-        path=None if path is None else os.fspath(path))
+        path=None if path is None else os.fspath(path),
+        sessions=None if sessions is None else _session_array(sessions, n))
+
+
+def _session_array(sessions, n: int) -> np.ndarray:
+    """Labels as an (N,) object array; a single str is repeated for every sample."""
+    if isinstance(sessions, str):
+        return np.full(n, sessions, dtype=object)
+    out = np.empty(len(sessions), dtype=object)
+    out[:] = list(sessions)
+    return out
 
 
 def _check_names(joint_names, quality_names, path) -> None:
     if not joint_names:
         raise DataError("a calibration set needs at least one joint column", path=path)
-    seen = set(FIXED_COLUMNS)
+    seen = set(_RESERVED)
     for name in [*joint_names, *quality_names]:
         if not isinstance(name, str) or not name or _BAD_NAME.search(name):
             raise DataError(f"bad column name {name!r}: names must not be empty, start "
@@ -377,7 +494,7 @@ def _check_names(joint_names, quality_names, path) -> None:
                             f"double quote or line break", path=path)
         if name in seen:
             raise DataError(f"column name {name!r} is used twice or is a fixed column "
-                            f"({', '.join(FIXED_COLUMNS)})", path=path)
+                            f"({', '.join(_RESERVED)})", path=path)
         seen.add(name)
 
 
@@ -400,6 +517,26 @@ def _check_form(cs: CalibrationSet) -> None:
             if not isinstance(s, str) or _LINE_BREAK.search(s):
                 raise DataError(f"sample {i}: {what} must be text without line breaks, "
                                 f"not {s!r}", path=cs.path, column=what)
+    if cs.sessions is not None:
+        if np.shape(cs.sessions) != (n,):
+            raise DataError(f"sessions has shape {np.shape(cs.sessions)}, expected {(n,)}",
+                            path=cs.path, column=SESSION_COLUMN)
+        _check_sessions(cs.sessions, cs.path)
+
+
+def _check_sessions(labels, path, lines=None, offset: int = 0) -> None:
+    """Every label is 1 to SESSION_MAX characters of SESSION_CHARS; the first bad one is
+    a DataError naming its file line (``lines``) or sample index. Each distinct label is
+    checked once, so a long set of a few sessions costs one pass of hashing."""
+    bad = {x for x in set(labels) if not isinstance(x, str) or not _SESSION.match(x)}
+    if not bad:
+        return
+    i = next(i for i, x in enumerate(labels) if x in bad)
+    message = (f"session label {labels[i]!r} must be 1 to {SESSION_MAX} characters of "
+               f"{SESSION_CHARS}")
+    if lines is None:
+        raise DataError(f"sample {offset + i}: {message}", path=path, column=SESSION_COLUMN)
+    raise DataError(message, path=path, line=int(lines[i]), column=SESSION_COLUMN)
 
 
 def _check_values(cs: CalibrationSet, lines=None, offset: int = 0) -> None:
@@ -448,17 +585,19 @@ def _check_meta(meta: dict[str, str], path) -> None:
 
 # --- files -------------------------------------------------------------------------
 
-def _columns(joint_names, quality_names) -> list[str]:
-    return [*joint_names, *FIXED_COLUMNS, *quality_names]
+def _columns(joint_names, quality_names, sessions: bool = False) -> list[str]:
+    return [*joint_names, *FIXED_COLUMNS, *([SESSION_COLUMN] if sessions else []),
+            *quality_names]
 
 
-def _header_text(joint_names, quality_names, meta) -> str:
+def _header_text(joint_names, quality_names, meta, sessions: bool = False) -> str:
     lines = [f"# {SCHEMA_KEY}: {SCHEMA_VERSION}", f"# robot: {meta['robot']}",
              f"# units: {UNITS}"]
     if quality_names:
         lines.append(f"# quality: {', '.join(quality_names)}")
     lines += [f"# {k}: {v}" for k, v in meta.items() if k != "robot"]
-    return "\n".join(lines) + "\n" + ",".join(_columns(joint_names, quality_names)) + "\n"
+    return ("\n".join(lines) + "\n" + ",".join(_columns(joint_names, quality_names, sessions))
+            + "\n")
 
 
 def _rows_text(cs: CalibrationSet) -> str:
@@ -468,7 +607,8 @@ def _rows_text(cs: CalibrationSet) -> str:
 
     columns = [*(numbers(c) for c in cs.joints.T), *(numbers(c) for c in cs.measured.T),
                ("1" if v else "0" for v in cs.valid), cs.reason, numbers(cs.stamp),
-               cs.source, *(numbers(q) for q in cs.quality.values())]
+               cs.source, *([] if cs.sessions is None else [cs.sessions]),
+               *(numbers(q) for q in cs.quality.values())]
     out = io.StringIO()
     csv.writer(out, lineterminator="\n").writerows(zip(*columns))
     return out.getvalue()
@@ -553,7 +693,7 @@ def _parse(text: str, path: str, joint_names) -> tuple[CalibrationSet, list[str]
         if name not in names:
             raise DataError(f"missing column {name!r}", path=path, line=header_line,
                             column=name)
-    extra = [n for n in names if n not in FIXED_COLUMNS]
+    extra = [n for n in names if n not in _RESERVED]
     if joint_names is None:
         joint_names = [n for n in extra if n not in declared]
         quality_names = [n for n in extra if n in declared]
@@ -569,7 +709,7 @@ def _parse(text: str, path: str, joint_names) -> tuple[CalibrationSet, list[str]
         raise DataError("no joint columns", path=path, line=header_line)
 
     cells = dict(zip(names, zip(*rows))) if rows else {name: () for name in names}
-    numeric = [n for n in names if n not in ("valid", "reason", "source")]
+    numeric = [n for n in names if n not in ("valid", "reason", "source", SESSION_COLUMN)]
     values, failures = {}, []
     for name in numeric:
         values[name], bad = _column_floats(cells[name])
@@ -590,8 +730,18 @@ def _parse(text: str, path: str, joint_names) -> tuple[CalibrationSet, list[str]
         stamp=values.get("stamp", np.full(n, np.nan)),
         source=list(cells.get("source", [""] * n)),
         quality={q: values[q] for q in quality_names},
-        meta=meta, path=path)
-    _check_values(cs, row_lines)
+        meta=meta, path=path,
+        sessions=_session_array([c.strip() for c in cells[SESSION_COLUMN]], n)
+        if SESSION_COLUMN in cells else None)
+    try:
+        _check_values(cs, row_lines)
+    except DataError as exc:  # a bad label on an earlier line wins
+        if cs.sessions is not None:
+            k = np.searchsorted(row_lines, exc.line)
+            _check_sessions(cs.sessions[:k], path, row_lines)
+        raise
+    if cs.sessions is not None:
+        _check_sessions(cs.sessions, path, row_lines)
     return cs, names, header_line
 
 
