@@ -53,6 +53,9 @@ def assert_same_set(a: CalibrationSet, b: CalibrationSet) -> None:
     for k in a.quality:
         assert same(a.quality[k], b.quality[k])
     assert a.meta == b.meta
+    assert (a.sessions is None) == (b.sessions is None)
+    if a.sessions is not None:
+        assert a.sessions.dtype == object and a.sessions.tolist() == b.sessions.tolist()
 
 
 def small_set(n: int = 6, **kw) -> CalibrationSet:
@@ -70,9 +73,10 @@ def small_set(n: int = 6, **kw) -> CalibrationSet:
 # --- round trips -------------------------------------------------------------------
 
 name_st = st.from_regex(r"[a-z][a-z0-9_]{0,5}(\.[a-z_][a-z0-9_]{0,5})?", fullmatch=True
-                        ).filter(lambda s: s not in FIXED_COLUMNS)
+                        ).filter(lambda s: s not in (*FIXED_COLUMNS, "session"))
 text_st = st.text(st.characters(exclude_characters="\r\n\0", exclude_categories=("Cs",)),
                   max_size=10)
+session_st = st.from_regex(r"[A-Za-z0-9_.:\-]{1,64}", fullmatch=True)
 meta_key_st = st.from_regex(r"[A-Za-z_][\w.\-]{0,8}", fullmatch=True).filter(
     lambda k: k not in ("robot", "viscal-calibration-set", "units", "quality"))
 
@@ -94,11 +98,13 @@ def calibration_sets(draw):
     column = st.lists(st.floats(), min_size=n, max_size=n)
     texts = st.lists(text_st, min_size=n, max_size=n)
     meta = draw(st.dictionaries(meta_key_st, text_st.map(str.strip), max_size=3))
+    pool = draw(st.lists(session_st, min_size=1, max_size=3))
+    sessions = draw(st.none() | st.lists(st.sampled_from(pool), min_size=n, max_size=n))
     return CalibrationSet.from_arrays(
         joint_names, np.reshape(joints, (n, len(joint_names))), np.reshape(measured, (n, 3)),
         valid=valid, reason=draw(texts), stamp=draw(column), source=draw(texts),
         quality={q: draw(column) for q in quality_names},
-        meta={"robot": draw(text_st.map(str.strip)), **meta})
+        meta={"robot": draw(text_st.map(str.strip)), **meta}, sessions=sessions)
 
 
 @settings(max_examples=150, deadline=None,
@@ -123,7 +129,13 @@ def test_set_writer_round_trip_is_exact(tmp_path, cs):
     path = tmp_path / "w.csv"
     if path.exists():
         path.unlink()
-    with SetWriter(path, cs.joint_names, cs.meta, quality_names=list(cs.quality)) as w:
+    label = None if cs.sessions is None or not len(cs) else cs.sessions[0]
+    if label is not None:  # a writer writes one session: the label of its run
+        cs.sessions[:] = label
+    else:
+        cs.sessions = None
+    with SetWriter(path, cs.joint_names, cs.meta, quality_names=list(cs.quality),
+                   session=label) as w:
         for i in range(len(cs)):
             w.append({n: cs.joints[i, k] for k, n in enumerate(cs.joint_names)},
                      cs.measured[i], valid=bool(cs.valid[i]), reason=cs.reason[i],
