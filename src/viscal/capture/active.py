@@ -20,7 +20,7 @@ from typing import Callable
 import numpy as np
 
 from viscal.capture.driver import Frame, RobotDriver
-from viscal.dataset import SetWriter, read_set, write_set
+from viscal.dataset import SetWriter, read_set, utc_session_label, write_set
 from viscal.errors import DataError, RobotError
 from viscal.kinematics.model import RobotModel
 from viscal.vision.ballfinder import BallFinder, BallResult
@@ -37,6 +37,7 @@ class Progress:
     valid: int = 0
     errors: list[float] = field(default_factory=list)  # m, measured vs the old model
     last: BallResult | None = None
+    session: str | None = None  # the label written with this run's samples
     seconds: dict[str, float] = field(default_factory=lambda: {
         "motion (simulated or real robot time)": 0.0, "frame grab / render": 0.0,
         "ballfinder": 0.0, "viscal bookkeeping": 0.0})
@@ -85,19 +86,25 @@ def _sample(writer: SetWriter, q, stamp, frame: Frame, result: BallResult, sourc
 
 def collect(driver: RobotDriver, model: RobotModel, configs: np.ndarray, path: str,
             finder: BallFinder, *, resume: bool = False, meta: dict | None = None,
-            on_sample: Callable[[Progress], None] | None = None) -> Progress:
+            on_sample: Callable[[Progress], None] | None = None,
+            session: str | None = None) -> Progress:
     """Drive ``driver`` through ``configs`` (N, J) rad (in ``driver.joint_names`` order) and
-    log a sample per configuration into the calibration set at ``path``."""
+    log a sample per configuration into the calibration set at ``path``.
+
+    Every sample gets the session label ``session``; by default the run's start time in
+    UTC (:func:`~viscal.dataset.utc_session_label`), or on ``resume`` the label of the
+    file's last sample (an interrupted run continues its session)."""
     configs = np.asarray(configs, dtype=float)
     digest = hashlib.sha256(np.ascontiguousarray(configs).tobytes()).hexdigest()[:16]
     meta = {"robot": model.name, **(meta or {}), "configs-sha256": digest}
-    writer = SetWriter(path, model.joint_names, meta, quality_names=QUALITY, resume=resume)
+    writer = SetWriter(path, model.joint_names, meta, quality_names=QUALITY, resume=resume,
+                       session=session, default_session=utc_session_label())
     if resume and len(writer) and writer.meta.get("configs-sha256", digest) != digest:
         writer.close()
         raise DataError("resuming with other configurations than the collection was started "
                         "with (configs-sha256 differs): give the same configuration list",
                         path=path)
-    prog = Progress(done=len(writer), total=len(configs))
+    prog = Progress(done=len(writer), total=len(configs), session=writer.session)
     if prog.done > len(configs):
         writer.close()
         raise DataError(f"the set already has {prog.done} samples, more than the "

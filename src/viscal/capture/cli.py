@@ -12,11 +12,14 @@ from viscal.capture.configs import read_configs, write_configs
 from viscal.capture.driver import RobotDriver
 from viscal.capture.generate import generate_configs
 from viscal.capture.passive import observe
+from viscal.dataset import SESSION_CHARS, SESSION_MAX
 from viscal.errors import RobotError
 from viscal.robots import load_model, load_robot
 from viscal.vision.ballfinder import BallFinder
 
 BACKENDS = "sim:<robot> (the simulator, e.g. sim:robonaut-a)"
+SESSION_HELP = (f"1 to {SESSION_MAX} characters of {SESSION_CHARS}, e.g. the mount or the day; "
+                "samples of one session share one target and camera mount")
 
 
 def open_robot(spec: str, seed: int = 0, day: int = 0, **kw) -> RobotDriver:
@@ -61,13 +64,14 @@ def run_collect(args) -> int:
     try:
         prog = collect(driver, model, q_model, args.output, _finder(driver, model, args),
                        resume=args.resume, meta={"configs": args.configs, "backend": args.robot},
-                       on_sample=show)
+                       on_sample=show, session=args.session)
     except KeyboardInterrupt:
         return _interrupted(args.output, done["n"], "interrupted")
     except RobotError as exc:
         return _interrupted(args.output, done["n"], f"viscal collect: error: {exc}")
-    print(f"{prog.done} samples ({prog.valid} valid) in {args.output}; mean error with the "
-          f"model used for seeding: {prog.mean_error * 100:.2f} cm")
+    print(f"{prog.done} samples ({prog.valid} valid) in {args.output}, session "
+          f"{prog.session}; mean error with the model used for seeding: "
+          f"{prog.mean_error * 100:.2f} cm")
     print("time: " + ", ".join(f"{k} {v:.1f} s" for k, v in prog.seconds.items()))
     return 0
 
@@ -91,12 +95,13 @@ def run_observe(args) -> int:
                              f"  mean error {err}   ")
     try:
         st = observe(driver, model, args.output, _finder(driver, model, args), args.duration,
-                     resume=args.resume, meta={"backend": args.robot}, on_poll=show)
+                     resume=args.resume, meta={"backend": args.robot}, on_poll=show,
+                     session=args.session)
     except KeyboardInterrupt:
         return _interrupted(args.output, done["n"], "interrupted")
     except RobotError as exc:
         return _interrupted(args.output, done["n"], f"viscal observe: error: {exc}")
-    print(f"\n{st.done} samples ({st.valid} valid) in {args.output}")
+    print(f"\n{st.done} samples ({st.valid} valid) in {args.output}, session {st.session}")
     return 0
 
 
@@ -119,15 +124,22 @@ def run_generate(args) -> int:
     return 0
 
 
+def _sessions_text(sessions) -> str:
+    names = list(dict.fromkeys(sessions))
+    shown = ", ".join(names[:5]) + (", ..." if len(names) > 5 else "")
+    return f"{len(names)} session{'s' if len(names) != 1 else ''} ({shown})"
+
+
 def run_import_csv(args) -> int:
     from viscal.capture.importcsv import import_csv, parse_mapping
     from viscal.dataset import write_set
     model = load_robot(args.robot)
     cs = import_csv(args.foreign, model, parse_mapping(args.map), robot=args.robot,
-                    orientation=args.orientation)
+                    orientation=args.orientation, session=args.session)
     write_set(args.output, cs)
     pose = " with target orientations" if cs.rotations() is not None else ""
-    print(f"{len(cs)} samples{pose} -> {args.output}")
+    labels = "" if cs.sessions is None else f", {_sessions_text(cs.sessions)}"
+    print(f"{len(cs)} samples{pose}{labels} -> {args.output}")
     return 0
 
 
@@ -143,9 +155,9 @@ def run_ingest(args) -> int:
                      stereo_topics=stereo, info_topic=args.info_topic,
                      camera=load_camera(args.camera) if args.camera else None,
                      baseline=args.baseline, still_speed=args.still_speed, settle=args.settle,
-                     seed_error=args.seed_error, resume=args.resume)
+                     seed_error=args.seed_error, resume=args.resume, session=args.session)
     print(f"{rep.joint_messages} joint messages, {rep.still_periods} still periods -> "
-          f"{rep.samples} samples ({rep.valid} valid) in {args.output}")
+          f"{rep.samples} samples ({rep.valid} valid) in {args.output}, session {rep.session}")
     for s in rep.skipped:
         print(f"  skipped: {s}")
     return 0
@@ -161,12 +173,19 @@ def _robot_args(p):
                    help="largest expected error of the model's prediction, m (BallFinder search)")
 
 
+def _session_arg(p) -> None:
+    p.add_argument("--session", help=f"session label of this run's samples ({SESSION_HELP}; "
+                                     "default: the start time in UTC, YYYYmmddTHHMMSSZ, or "
+                                     "with --resume the label of the file's last sample)")
+
+
 def register(sub) -> None:
     c = sub.add_parser("collect", help="drive the robot through prerecorded configurations")
     _robot_args(c)
     c.add_argument("--configs", required=True, help="configuration file (YAML)")
     c.add_argument("-o", "--output", required=True, help="calibration set (CSV), appended per sample")
     c.add_argument("--resume", action="store_true", help="continue an interrupted collection")
+    _session_arg(c)
     c.add_argument("--quiet", action="store_true")
     c.add_argument("--sim-fail-after", type=int, help=argparse.SUPPRESS)
     c.set_defaults(func=run_collect)
@@ -176,6 +195,7 @@ def register(sub) -> None:
     o.add_argument("--duration", type=float, required=True, help="seconds of robot time")
     o.add_argument("-o", "--output", required=True)
     o.add_argument("--resume", action="store_true")
+    _session_arg(o)
     o.add_argument("--quiet", action="store_true")
     o.add_argument("--sim-fail-after", type=int, help=argparse.SUPPRESS)
     o.set_defaults(func=run_observe)
@@ -189,7 +209,9 @@ def register(sub) -> None:
     i = sub.add_parser("import-csv", help="a foreign CSV table as a calibration set")
     i.add_argument("foreign", help="foreign CSV (a header row; trailing commas are fine)")
     i.add_argument("--robot", required=True, help="built-in robot name or model file")
-    i.add_argument("--map", help="set column=foreign column, comma-separated (e.g. x=x1,y=y1,z=z1)")
+    i.add_argument("--map", help="set column=foreign column, comma-separated (e.g. x=x1,y=y1,z=z1; "
+                                 "session=COLUMN takes each row's session label from COLUMN)")
+    i.add_argument("--session", help=f"session label for every row ({SESSION_HELP})")
     i.add_argument("--orientation", choices=("rotvec", "rpy"), default="rotvec",
                    help="what the foreign rx, ry, rz columns hold (default: rotation vector)")
     i.add_argument("-o", "--output", required=True, help="calibration set (CSV)")
@@ -210,6 +232,7 @@ def register(sub) -> None:
     b.add_argument("--settle", type=float, default=0.5, help="s a still period must last")
     b.add_argument("--seed-error", type=float, default=0.25, help="BallFinder search radius, m")
     b.add_argument("--resume", action="store_true")
+    _session_arg(b)
     b.add_argument("-o", "--output", required=True, help="calibration set (CSV)")
     b.set_defaults(func=run_ingest)
 

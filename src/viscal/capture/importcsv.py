@@ -2,9 +2,11 @@
 
 Columns map to the set's columns by ``mapping`` (set column -> foreign column, e.g.
 ``x=x1``); columns already named like the model's joints, or ``x, y, z`` (m) and
-``rx, ry, rz`` (rotation vector, rad, of a pose target), map themselves. A trailing
-comma on every line (an empty last column) is tolerated. Every number is checked; a bad
-cell is reported with its file, line and column.
+``rx, ry, rz`` (rotation vector, rad, of a pose target), map themselves. Session labels
+come from ``session`` (one label for every row) or from a foreign column mapped with
+``session=COLUMN`` (never by name alone). A trailing comma on every line (an empty last
+column) is tolerated. Every number and label is checked; a bad cell is reported with its
+file, line and column.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from viscal.dataset import CalibrationSet
+from viscal.dataset import SESSION_COLUMN, CalibrationSet, check_session_label
 from viscal.errors import DataError
 from viscal.kinematics.model import RobotModel
 
@@ -37,15 +39,23 @@ def parse_mapping(text: str | None) -> dict[str, str]:
 
 
 def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | None = None,
-               robot: str | None = None, orientation: str = "rotvec") -> CalibrationSet:
+               robot: str | None = None, orientation: str = "rotvec",
+               session: str | None = None) -> CalibrationSet:
     """The foreign table at ``path`` as a calibration set for ``model``.
 
     ``orientation`` says what the foreign rx, ry, rz columns hold: ``rotvec`` (a rotation
     vector, rad) or ``rpy`` (roll, pitch, yaw, rad: R = Rz(yaw) Ry(pitch) Rx(roll), as
-    URDF and FIGAROH write them); the set always stores rotation vectors."""
+    URDF and FIGAROH write them); the set always stores rotation vectors. ``session``
+    labels every row (e.g. the day the table was recorded); ``mapping["session"]`` takes
+    each row's label from a foreign column instead."""
     if orientation not in ("rotvec", "rpy"):
         raise DataError(f"orientation must be 'rotvec' or 'rpy', not {orientation!r}")
     path = str(path)
+    if session is not None:
+        if SESSION_COLUMN in (mapping or {}):
+            raise DataError("give either a session label or --map session=COLUMN, not both",
+                            path=path)
+        check_session_label(session, "--session", path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as fh:
             rows = list(csv.reader(fh))
@@ -62,10 +72,11 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
         header = header[:-1]
     where = {h: k for k, h in enumerate(header)}
     mapping = dict(mapping or {})
-    unknown = [k for k in mapping if k not in (*model.joint_names, "x", "y", "z", *POSE)]
+    unknown = [k for k in mapping
+               if k not in (*model.joint_names, "x", "y", "z", *POSE, SESSION_COLUMN)]
     if unknown:
         raise DataError(f"--map names {unknown}, which are neither joints of {model.name!r} "
-                        "nor x, y, z, rx, ry, rz", path=path)
+                        "nor x, y, z, rx, ry, rz, session", path=path)
     wanted = [*model.joint_names, "x", "y", "z"]
     pose = all(mapping.get(k, k) in where for k in POSE)
     if pose:
@@ -110,10 +121,29 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
         if orientation == "rpy":
             rot = Rotation.from_euler("xyz", rot).as_rotvec()
         quality = {k: rot[:, m] for m, k in enumerate(POSE)}
+    sessions = session
+    if SESSION_COLUMN in mapping:
+        sessions = _labels(table, header, where, mapping[SESSION_COLUMN], path, lines)
     try:
         return CalibrationSet.from_arrays(
             model.joint_names, data[:, :nj], data[:, nj:nj + 3], quality=quality,
             source=[f"{Path(path).name}:{lines[i + 1]}" for i in range(len(data))],
-            meta={"robot": robot or model.name, "imported-from": Path(path).name})
+            meta={"robot": robot or model.name, "imported-from": Path(path).name},
+            sessions=sessions)
     except DataError as exc:
         raise DataError(exc.detail, path=path, column=exc.column) from None
+
+
+def _labels(table, header, where, column: str, path: str, lines) -> list[str]:
+    """Each row's session label from the foreign ``column`` (trimmed), checked with the
+    file line of the first bad one."""
+    if column not in where:
+        raise DataError(f"missing column {column!r} for 'session'", path=path, line=lines[0],
+                        column=column)
+    labels = [str(c).strip() for c in table[:, where[column]]]
+    for i, label in enumerate(labels):
+        try:
+            check_session_label(label, "session label", path)
+        except DataError as exc:
+            raise DataError(exc.detail, path=path, line=lines[i + 1], column=column) from None
+    return labels

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from viscal.capture.active import QUALITY
-from viscal.dataset import SetWriter
+from viscal.dataset import SetWriter, check_session_label, utc_session_label
 from viscal.errors import DataError
 from viscal.kinematics.model import RobotModel
 from viscal.vision.ballfinder import BallFinder
@@ -111,6 +111,7 @@ class IngestReport:
     samples: int
     valid: int
     skipped: list[str]
+    session: str | None = None  # the label written with this run's samples
 
 
 def joint_speed(stamps: np.ndarray, q: np.ndarray, lag: float) -> np.ndarray:
@@ -146,20 +147,27 @@ def ingest_bag(path: str, model: RobotModel, out: str, *, joint_topic: str | Non
                stereo_topics: tuple[str, str] | None = None, info_topic: str | None = None,
                camera: PinholeCamera | None = None, baseline: float | None = None,
                still_speed: float = 0.01, settle: float = 0.5, seed_error: float = 0.25,
-               resume: bool = False) -> IngestReport:
-    """Read the bag at ``path`` and write the calibration set ``out`` (see the module doc)."""
+               resume: bool = False, session: str | None = None) -> IngestReport:
+    """Read the bag at ``path`` and write the calibration set ``out`` (see the module doc).
+
+    Samples get the session label ``session``; by default the ingestion's start time in
+    UTC, or on ``resume`` the label of the file's last sample."""
     path = str(path)
+    start = utc_session_label()
+    if session is not None:
+        check_session_label(session, "--session", out)  # before reading a large bag
     reader = _reader(path)
     try:
         return _ingest(reader, path, model, out, joint_topic, depth_topic, cloud_topic,
                        stereo_topics, info_topic, camera, baseline, still_speed, settle,
-                       seed_error, resume)
+                       seed_error, resume, session, start)
     finally:
         reader.close()
 
 
 def _ingest(reader, path, model, out, joint_topic, depth_topic, cloud_topic, stereo_topics,
-            info_topic, camera, baseline, still_speed, settle, seed_error, resume):
+            info_topic, camera, baseline, still_speed, settle, seed_error, resume, session,
+            start):
     by_type: dict[str, list] = {}
     for c in reader.connections:
         by_type.setdefault(c.msgtype, []).append(c)
@@ -226,7 +234,7 @@ def _ingest(reader, path, model, out, joint_topic, depth_topic, cloud_topic, ste
     periods = still_periods(stamps_a, q, still_speed, settle)
     writer = SetWriter(out, names, {"robot": model.name, "capture": "bag",
                                     "bag": Path(path).name}, quality_names=QUALITY,
-                       resume=resume)
+                       resume=resume, session=session, default_session=start)
     skipped: list[str] = []
     n_valid = 0
     first = frames[conns[0].topic]
@@ -258,4 +266,5 @@ def _ingest(reader, path, model, out, joint_topic, depth_topic, cloud_topic, ste
                           stamp=stamp, source=f"bag {Path(path).name} {conns[0].topic} @ {stamp:.3f}",
                           quality=res.quality())
             n_valid += bool(res.valid)
-    return IngestReport(len(stamps_a), len(periods), len(periods), n_valid, skipped)
+    return IngestReport(len(stamps_a), len(periods), len(periods), n_valid, skipped,
+                        writer.session)

@@ -19,7 +19,7 @@ import numpy as np
 
 from viscal.capture.active import QUALITY, Progress, _model_order, _sample, measure
 from viscal.capture.driver import RobotDriver
-from viscal.dataset import SetWriter, read_set
+from viscal.dataset import SetWriter, read_set, utc_session_label
 from viscal.kinematics.model import RobotModel
 from viscal.vision.ballfinder import BallFinder
 
@@ -39,11 +39,16 @@ def observe(driver: RobotDriver, model: RobotModel, path: str, finder: BallFinde
             settle: float = 1.0, min_separation: float = 0.1, lag: float = 0.3,
             resume: bool = False,
             meta: dict | None = None,
-            on_poll: Callable[[ObserveState], None] | None = None) -> ObserveState:
-    """Watch ``driver`` for ``duration`` s (robot clock) and log still configurations."""
+            on_poll: Callable[[ObserveState], None] | None = None,
+            session: str | None = None) -> ObserveState:
+    """Watch ``driver`` for ``duration`` s (robot clock) and log still configurations.
+
+    Samples get the session label ``session`` (default as for
+    :func:`~viscal.capture.active.collect`: the start time, or continued on resume)."""
     meta = {"robot": model.name, "capture": "passive", **(meta or {})}
-    writer = SetWriter(path, model.joint_names, meta, quality_names=QUALITY, resume=resume)
-    state = ObserveState()
+    writer = SetWriter(path, model.joint_names, meta, quality_names=QUALITY, resume=resume,
+                       session=session, default_session=utc_session_label())
+    state = ObserveState(session=writer.session)
     if len(writer):
         state.logged = list(read_set(path, model.joint_names).joints)
         state.done = len(writer)
