@@ -1,6 +1,7 @@
 """ROS bags: bags written with rosbags (ROS 2 sqlite, ROS 1) from the simulated robot, read
 back into calibration sets, through the API and the CLI."""
 
+import re
 import shutil
 import subprocess
 import sys
@@ -49,6 +50,11 @@ def test_bag_becomes_a_calibration_set(recorded, tmp_path, name):
             truth = robot.truth.predict(q[None]).points[0]
             assert np.linalg.norm(p - truth) < 0.005
     assert all(s.startswith("bag ") for s in cs.source)
+    # the run's session label: its start time in UTC; a resumed ingestion continues it
+    assert re.fullmatch(r"\d{8}T\d{6}Z", rep.session)
+    assert cs.sessions.tolist() == [rep.session] * 3
+    again = ingest_bag(str(path), model, str(tmp_path / "set.csv"), resume=True)
+    assert again.session == rep.session and len(read_set(tmp_path / "set.csv")) == 3
 
 
 def test_still_periods_ignore_encoder_noise():
@@ -67,9 +73,11 @@ def test_still_periods_ignore_encoder_noise():
 def test_cli_ingest_and_bad_bags(recorded, tmp_path):
     model, configs, bags = recorded
     r = subprocess.run([VISCAL, "ingest", bags["ros2-depth"][0], "--robot", "robonaut-a",
-                        "-o", tmp_path / "c.csv"], capture_output=True, text=True)
+                        "--session", "bag:day1", "-o", tmp_path / "c.csv"],
+                       capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    assert "3 still periods" in r.stdout
+    assert "3 still periods" in r.stdout and "session bag:day1" in r.stdout
+    assert read_set(tmp_path / "c.csv").sessions.tolist() == ["bag:day1"] * 3
     r = subprocess.run([VISCAL, "ingest", tmp_path / "nope.bag", "--robot", "robonaut-a",
                         "-o", tmp_path / "d.csv"], capture_output=True, text=True)
     assert r.returncode == 2 and "no such bag" in r.stderr and "Traceback" not in r.stderr

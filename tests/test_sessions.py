@@ -4,6 +4,7 @@ set by ``import-csv --session`` and by ``collect`` on the simulator."""
 
 from __future__ import annotations
 
+import calendar
 import re
 import subprocess
 import sys
@@ -228,3 +229,116 @@ def test_writer_refuses_a_bad_label_before_touching_the_file(tmp_path):
     with pytest.raises(DataError, match="default session ''"):
         SetWriter(tmp_path / "n.csv", JOINTS, META, default_session="")
     assert not (tmp_path / "n.csv").exists()
+
+
+# --- capture: import-csv, collect, observe -----------------------------------------
+
+def _viscal(*args):
+    return subprocess.run([VISCAL, *map(str, args)], capture_output=True, text=True,
+                          timeout=300)
+
+
+def _foreign(tmp_path) -> Path:
+    from viscal.robots import load_robot
+    names = load_robot("robonaut-a").joint_names
+    rows = [",".join(["0.1"] * len(names) + ["0.05", "-0.02", "0.7", f"run{i // 2}"])
+            for i in range(4)]
+    path = tmp_path / "foreign.csv"
+    path.write_text(",".join([*names, "x", "y", "z", "run"]) + "\n" + "\n".join(rows) + "\n")
+    return path
+
+
+def test_cli_import_csv_session_end_to_end(tmp_path):
+    foreign = _foreign(tmp_path)
+    out = tmp_path / "imported.csv"
+    r = _viscal("import-csv", foreign, "--robot", "robonaut-a", "--session", "lab:2024-05-14",
+                "-o", out)
+    assert r.returncode == 0, r.stderr
+    assert "4 samples, 1 session (lab:2024-05-14)" in r.stdout
+    assert read_set(out).sessions.tolist() == ["lab:2024-05-14"] * 4
+    r = _viscal("import-csv", foreign, "--robot", "robonaut-a", "--map", "session=run",
+                "-o", tmp_path / "mapped.csv")
+    assert r.returncode == 0, r.stderr
+    assert read_set(tmp_path / "mapped.csv").sessions.tolist() == ["run0", "run0", "run1", "run1"]
+    r = _viscal("import-csv", foreign, "--robot", "robonaut-a", "-o", tmp_path / "plain.csv")
+    assert r.returncode == 0 and read_set(tmp_path / "plain.csv").sessions is None
+    r = _viscal("import-csv", foreign, "--robot", "robonaut-a", "--session", "day 1",
+                "-o", tmp_path / "bad.csv")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "--session 'day 1' must be 1 to 64 characters" in r.stderr and "foreign.csv" in r.stderr
+    assert not (tmp_path / "bad.csv").exists()
+    foreign.write_text(foreign.read_text().replace("run1\n", "run 1\n", 1))
+    r = _viscal("import-csv", foreign, "--robot", "robonaut-a", "--map", "session=run",
+                "-o", tmp_path / "bad.csv")
+    assert r.returncode == 2 and "line 4" in r.stderr and "column 'run'" in r.stderr
+    r = _viscal("import-csv", foreign, "--robot", "robonaut-a", "--map", "session=run",
+                "--session", "a", "-o", tmp_path / "bad.csv")
+    assert r.returncode == 2 and "not both" in r.stderr
+
+
+def test_collect_tags_its_run_and_resume_keeps_the_label(tmp_path):
+    from viscal.capture.active import collect
+    from viscal.capture.generate import generate_configs
+    from viscal.errors import RobotError
+    from viscal.robots import load_robot
+    from viscal.sim.robot import SimRobot
+    from viscal.vision.ballfinder import BallFinder
+
+    model = load_robot("robonaut-a")
+    configs = generate_configs(model, 4, np.random.default_rng(5))
+    path = tmp_path / "c.csv"
+    finder = BallFinder(SimRobot().camera, model.fixture.radius, seed_error=0.25)
+    t0 = time.time()
+    with pytest.raises(RobotError, match="stopped answering"):
+        collect(SimRobot(fail_after_frames=2), model, configs, str(path), finder)
+    label = read_set(path).sessions.tolist()
+    assert len(label) == 2 and label[0] == label[1]
+    started = calendar.timegm(time.strptime(label[0], "%Y%m%dT%H%M%SZ"))
+    assert t0 - 1 <= started <= time.time()                  # the run's start, in UTC
+    with pytest.raises(RobotError):
+        collect(SimRobot(fail_after_frames=1), model, configs, str(path), finder, resume=True)
+    prog = collect(SimRobot(), model, configs, str(path), finder, resume=True,
+                   session="regrasped")
+    assert prog.session == "regrasped" and prog.done == 4
+    cs = read_set(path, model.joint_names)
+    assert cs.sessions.tolist() == [label[0]] * 3 + ["regrasped"]
+    assert session_labels(cs)[0] == [label[0], "regrasped"]
+
+
+def test_cli_collect_session_and_bad_label(tmp_path):
+    from viscal.capture.configs import write_configs
+    from viscal.capture.generate import generate_configs
+    from viscal.robots import load_robot
+
+    model = load_robot("robonaut-a")
+    cfg = tmp_path / "c.yaml"
+    write_configs(cfg, model.joint_names, generate_configs(model, 2, np.random.default_rng(3)),
+                  {"robot": model.name})
+    out = tmp_path / "d.csv"
+    r = _viscal("collect", "--robot", "sim:robonaut-a", "--configs", cfg, "-o", out,
+                "--session", "bad label", "--quiet")
+    assert r.returncode == 2 and "session 'bad label' must be" in r.stderr
+    assert "Traceback" not in r.stderr and not out.exists()
+    r = _viscal("collect", "--robot", "sim:robonaut-a", "--configs", cfg, "-o", out,
+                "--session", "board-taped", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert "session board-taped" in r.stdout
+    assert read_set(out).sessions.tolist() == ["board-taped"] * 2
+
+
+def test_observe_tags_its_run(tmp_path):
+    from viscal.capture.passive import observe
+    from viscal.capture.generate import generate_configs
+    from viscal.robots import load_robot
+    from viscal.sim.robot import SimRobot
+    from viscal.vision.ballfinder import BallFinder
+
+    model = load_robot("robonaut-a")
+    r = SimRobot()
+    duration = r.start_teleop(generate_configs(model, 1, np.random.default_rng(5)),
+                              speed=0.5, dwell=3.0)
+    st = observe(r, model, str(tmp_path / "p.csv"),
+                 BallFinder(r.camera, model.fixture.radius, seed_error=0.25), duration + 1.0,
+                 session="teleop:1")
+    cs = read_set(tmp_path / "p.csv")
+    assert st.session == "teleop:1" and len(cs) == 1 and cs.sessions.tolist() == ["teleop:1"]
