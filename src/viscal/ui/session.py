@@ -26,7 +26,7 @@ import numpy as np
 from viscal.capture.active import QUALITY, Progress, collect, measure, remeasure
 from viscal.capture.configs import read_configs
 from viscal.capture.driver import RobotDriver
-from viscal.dataset import SetWriter, read_set, write_set
+from viscal.dataset import SetWriter, read_set, utc_session_label, write_set
 from viscal.errors import DataError, RobotError, ViscalError
 from viscal.kinematics.model import RobotModel
 from viscal.ui.render import Overlay, depth_to_bgr, encode_jpeg, preview_camera, split_view
@@ -314,7 +314,8 @@ class Session:
             self._tick()
             q, stamp, frame, res = measure(self.robot, self.previous, self.finder)
             with SetWriter(path, self.previous.joint_names, {"robot": self.previous.name},
-                           quality_names=QUALITY, resume=True) as w:
+                           quality_names=QUALITY, resume=True,
+                           default_session=utc_session_label()) as w:
                 w.append(q, res.center if res.valid else None, valid=bool(res.valid),
                          reason="" if res.valid else f"{res.reason}: {res.detail}",
                          stamp=stamp, source=f"logged live; {frame.source}",
