@@ -20,23 +20,23 @@ import io
 import math
 import os
 import re
-import time
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import PurePath
 
 import numpy as np
 
 from viscal.errors import DataError, ViscalError
 from viscal.fileio import atomic_write_bytes
+from viscal.sessions import (DEFAULT_SESSION, SESSION_CHARS, SESSION_COLUMN,  # noqa: F401
+                             SESSION_MAX, check_session_label, concat_labels,
+                             file_session_label, session_labels, utc_session_label)
+from viscal.sessions import check_labels as _check_sessions
+from viscal.sessions import label_array as _session_array
 
 SCHEMA_KEY = "viscal-calibration-set"
 SCHEMA_VERSION = "1"
 UNITS = "m, rad"
 FIXED_COLUMNS = ("x", "y", "z", "valid", "reason", "stamp", "source")
-SESSION_COLUMN = "session"  # optional; written after `source` when a set has labels
-SESSION_CHARS = "A-Za-z0-9_.:-"
-SESSION_MAX = 64  # characters in a session label
 MAX_ANGLE = 2 * math.pi + 0.01  # rad; anything larger is taken to be degrees
 MAX_LENGTH = 20.0  # m; a fixture centre further from the eye is taken to be millimetres
 
@@ -46,10 +46,7 @@ _META_KEY = re.compile(r"[A-Za-z_][\w.\-]*\Z")
 _BAD_NAME = re.compile(r'[,"\r\n\0]|\A#|\A\s|\s\Z')
 _LINE_BREAK = re.compile(r"[\r\n\0]")
 _BOOLS = {"1": True, "0": False, "true": True, "false": False}
-_SESSION = re.compile(f"[{SESSION_CHARS}]{{1,{SESSION_MAX}}}\\Z")
-_SESSION_BAD_CHAR = re.compile(f"[^{SESSION_CHARS}]")
-_RESERVED = (*FIXED_COLUMNS, SESSION_COLUMN)
-DEFAULT_SESSION = "default"  # the one session of a set without labels (session_labels)  # names no joint or quality column may take
+_RESERVED = (*FIXED_COLUMNS, SESSION_COLUMN)  # names no joint or quality column may take
 
 
 @dataclass
@@ -149,7 +146,7 @@ class CalibrationSet:
                                         for s in sets]) for q in quality_names},
             meta={k: v for k, v in sets[0].meta.items()
                   if all(s.meta.get(k) == v for s in sets)},
-            sessions=_concat_sessions(sets))
+            sessions=concat_labels(sets))
 
     @classmethod
     def from_arrays(cls, joint_names, joints, measured, valid=None, reason=None, stamp=None,
@@ -217,66 +214,7 @@ def concat_sets(sets: list[CalibrationSet], file_sessions: bool = False) -> Cali
         stamp=np.concatenate([cs.stamp for cs in sets]),
         source=[x for cs in sets for x in cs.source], quality=quality,
         meta=dict(sets[0].meta), path=" + ".join(str(cs.path) for cs in sets),
-        sessions=_concat_sessions(sets, file_sessions))
-
-
-def session_labels(cs: CalibrationSet) -> tuple[list[str], np.ndarray]:
-    """The distinct session labels of ``cs`` in order of first appearance, and for each
-    sample the index (N,) int64 of its label in that list.
-
-    A set without session labels is one session: ``([DEFAULT_SESSION], zeros(N))``
-    (check ``cs.sessions is None`` to tell it from a set that has labels)."""
-    if cs.sessions is None:
-        return [DEFAULT_SESSION], np.zeros(len(cs), dtype=np.int64)
-    labels, first, inverse = np.unique(cs.sessions.astype(str), return_index=True,
-                                       return_inverse=True)
-    order = np.argsort(first, kind="stable")          # sorted position -> appearance rank
-    rank = np.empty(len(order), dtype=np.int64)
-    rank[order] = np.arange(len(order))
-    return [str(labels[k]) for k in order], rank[inverse.reshape(-1)]
-
-
-def check_session_label(label, what: str = "session label", path=None) -> str:
-    """``label`` if it is a valid session label, else a DataError naming ``what``: 1 to
-    SESSION_MAX characters of ``A-Z a-z 0-9 _ . : -``."""
-    if not isinstance(label, str) or not _SESSION.match(label):
-        raise DataError(f"{what} {label!r} must be 1 to {SESSION_MAX} characters of "
-                        f"{SESSION_CHARS}", path=path, column=SESSION_COLUMN)
-    return label
-
-
-def utc_session_label(when: float | None = None) -> str:
-    """The default label of a capture run: its start time (``when``, s since the epoch;
-    default now) in UTC as ``YYYYmmddTHHMMSSZ``."""
-    return time.strftime("%Y%m%dT%H%M%SZ", time.gmtime(time.time() if when is None else when))
-
-
-def file_session_label(path) -> str:
-    """A session label made from a file name: its stem with every character that a label
-    may not hold replaced by ``_``, cut to SESSION_MAX; ``set`` without a name."""
-    stem = PurePath(os.fspath(path)).stem if path else ""
-    return _SESSION_BAD_CHAR.sub("_", stem)[:SESSION_MAX] or "set"
-
-
-def _concat_sessions(sets, file_sessions: bool = False) -> np.ndarray | None:
-    """The labels of concatenated sets: sets without labels get a unique one from their
-    file (see concat_sets); None when no set has labels and file_sessions is False."""
-    if not file_sessions and all(cs.sessions is None for cs in sets):
-        return None
-    used = {str(x) for cs in sets if cs.sessions is not None for x in cs.sessions}
-    parts = []
-    for cs in sets:
-        if cs.sessions is not None:
-            parts.append(cs.sessions)
-            continue
-        base = file_session_label(cs.path)
-        label, k = base, 2
-        while label in used:
-            suffix = f"-{k}"
-            label, k = base[:SESSION_MAX - len(suffix)] + suffix, k + 1
-        used.add(label)
-        parts.append(np.full(len(cs), label, dtype=object))
-    return np.concatenate(parts).astype(object) if parts else None
+        sessions=concat_labels(sets, file_sessions))
 
 
 def write_set(path, cs: CalibrationSet) -> None:
@@ -474,15 +412,6 @@ def _assemble(joint_names, joints, measured, valid, reason, stamp, source, quali
         sessions=None if sessions is None else _session_array(sessions, n))
 
 
-def _session_array(sessions, n: int) -> np.ndarray:
-    """Labels as an (N,) object array; a single str is repeated for every sample."""
-    if isinstance(sessions, str):
-        return np.full(n, sessions, dtype=object)
-    out = np.empty(len(sessions), dtype=object)
-    out[:] = list(sessions)
-    return out
-
-
 def _check_names(joint_names, quality_names, path) -> None:
     if not joint_names:
         raise DataError("a calibration set needs at least one joint column", path=path)
@@ -522,21 +451,6 @@ def _check_form(cs: CalibrationSet) -> None:
             raise DataError(f"sessions has shape {np.shape(cs.sessions)}, expected {(n,)}",
                             path=cs.path, column=SESSION_COLUMN)
         _check_sessions(cs.sessions, cs.path)
-
-
-def _check_sessions(labels, path, lines=None, offset: int = 0) -> None:
-    """Every label is 1 to SESSION_MAX characters of SESSION_CHARS; the first bad one is
-    a DataError naming its file line (``lines``) or sample index. Each distinct label is
-    checked once, so a long set of a few sessions costs one pass of hashing."""
-    bad = {x for x in set(labels) if not isinstance(x, str) or not _SESSION.match(x)}
-    if not bad:
-        return
-    i = next(i for i, x in enumerate(labels) if x in bad)
-    message = (f"session label {labels[i]!r} must be 1 to {SESSION_MAX} characters of "
-               f"{SESSION_CHARS}")
-    if lines is None:
-        raise DataError(f"sample {offset + i}: {message}", path=path, column=SESSION_COLUMN)
-    raise DataError(message, path=path, line=int(lines[i]), column=SESSION_COLUMN)
 
 
 def _check_values(cs: CalibrationSet, lines=None, offset: int = 0) -> None:
