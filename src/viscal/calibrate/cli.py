@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import sys
 
 import numpy as np
@@ -43,9 +44,42 @@ def _test_stats(model, res, cs):
     return before, after
 
 
+def _row_line(path: str, row: int) -> int | None:
+    """The file line of data row ``row`` (from 0) of a calibration-set file: one row per
+    line after the ``#`` metadata and the header."""
+    try:
+        with open(path, encoding="utf-8-sig") as fh:
+            for k, line in enumerate(fh, start=1):
+                if line.strip() and not line.lstrip().startswith("#"):
+                    return k + 1 + row
+    except OSError:
+        return None
+    return None
+
+
+def _calibrate_sets(model, data, sets, paths, mode, sel, opts, per_session):
+    """calibrate_set, with a per-session error pointed at the file and line of the
+    session's first sample."""
+    try:
+        return calibrate_set(model, data, mode, sel, opts, per_session=per_session)
+    except CalibrationError as exc:
+        m = re.search(r"first at sample (\d+)", exc.detail)
+        if exc.column != "session" or not m:
+            raise
+        row = int(m.group(1))
+        for cs, path in zip(sets, paths):
+            if row < len(cs):
+                raise CalibrationError(exc.detail, path=path, line=_row_line(path, row),
+                                       column="session") from None
+            row -= len(cs)
+        raise
+
+
 def run_calibrate(args) -> int:
     model = _model(args)
-    data = concat_sets([read_set(path, model.joint_names) for path in args.data])
+    per_session = tuple(_csv_list(args.per_session))
+    sets = [read_set(path, model.joint_names) for path in args.data]
+    data = concat_sets(sets, file_sessions=bool(per_session))
     data_path = " + ".join(args.data)
     test = None
     if args.test and args.holdout:
@@ -54,6 +88,7 @@ def run_calibrate(args) -> int:
         if not 0 < args.holdout < 1:
             raise CalibrationError(f"--holdout must be a fraction in (0, 1), got {args.holdout}")
         data, test = train_test_split(data, args.holdout, seed=args.seed)
+        sets = []  # rows no longer map to the files' lines
     elif args.test:
         test = read_set(args.test, model.joint_names)
     free, fixed, ties = _csv_list(args.free), _csv_list(args.fixed), list(args.tie or [])
@@ -66,8 +101,7 @@ def run_calibrate(args) -> int:
                    prior_files=tuple(args.priors or ()), folds=args.folds)
     if args.no_priors and args.priors:
         raise CalibrationError("give either --priors or --no-priors, not both")
-    per_session = tuple(_csv_list(args.per_session))
-    res = calibrate_set(model, data, args.mode, sel, opts, per_session=per_session)
+    res = _calibrate_sets(model, data, sets, args.data, args.mode, sel, opts, per_session)
     tb = ta = None
     if test is not None:
         tb, ta = _test_stats(model, res, test)

@@ -124,19 +124,20 @@ def plan(model: RobotModel, sel: Selection, sessions, per_session, n: int) -> Pl
 
 
 def check_counts(plan_: Plan, width: int, ids=None) -> None:
-    """Every session must have at least as many equations as its mount has parameters;
-    the error names the session and its first sample (an index into ``ids`` if given)."""
+    """Every session must have at least as many samples as its mount has parameters (a
+    mount fitted to fewer could not be told from noise, even with a pose per sample); the
+    error names the session and its first sample (an index into ``ids`` if given)."""
     if not plan_.active:
         return
     n_mount = len(plan_.mounts)
     counts = np.bincount(plan_.index, minlength=len(plan_.labels))
     for s, (lab, c) in enumerate(zip(plan_.labels, counts)):
-        if c * width < n_mount:
+        if c < n_mount:
             first = int(np.flatnonzero(plan_.index == s)[0])
             row = int(ids[first]) if ids is not None else first
             raise CalibrationError(
-                f"session {lab!r} (first at sample {row}) has {c} sample(s), {c * width} "
-                f"equations: fewer than the {n_mount} parameters of its own mount",
+                f"session {lab!r} (first at sample {row}) has {c} sample(s), fewer than the "
+                f"{n_mount} parameters of its own mount",
                 column="session")
 
 
