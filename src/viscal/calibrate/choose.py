@@ -60,10 +60,15 @@ def complete(model, data, sel: Selection, opts, plan, fit):
         if keep and tuple(keep) not in seen:
             seen.add(tuple(keep))
             rungs.append((name, sel.restrict(keep)))
+    # identifiability at the prior is judged at the same points for every rung: the
+    # Jacobians of the widest one, computed once
+    from viscal.calibrate.engine import _sigmas, generic_jacobians
+    widest = plan.layout(model, sel, model.values, _sigmas(model, opts))
+    generic = (widest.names, generic_jacobians(model, data, widest, widest.prior, opts.seed))
     results, start = [], None
     for k, (name, s) in enumerate(rungs):
         try:
-            res = fit(model, data, s, opts, plan, "complete", start=start)
+            res = fit(model, data, s, opts, plan, "complete", start=start, generic=generic)
         except CalibrationError:
             if k == 0:
                 raise

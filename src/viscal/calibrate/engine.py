@@ -284,29 +284,44 @@ def _noise(prob: Problem, x: np.ndarray) -> float:
     return max(math.sqrt(float(r @ r) / max(len(r) - dof, 1.0)), 1e-12)
 
 
-def identifiable(model, data, layout, names, center, priority, seed=0):
-    """Generic identifiability of ``layout``'s free parameters around ``center`` (the
-    free vector): kept indices and dependences (see :func:`identify.identifiable`).
+def generic_jacobians(model, data, layout, center, seed=0) -> list[np.ndarray]:
+    """Jacobians of ``layout``'s free parameters at the points where identifiability is
+    judged: three perturbations of the free *mount* parameters (camera and target, by
+    their default prior sigma: centimetres and degrees) around ``center``, or ``center``
+    alone when no mount is free.
 
-    The points are perturbations of the free *mount* parameters (camera and target, by
-    their default prior sigma: centimetres and degrees): where the user's frame puts the
-    target or the camera is arbitrary, and an unlucky choice (the target frame's origin
-    on the wrist axes) must not decide what the data can determine. Small corrections
-    (offsets, origin corrections) are not perturbed: they are near zero on the real robot,
-    and the redundancies they have there (a joint's origin yaw and its offset) are real."""
-    groups = [model.infos[model.index[n.split("@")[0]]].group for n in names]
+    Where the user's frame puts the target or the camera is arbitrary, and an unlucky choice
+    (the target frame's origin on the wrist axes) must not decide what the data can
+    determine. Small corrections (offsets, origin corrections) are not perturbed: they are
+    near zero on the real robot, and the redundancies they have there (a joint's origin yaw
+    and its offset) are real."""
+    groups = [model.infos[model.index[n.split("@")[0]]].group for n in layout.names]
     mounts = np.array([k for k, g in enumerate(groups) if g in ("camera", "target")], dtype=int)
     prob = Problem(model, layout, data)
     if not len(mounts):
-        return identify.identifiable(prob.jacobian(center), names, priority)
+        return [prob.jacobian(center)]
     pts = identify.generic_points(center, layout.sigma_generic, mounts, 3, seed)
-    return identify.identifiable([prob.jacobian(p) for p in pts], names, priority)
+    return [prob.jacobian(p) for p in pts]
+
+
+def identifiable(model, data, layout, names, center, priority, seed=0, cached=None):
+    """Generic identifiability of ``layout``'s free parameters around ``center`` (the free
+    vector): kept indices and dependences (see :func:`identify.identifiable`). ``cached``:
+    (names, Jacobians) of a wider layout at the same points, whose columns are taken."""
+    if cached is not None:
+        pos = {n: k for k, n in enumerate(cached[0])}
+        cols = [pos[n] for n in layout.names]
+        jacs = [j[:, cols] for j in cached[1]]
+    else:
+        jacs = generic_jacobians(model, data, layout, center, seed)
+    return identify.identifiable(jacs, names, priority)
 
 
 def fit(model: RobotModel, data: Data, sel: Selection, opts: Options, plan, mode: str,
-        start: np.ndarray | None = None) -> CalibrationResult:
+        start: np.ndarray | None = None, generic=None) -> CalibrationResult:
     """One calibration of selection ``sel`` (steps 1-5 of the module doc); ``start`` is a
-    full parameter vector to start from (default: the prior)."""
+    full parameter vector to start from (default: the prior); ``generic``: (names,
+    Jacobians) at the prior's generic points of a layout that contains this one's."""
     from viscal.calibrate import crossval
 
     prior = model.values.copy()
@@ -314,7 +329,8 @@ def fit(model: RobotModel, data: Data, sel: Selection, opts: Options, plan, mode
     full = plan.layout(model, sel, prior, sigma)
     x_start = full.prior.copy() if start is None else plan.layout(model, sel, start, sigma).prior
     priority = plan.priority(sel)
-    kept, dependent = identifiable(model, data, full, full.names, x_start, priority, opts.seed)
+    kept, dependent = identifiable(model, data, full, full.names, full.prior, priority,
+                                   opts.seed, generic)
     held = {d.name: d.reason() for d in dependent}
     cur = full.restrict(kept)
     n_eq = data.width * len(data.q)
@@ -332,11 +348,21 @@ def fit(model: RobotModel, data: Data, sel: Selection, opts: Options, plan, mode
         x, mask, weighted = _fit_and_reject(model, data, cur, x, mask, opts, state, weighted)
         if not opts.priors:
             x, cur = _hold_weak(model, data, cur, x, mask, opts, state, held)
-        # 4. identifiability again, around the solution, with the same rule
+        # 4. identifiability again, around the solution, with the same rule: first at the
+        # solution itself (one Jacobian); only if that disagrees, at its generic points
         center = full.embed(cur, x)
-        kept2, dep2 = identifiable(model, data, full, full.names, center, priority, opts.seed + 1)
-        names2 = [full.names[k] for k in kept2 if full.names[k] not in held or
-                  "poorly observable" not in held[full.names[k]]]
+
+        def again(jac_or_none):
+            if jac_or_none is None:
+                k2, d2 = identifiable(model, data, full, full.names, center, priority, opts.seed + 1)
+            else:
+                k2, d2 = identify.identifiable(jac_or_none, full.names, priority)
+            return [full.names[k] for k in k2 if full.names[k] not in held or
+                    "poorly observable" not in held[full.names[k]]], d2
+
+        names2, dep2 = again(Problem(model, full, data).jacobian(center))
+        if set(names2) != set(cur.names):
+            names2, dep2 = again(None)
         if set(names2) == set(cur.names):
             break
         held = {k: v for k, v in held.items() if "poorly observable" in v}

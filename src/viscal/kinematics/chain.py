@@ -75,37 +75,57 @@ def forward(ops: list[Op], params: np.ndarray, q: np.ndarray,
     applies every operation in order. With ``keep`` the axis and origin of every operation
     are recorded (needed for Jacobians); ``keep`` may instead list the (increasing) indices
     of the operations to record, in which case ``Frames.axis``/``origin`` hold only those.
-    The frame's rotation is kept as three (N, 3)
-    column arrays, so an operation whose value is the same for every sample costs two
-    scaled additions, and a zero rotation or translation (an origin correction at its
-    nominal zero) nothing."""
+
+    Operations whose value is the same for every sample (constants, parameters) are
+    composed into one pending 3x3 rotation and translation -- scalar arithmetic -- and
+    applied to the (N, ...) frames only where a joint moves (its value differs per sample)
+    or at the end; a recorded operation inside such a run costs two (N, 3) products. The
+    number of array operations is then set by the joints, not by the dozens of constant
+    origin and correction operations between them."""
     n = q.shape[0]
     r0 = np.eye(3) if rot0 is None else np.asarray(rot0, dtype=float)
-    cols = [np.repeat(r0[:, k][None, :], n, axis=0) for k in range(3)]
+    rot = np.repeat(r0[None, :, :], n, axis=0)
     pos = np.zeros((n, 3)) if pos0 is None else np.repeat(np.asarray(pos0, float)[None, :], n, axis=0)
     if keep is True:
         keep = list(range(len(ops)))
     slot = {k: r for r, k in enumerate(keep or [])}
     axis = np.empty((n, len(slot), 3)) if slot else None
     origin = np.empty((n, len(slot), 3)) if slot else None
+    rp, tp = np.eye(3), np.zeros(3)  # pending constant transform, applied after (rot, pos)
+    pending = False
     for k, (op, v) in enumerate(zip(ops, op_values(ops, params, q))):
         a = op.axis
-        if op.kind == "r" and not (isinstance(v, float) and v == 0.0):
-            i, j = (a + 1) % 3, (a + 2) % 3
-            if isinstance(v, float):
-                c, s = np.cos(v), np.sin(v)
-            else:
+        if isinstance(v, float):
+            if v != 0.0:
+                if op.kind == "r":
+                    rp = rp @ rotation_matrix(a, v)
+                else:
+                    tp = tp + v * rp[:, a]
+                pending = True
+        else:
+            if pending:
+                pos = pos + rot @ tp
+                rot = rot @ rp
+                rp, tp, pending = np.eye(3), np.zeros(3), False
+            if op.kind == "r":
+                i, j = (a + 1) % 3, (a + 2) % 3
                 c, s = np.cos(v)[:, None], np.sin(v)[:, None]
-            ci, cj = cols[i], cols[j]
-            cols[i] = c * ci + s * cj
-            cols[j] = c * cj - s * ci
-        elif op.kind == "t" and not (isinstance(v, float) and v == 0.0):
-            pos = pos + (v if isinstance(v, float) else v[:, None]) * cols[a]
+                ci, cj = rot[:, :, i].copy(), rot[:, :, j].copy()
+                rot[:, :, i] = c * ci + s * cj
+                rot[:, :, j] = c * cj - s * ci
+            else:
+                pos = pos + v[:, None] * rot[:, :, a]
         r = slot.get(k)
         if r is not None:
-            axis[:, r] = cols[a]
-            origin[:, r] = pos
-    rot = np.stack(cols, axis=2)
+            if pending:
+                axis[:, r] = rot @ rp[:, a]
+                origin[:, r] = pos + rot @ tp
+            else:
+                axis[:, r] = rot[:, :, a]
+                origin[:, r] = pos
+    if pending:
+        pos = pos + rot @ tp
+        rot = rot @ rp
     return Frames(rot=rot, pos=pos, axis=axis, origin=origin)
 
 

@@ -338,12 +338,17 @@ class RobotModel:
             if orientation:
                 is_rot = np.array([op.kind == "r" for op in ops])
                 w_ops = sign * (rot_t @ np.swapaxes(frames.axis, 1, 2)) * is_rot
+            # operation -> parameter column as one matrix product (N*3, K) @ (K, C)
+            to_col = np.zeros((len(ops), len(cols)))
             for k, op in enumerate(ops):
                 c = col_of.get(op.param)
                 if c is not None:
-                    jp[:, :, c] += j_ops[:, :, k]
-                    if orientation:
-                        jr[:, :, c] += w_ops[:, :, k]
+                    to_col[k, c] += 1.0
+            if to_col.any():
+                jp += (j_ops.reshape(-1, len(ops)) @ to_col).reshape(jp.shape)
+                if orientation:
+                    jr += (w_ops.reshape(-1, len(ops)) @ to_col).reshape(jr.shape)
+            for k, op in enumerate(ops):
                 if jq is not None and op.joint is not None:
                     jq[:, :, op.joint] += op.scale * j_ops[:, :, k]
                 c = comp_of.get(op.joint)
