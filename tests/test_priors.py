@@ -151,7 +151,7 @@ def test_complete_mode_climbs_only_when_it_predicts_better(robot):
     truth = drift_offsets(robot, 0, 3)
     q, y = _data(truth, 80, 0.01, 6)
     res = calibrate(robot, q, y, "complete")
-    assert [r["level"] for r in res.levels] == ["offsets+mounts", "+base", "complete"]
+    assert [r["level"] for r in res.levels] == ["offsets+mounts", "complete"]  # no vision group
     chosen = [r for r in res.levels if r["chosen"]]
     assert len(chosen) == 1
     # an as-built robot (Table II lengths): the geometry pays and is chosen

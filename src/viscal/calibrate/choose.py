@@ -9,8 +9,11 @@ sets --
 1. ``offsets+mounts``: joint offsets, camera and target mounting (FIGAROH's joint-offset
    level, the paper's daily calibration plus the mounts);
 2. ``+vision``: and the camera's measurement strain (where the model has one);
-3. ``+base``: and the chains' base transforms;
-4. ``complete``: every parameter (origin corrections / DH geometry, compliance, ...)
+3. ``complete``: every parameter (base transforms, origin corrections / DH geometry,
+   compliance, ...)
+
+(A rung with the base transforms alone never predicted better on the TIAGo data or the
+simulated Robonaut: a base correction is mostly a mount correction.)
 
 -- each warm-started from the one before, predicts each one's held-out error by
 cross-validation over workspace regions (:mod:`viscal.calibrate.crossval`: configurations
@@ -31,7 +34,6 @@ from viscal.errors import CalibrationError
 
 LADDER = (("offsets+mounts", {"offsets", "camera", "target"}),
           ("+vision", {"offsets", "camera", "target", "vision"}),
-          ("+base", {"offsets", "camera", "target", "vision", "base"}),
           ("complete", None))
 
 
@@ -65,16 +67,17 @@ def complete(model, data, sel: Selection, opts, plan, fit):
     from viscal.calibrate.engine import _sigmas, generic_jacobians
     widest = plan.layout(model, sel, model.values, _sigmas(model, opts))
     generic = (widest.names, generic_jacobians(model, data, widest, widest.prior, opts.seed))
-    results, start = [], None
+    results, start, noise = [], None, None
     for k, (name, s) in enumerate(rungs):
         try:
-            res = fit(model, data, s, opts, plan, "complete", start=start, generic=generic)
+            res = fit(model, data, s, opts, plan, "complete", start=start, generic=generic,
+                      noise=noise)
         except CalibrationError:
             if k == 0:
                 raise
             break  # too few samples for the richer sets: the ladder stops here
         results.append((name, res))
-        start = res.model.values
+        start, noise = res.model.values, res.noise
     chosen = 0
     table = []
     for k, (name, res) in enumerate(results):

@@ -318,10 +318,12 @@ def identifiable(model, data, layout, names, center, priority, seed=0, cached=No
 
 
 def fit(model: RobotModel, data: Data, sel: Selection, opts: Options, plan, mode: str,
-        start: np.ndarray | None = None, generic=None) -> CalibrationResult:
+        start: np.ndarray | None = None, generic=None,
+        noise: float | None = None) -> CalibrationResult:
     """One calibration of selection ``sel`` (steps 1-5 of the module doc); ``start`` is a
     full parameter vector to start from (default: the prior); ``generic``: (names,
-    Jacobians) at the prior's generic points of a layout that contains this one's."""
+    Jacobians) at the prior's generic points of a layout that contains this one's;
+    ``noise``: the measurement noise to assume first (default ``opts.noise_guess``)."""
     from viscal.calibrate import crossval
 
     prior = model.values.copy()
@@ -342,7 +344,8 @@ def fit(model: RobotModel, data: Data, sel: Selection, opts: Options, plan, mode
     x = x_start[kept]
     mask = np.ones(len(data.q), dtype=bool)
     state = {"rejected": {}, "message": "", "nfev": 0,
-             "noise": opts.noise_guess if opts.priors else None}
+             "noise": (noise if noise and math.isfinite(noise) else opts.noise_guess)
+             if opts.priors else None}
     weighted = data.rot is None or opts.rotation_weight is not None
     for _ in range(3):
         x, mask, weighted = _fit_and_reject(model, data, cur, x, mask, opts, state, weighted)

@@ -4,10 +4,10 @@ Every element of a chain (a Denavit-Hartenberg joint in standard or modified con
 with optional Hayati beta, a fixed rigid transform, a URDF joint) expands into a sequence of
 *elementary operations*: a rotation about, or a translation along, one local axis (x, y, z)
 by a value that is a named model parameter, a constant, or a parameter plus a joint
-variable. Right-multiplying a frame by an elementary operation only mixes two columns of
-its rotation (or adds a multiple of one column to its origin), so forward kinematics over
-N configurations costs a handful of (N, 3) array operations per operation, with no 4x4
-matrix products and no Python loop over samples.
+variable. Operations whose value is the same for every sample compose into one 3x3
+rotation and translation in scalar arithmetic; only a joint's motion touches the (N, ...)
+frames (two of its rotation's columns mix), so forward kinematics over N configurations
+costs a handful of array operations per joint, with no Python loop over samples.
 
 Because every elementary operation is a rotation about, or translation along, an axis of
 the frame it leaves behind, the derivative of any point carried by the chain with respect
@@ -89,10 +89,11 @@ def forward(ops: list[Op], params: np.ndarray, q: np.ndarray,
     if keep is True:
         keep = list(range(len(ops)))
     slot = {k: r for r, k in enumerate(keep or [])}
-    axis = np.empty((n, len(slot), 3)) if slot else None
-    origin = np.empty((n, len(slot), 3)) if slot else None
     rp, tp = np.eye(3), np.zeros(3)  # pending constant transform, applied after (rot, pos)
     pending = False
+    states: list[tuple[np.ndarray, np.ndarray]] = [(rot, pos)]
+    # per recorded operation: (state, its axis and origin in that state's frame)
+    records: list[tuple[int, np.ndarray, np.ndarray]] = []
     for k, (op, v) in enumerate(zip(ops, op_values(ops, params, q))):
         a = op.axis
         if isinstance(v, float):
@@ -110,22 +111,32 @@ def forward(ops: list[Op], params: np.ndarray, q: np.ndarray,
             if op.kind == "r":
                 i, j = (a + 1) % 3, (a + 2) % 3
                 c, s = np.cos(v)[:, None], np.sin(v)[:, None]
-                ci, cj = rot[:, :, i].copy(), rot[:, :, j].copy()
+                ci, cj = rot[:, :, i], rot[:, :, j]
+                rot = rot.copy()
                 rot[:, :, i] = c * ci + s * cj
                 rot[:, :, j] = c * cj - s * ci
             else:
                 pos = pos + v[:, None] * rot[:, :, a]
-        r = slot.get(k)
-        if r is not None:
-            if pending:
-                axis[:, r] = rot @ rp[:, a]
-                origin[:, r] = pos + rot @ tp
-            else:
-                axis[:, r] = rot[:, :, a]
-                origin[:, r] = pos
+            states.append((rot, pos))
+        if k in slot:
+            records.append((len(states) - 1, rp[:, a].copy(), tp.copy()))
     if pending:
         pos = pos + rot @ tp
         rot = rot @ rp
+    axis = origin = None
+    if slot:
+        axis = np.empty((n, len(slot), 3))
+        origin = np.empty((n, len(slot), 3))
+        st = np.array([r[0] for r in records])
+        vs = np.array([r[1] for r in records])
+        ts = np.array([r[2] for r in records])
+        for s_idx in np.unique(st):
+            rows = np.flatnonzero(st == s_idx)
+            r_s, p_s = states[s_idx]
+            both = (r_s.reshape(-1, 3) @ np.hstack([vs[rows].T, ts[rows].T])).reshape(n, 3, -1)
+            m = len(rows)
+            axis[:, rows] = np.swapaxes(both[:, :, :m], 1, 2)
+            origin[:, rows] = p_s[:, None, :] + np.swapaxes(both[:, :, m:], 1, 2)
     return Frames(rot=rot, pos=pos, axis=axis, origin=origin)
 
 
