@@ -41,6 +41,7 @@ from viscal.errors import CalibrationError  # noqa: E402
 from viscal.robots.urdf import model_from_urdf  # noqa: E402
 
 _CACHE = {}
+RULE = "both"  # complete mode's choice rule (--rule)
 
 
 def _load():
@@ -87,7 +88,7 @@ def run_draw(args) -> dict:
             mode = "custom" if level == "a" else "complete"
             sel = select(model, mode, free=["offsets", "camera", "target"] if level == "a" else None)
             try:
-                res = calibrate_set(model, tr, mode, sel, Options(priors=priors))
+                res = calibrate_set(model, tr, mode, sel, Options(priors=priors, choose_by=RULE))
                 row[key] = rms_error(res.model, te)
                 row[key + ":free"] = res.n_free
                 if level == "complete":
@@ -125,7 +126,11 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--kinds", default=None, help="comma list of sizes and 'clusters'")
+    ap.add_argument("--rule", default="both", choices=("both", "regions"),
+                    help="complete mode's choice rule (Options.choose_by)")
     args = ap.parse_args()
+    global RULE
+    RULE = args.rule
     kinds = (args.kinds or f"{args.sizes},clusters").split(",")
     print("| draw | n | a (median mm) | complete | complete - a: median / worst | priors - none, a: "
           "median / worst | priors - none, complete | a, no priors | complete, no priors | "

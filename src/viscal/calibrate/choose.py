@@ -16,11 +16,12 @@ sets --
 simulated Robonaut: a base correction is mostly a mount correction.)
 
 -- each warm-started from the one before, predicts each one's held-out error by
-cross-validation over workspace regions (:mod:`viscal.calibrate.crossval`: configurations
-unlike the training ones, the harder test), and moves up a rung only if the richer set
-predicts better by more than the noise of that prediction:
-one standard error of the paired per-sample difference of squared errors. A richer
-result that cannot be told apart from a simpler one is not taken.
+cross-validation (:mod:`viscal.calibrate.crossval`: random folds, and workspace regions
+unlike the training, the harder test), and moves up a rung only as :func:`_climbs`
+allows: better than the noise of that prediction (one standard error of the paired
+per-sample difference of squared errors) on new configurations, and not measurably worse
+on regions it has not seen. A richer result that cannot be told apart from a simpler one
+is not taken.
 """
 
 from __future__ import annotations
@@ -52,6 +53,24 @@ def _regions(res) -> dict | None:
     return (res.predicted or {}).get("regions")
 
 
+def _climbs(rich, simple, rule: str, row: dict) -> bool:
+    """Whether the richer result is taken over the simpler one under ``rule`` (recording
+    the gains and their standard errors in ``row``):
+
+    * ``regions``: it predicts workspace regions unlike the training better by > 1 SE;
+    * ``both`` (default): it predicts new configurations like the training ones (random
+      folds) better by > 1 SE, *and* regions unlike the training not worse by > 1 SE --
+      better where the robot will work, not measurably worse where it has not been."""
+    if not (rich.predicted and simple.predicted and _regions(rich) and _regions(simple)):
+        return False
+    up_r, gain_r, se_r = _better(_regions(rich)["per_sample"], _regions(simple)["per_sample"])
+    up, gain, se = _better(rich.predicted["per_sample"], simple.predicted["per_sample"])
+    row.update(gain_m2=gain, se_m2=se, regions_gain_m2=gain_r, regions_se_m2=se_r)
+    if rule == "regions":
+        return up_r
+    return up and not gain_r < -se_r
+
+
 def complete(model, data, sel: Selection, opts, plan, fit):
     """The complete-mode result: the rung of :data:`LADDER` chosen by predicted held-out
     error, with the table of every rung in ``levels``."""
@@ -81,16 +100,13 @@ def complete(model, data, sel: Selection, opts, plan, fit):
     chosen = 0
     table = []
     for k, (name, res) in enumerate(results):
-        reg = _regions(res)
         row = {"level": name, "n_free": res.n_free, "train_rms": res.after_inliers["rms"],
                "predicted_rms": (res.predicted or {}).get("rms", math.nan),
-               "predicted_regions_rms": (reg or {}).get("rms", math.nan),
-               "gain_m2": math.nan, "se_m2": math.nan}
-        if k > 0 and reg and _regions(results[chosen][1]):
-            up, gain, se = _better(reg["per_sample"], _regions(results[chosen][1])["per_sample"])
-            row.update(gain_m2=gain, se_m2=se)
-            if up:
-                chosen = k
+               "predicted_regions_rms": (_regions(res) or {}).get("rms", math.nan),
+               "gain_m2": math.nan, "se_m2": math.nan,
+               "regions_gain_m2": math.nan, "regions_se_m2": math.nan}
+        if k > 0 and _climbs(res, results[chosen][1], opts.choose_by, row):
+            chosen = k
         table.append(row)
     for k, row in enumerate(table):
         row["chosen"] = k == chosen

@@ -64,7 +64,8 @@ class Options:
     held at its prior value. ``noise_guess`` (m) is the measurement noise assumed for the
     first fit, before the data give theirs. ``folds``: the k of the cross-validation that
     predicts the held-out error (0: none); ``choose``: complete mode picks its parameter
-    set by that prediction."""
+    set by that prediction, ``choose_by`` the rule (:func:`viscal.calibrate.choose._climbs`:
+    'both' or the more conservative 'regions')."""
 
     solver: str = "lm"
     loss: str = "linear"
@@ -79,6 +80,7 @@ class Options:
     noise_guess: float = 0.01
     folds: int = 3
     choose: bool = True
+    choose_by: str = "both"
     max_nfev: int | None = None
     nm_restarts: int = 3
     nm_maxfev: int = 20000
@@ -97,6 +99,8 @@ class Options:
         if self.solver == "nelder-mead" and self.loss != "linear":
             raise CalibrationError("the Nelder-Mead reference solver minimises the sum of "
                                    "distances; it takes no robust loss")
+        if self.choose_by not in ("both", "regions"):
+            raise CalibrationError(f"choose_by must be 'both' or 'regions', not {self.choose_by!r}")
         if self.folds < 0 or self.folds == 1:
             raise CalibrationError(f"folds must be 0 (none) or at least 2, got {self.folds}")
 
