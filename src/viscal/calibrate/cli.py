@@ -33,6 +33,21 @@ def _test_stats(model, calibrated, cs):
     return stats(distances(model, q, y)), stats(distances(calibrated, q, y))
 
 
+def _gated(model, data, args, sel, opts):
+    """The calibration with its sanity gates (viscal.calibrate.gates); notes and, with
+    --force, the failed gates go to stderr as one line each."""
+    from viscal.calibrate.gates import calibrate_checked
+
+    def say(kind, text):
+        print(f"viscal calibrate: {kind}: {text}", file=sys.stderr)
+
+    res, warnings = calibrate_checked(model, data, args.mode, sel, opts, force=args.force,
+                                      note=lambda text: say("note", text))
+    for w in warnings:
+        say("warning", f"{w.message} (--force: calibrated anyway)")
+    return res
+
+
 def run_calibrate(args) -> int:
     model = _model(args)
     data = concat_sets([read_set(path, model.joint_names) for path in args.data])
@@ -53,7 +68,7 @@ def run_calibrate(args) -> int:
     sel = select(model, args.mode, free=free, fixed=fixed, ties=ties)
     opts = Options(solver=args.solver, loss=args.loss, reject=not args.no_reject,
                    reject_k=args.reject_k, seed=args.seed)
-    res = calibrate_set(model, data, args.mode, sel, opts)
+    res = _gated(model, data, args, sel, opts)
     tb = ta = None
     if test is not None:
         tb, ta = _test_stats(model, res.model, test)
@@ -119,6 +134,10 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the holdout split and restarts")
     p.add_argument("-o", "--output", help="write the calibrated model (YAML) here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--force", action="store_true",
+                   help="calibrate even when a sanity gate refuses the data or the result "
+                        "(units, swapped columns, repeated configurations, condition number, "
+                        "residual, nothing estimable); the failures become warnings")
     add_report_option(p)
     p.set_defaults(func=run_calibrate)
 
