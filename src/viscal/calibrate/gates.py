@@ -129,9 +129,10 @@ def check_columns(predicted: np.ndarray, measured: np.ndarray) -> Finding | None
 
 def check_configurations(q: np.ndarray, n_params: int, width: int = 3,
                          when: str = "to estimate") -> Finding | None:
-    """More independent equations (``width`` per distinct configuration) than parameters?"""
+    """More independent equations (``width`` per distinct configuration) than parameters?
+    Without repeats the engine's own count of samples applies (and its error)."""
     n = distinct_configurations(q)
-    if n_params == 0 or width * n > n_params:
+    if n_params == 0 or width * n > n_params or n == len(q):
         return None
     plural = "" if n == 1 else "s"
     return Finding("configurations",
