@@ -14,36 +14,62 @@ import sys
 from viscal import __version__
 from viscal.errors import ViscalError
 
-# Modules whose ``register(subparsers)`` adds sub-commands, in help order.
-_COMMAND_MODULES = [
-    "viscal.demo",
-    "viscal.sim.cli",
-    "viscal.capture.cli",
-    "viscal.calibrate.cli",
-    "viscal.robots.cli",
-    "viscal.plan.cli",
-    "viscal.study.cli",
-    "viscal.vision.cli",
-    "viscal.ui.cli",
-    "viscal.report.cli",
-]
+# Every command: (module whose ``register(subparsers)`` adds it, its one-line help), in help
+# order. Only the module of the command being run is imported, so that start-up and
+# ``--help`` do not pay for numpy, scipy and OpenCV (tests/test_startup.py checks that this
+# table agrees with what the modules register).
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("viscal.demo_cli", "the paper's workflow on a simulated Robonaut"),
+    "simulate": ("viscal.sim.cli", "simulate a calibration set (kinematic simulator)"),
+    "collect": ("viscal.capture.cli", "drive the robot through prerecorded configurations"),
+    "observe": ("viscal.capture.cli", "log samples while something else moves the robot"),
+    "remeasure": ("viscal.capture.cli",
+                  "drive to one sample's configuration and measure it again"),
+    "import-csv": ("viscal.capture.cli", "a foreign CSV table as a calibration set"),
+    "ingest": ("viscal.capture.cli", "a ROS 1 / ROS 2 bag as a calibration set"),
+    "configs": ("viscal.capture.cli", "prerecorded configuration sets"),
+    "calibrate": ("viscal.calibrate.cli",
+                  "estimate kinematic parameters from a calibration set"),
+    "evaluate": ("viscal.calibrate.cli", "distance errors of a model on a calibration set"),
+    "model": ("viscal.robots.cli", "show or export a robot model"),
+    "plan": ("viscal.plan.cli", "plan calibration configurations (optimal design)"),
+    "study": ("viscal.study.cli",
+              "Monte-Carlo study: error against the number of configurations"),
+    "find-ball": ("viscal.vision.cli",
+                  "locate the spherical fixture in a depth image (BallFinder)"),
+    "serve": ("viscal.ui.cli", "the live, summary and review pages (local web server)"),
+    "report": ("viscal.report.cli", "calibrate a set and write an HTML report with figures"),
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _command_in(argv: list[str]) -> str | None:
+    """The command named in ``argv``: its first word that is not an option."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def build_parser(command: str | None = "*") -> argparse.ArgumentParser:
+    """The parser with the full sub-parser of ``command``'s module (every module's with
+    ``"*"``) and, for every other command, a placeholder carrying only its help line."""
     parser = argparse.ArgumentParser(
         prog="viscal",
         description="Closed-loop hand-eye self-calibration of robots (SI units: m, rad).")
     parser.add_argument("--version", action="version", version=f"viscal {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in _COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+    wanted = COMMANDS.get(command, (None,))[0]
+    done: set[str] = set()
+    for name, (module, help_line) in COMMANDS.items():
+        if command == "*" or module == wanted:
+            if module not in done:
+                importlib.import_module(module).register(sub)
+                done.add(module)
+        else:
+            sub.add_parser(name, help=help_line)
     return parser
 
 
-
-
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_command_in(argv))
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

@@ -230,16 +230,3 @@ def run_demo(args) -> int:
          "summary": [{"experiment": l, "viscal_m": v, "paper_cm": p} for l, v, p in rows],
          "seconds": seconds}, indent=2))
     return 0
-
-
-def register(sub) -> None:
-    p = sub.add_parser("demo", help="the paper's workflow on a simulated Robonaut",
-                       description=__doc__.split("\n\n")[0])
-    p.add_argument("-o", "--output", default="out/demo", help="folder for sets, models, summary")
-    p.add_argument("--seed", type=int, default=0, help="the simulated robot's as-built errors")
-    p.add_argument("--kinematic", action="store_true",
-                   help="measure with the kinematic simulator (Gaussian noise) instead of vision")
-    p.add_argument("--noise", type=float, default=0.01,
-                   help="--kinematic: measurement noise, m per axis")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.set_defaults(func=run_demo)

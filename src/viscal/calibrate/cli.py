@@ -5,17 +5,11 @@ from __future__ import annotations
 import json
 import sys
 
-import numpy as np
-
-from viscal.calibrate.engine import LOSSES, SOLVERS, Options, calibrate_set
-from viscal.calibrate.evaluate import distances, stats
-from viscal.calibrate.selection import MODES, read_selection_file, select
-from viscal.dataset import concat_sets, read_set, train_test_split
+from viscal.calibrate.choices import LOSSES, MODES, SOLVERS
 from viscal.errors import CalibrationError
-from viscal.report.html import add_report_option, write_report
-from viscal.report.summary import result_dict, result_text
-from viscal.report.tables import error_line
-from viscal.robots import load_robot_and_initial, save_model
+
+# numpy, scipy and the engine are imported inside the run functions: `viscal --help`
+# and every other command start without them.
 
 
 def _csv_list(text: str | None) -> list[str]:
@@ -23,10 +17,16 @@ def _csv_list(text: str | None) -> list[str]:
 
 
 def _model(args):
+    from viscal.robots import load_robot_and_initial
+
     return load_robot_and_initial(args.robot, getattr(args, "initial", None))
 
 
 def _test_stats(model, calibrated, cs):
+    import numpy as np
+
+    from viscal.calibrate.evaluate import distances, stats
+
     idx = np.flatnonzero(cs.valid)
     q = cs.joint_matrix(model.joint_names)[idx]
     y = cs.measured[idx]
@@ -49,6 +49,13 @@ def _gated(model, data, args, sel, opts):
 
 
 def run_calibrate(args) -> int:
+    from viscal.calibrate.engine import Options
+    from viscal.calibrate.selection import read_selection_file, select
+    from viscal.dataset import concat_sets, read_set, train_test_split
+    from viscal.report.html import write_report
+    from viscal.report.summary import result_dict, result_text
+    from viscal.robots import save_model
+
     model = _model(args)
     data = concat_sets([read_set(path, model.joint_names) for path in args.data])
     data_path = " + ".join(args.data)
@@ -92,6 +99,12 @@ def run_calibrate(args) -> int:
 
 
 def run_evaluate(args) -> int:
+    import numpy as np
+
+    from viscal.calibrate.evaluate import distances, stats
+    from viscal.dataset import read_set
+    from viscal.report.tables import error_line
+
     model = _model(args)
     cs = read_set(args.data, model.joint_names)
     idx = np.flatnonzero(cs.valid)
@@ -138,7 +151,8 @@ def register(sub) -> None:
                    help="calibrate even when a sanity gate refuses the data or the result "
                         "(units, swapped columns, repeated configurations, condition number, "
                         "residual, nothing estimable); the failures become warnings")
-    add_report_option(p)
+    p.add_argument("--report", metavar="DIR",  # as viscal.report.html.add_report_option
+                   help="write an HTML report (report.html + PNG figures) into this folder")
     p.set_defaults(func=run_calibrate)
 
     e = sub.add_parser("evaluate", help="distance errors of a model on a calibration set")

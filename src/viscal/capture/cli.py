@@ -5,22 +5,17 @@ from __future__ import annotations
 import argparse
 import sys
 
-import numpy as np
-
-from viscal.capture.active import collect, remeasure, terminal_progress
-from viscal.capture.configs import read_configs, write_configs
-from viscal.capture.driver import RobotDriver
-from viscal.capture.generate import generate_configs
-from viscal.capture.passive import observe
 from viscal.errors import RobotError
-from viscal.robots import load_model, load_robot
-from viscal.vision.ballfinder import BallFinder
+
+# numpy, the capture stages, the robots and the BallFinder are imported inside the run
+# functions: `viscal --help` and every other command start without them.
 
 BACKENDS = "sim:<robot> (the simulator, e.g. sim:robonaut-a)"
 
 
-def open_robot(spec: str, seed: int = 0, day: int = 0, **kw) -> RobotDriver:
-    """A robot driver from a backend spec; today ``sim:<built-in name or model file>``."""
+def open_robot(spec: str, seed: int = 0, day: int = 0, **kw):
+    """A robot driver (:class:`~viscal.capture.driver.RobotDriver`) from a backend spec;
+    today ``sim:<built-in name or model file>``."""
     kind, _, rest = spec.partition(":")
     if kind == "sim" and rest:
         from viscal.sim.robot import SimRobot
@@ -29,6 +24,8 @@ def open_robot(spec: str, seed: int = 0, day: int = 0, **kw) -> RobotDriver:
 
 
 def _seed_model(args, driver):
+    from viscal.robots import load_model, load_robot
+
     if args.initial:
         return load_model(args.initial)
     name = args.model or args.robot.partition(":")[2]
@@ -38,7 +35,9 @@ def _seed_model(args, driver):
     return model
 
 
-def _finder(driver, model, args) -> BallFinder:
+def _finder(driver, model, args):
+    from viscal.vision.ballfinder import BallFinder
+
     return BallFinder(driver.camera, model.fixture.radius, seed_error=args.seed_error)
 
 
@@ -49,6 +48,9 @@ def _interrupted(path: str, n: int, why: str) -> int:
 
 
 def run_collect(args) -> int:
+    from viscal.capture.active import collect, terminal_progress
+    from viscal.capture.configs import read_configs
+
     driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after)
     model = _seed_model(args, driver)
     q_model, meta = read_configs(args.configs, driver.joint_names)
@@ -73,6 +75,10 @@ def run_collect(args) -> int:
 
 
 def run_observe(args) -> int:
+    import numpy as np
+
+    from viscal.capture.passive import observe
+
     driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after)
     model = _seed_model(args, driver)
     if hasattr(driver, "start_teleop"):
@@ -101,6 +107,8 @@ def run_observe(args) -> int:
 
 
 def run_remeasure(args) -> int:
+    from viscal.capture.active import remeasure
+
     driver = open_robot(args.robot, args.sim_seed, args.day)
     model = _seed_model(args, driver)
     res = remeasure(driver, model, args.data, args.index, _finder(driver, model, args))
@@ -110,6 +118,12 @@ def run_remeasure(args) -> int:
 
 
 def run_generate(args) -> int:
+    import numpy as np
+
+    from viscal.capture.configs import write_configs
+    from viscal.capture.generate import generate_configs
+    from viscal.robots import load_robot
+
     model = load_robot(args.robot.partition(":")[2] if args.robot.startswith("sim:") else args.robot)
     q = generate_configs(model, args.n, np.random.default_rng(args.seed))
     write_configs(args.output, model.joint_names, q,
@@ -122,6 +136,7 @@ def run_generate(args) -> int:
 def run_import_csv(args) -> int:
     from viscal.capture.importcsv import import_csv, parse_mapping
     from viscal.dataset import write_set
+    from viscal.robots import load_robot
     model = load_robot(args.robot)
     cs = import_csv(args.foreign, model, parse_mapping(args.map), robot=args.robot,
                     orientation=args.orientation)
@@ -133,6 +148,7 @@ def run_import_csv(args) -> int:
 
 def run_ingest(args) -> int:
     from viscal.capture.ingest import ingest_bag
+    from viscal.robots import load_model, load_robot
     from viscal.vision.camera import load_camera
     model = load_model(args.initial) if args.initial else load_robot(args.robot)
     stereo = tuple(args.stereo_topics.split(",")) if args.stereo_topics else None

@@ -11,7 +11,11 @@
 See ``docs/planning.md``. Units: m, rad.
 """
 
-from viscal.plan.candidates import CandidateSet, Workspace, check, generate, usable
-from viscal.plan.planner import Plan, PlanOptions, plan
+from viscal._lazy import lazy
+
+# imported on first use (numpy, scipy): `import viscal.plan.cli` stays light
+__getattr__ = lazy(__name__, {**dict.fromkeys(("CandidateSet", "Workspace", "check", "generate",
+                                                "usable"), "candidates"),
+                              **dict.fromkeys(("Plan", "PlanOptions", "plan"), "planner")})
 
 __all__ = ["CandidateSet", "Plan", "PlanOptions", "Workspace", "check", "generate", "plan", "usable"]

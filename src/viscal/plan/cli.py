@@ -6,19 +6,18 @@ import json
 import math
 import sys
 
-from viscal.calibrate.selection import select
-from viscal.capture.configs import write_configs
 from viscal.errors import CalibrationError
-from viscal.kinematics.elements import ANGLE
-from viscal.plan.candidates import Workspace
-from viscal.plan.design import CRITERIA
-from viscal.plan.planner import PlanOptions, plan
-from viscal.robots import load_robot
+
+# the planner's criteria (viscal.plan.design.CRITERIA), named here so that the parser needs
+# neither numpy nor scipy; the planner is imported inside run_plan
+CRITERIA = ("D", "O3", "O5", "I")
 
 
 def sigma_text(model, name: str, sigma: float) -> str:
     """A parameter's sigma for people: degrees for an angle, cm for a length (by the
     parameter's unit kind, not its name: ``*.rx``, ``drx``, offsets are angles too)."""
+    from viscal.kinematics.elements import ANGLE
+
     if model.infos[model.index[name]].kind == ANGLE:
         return f"{name} {math.degrees(sigma):.3g} deg"
     return f"{name} {sigma * 100:.3g} cm"
@@ -26,10 +25,18 @@ def sigma_text(model, name: str, sigma: float) -> str:
 
 def _sigma_scale(model, name: str) -> float:
     """What counts as a comparable error: 1 deg for an angle, 1 cm for a length."""
+    from viscal.kinematics.elements import ANGLE
+
     return math.radians(1.0) if model.infos[model.index[name]].kind == ANGLE else 0.01
 
 
 def run_plan(args) -> int:
+    from viscal.calibrate.selection import select
+    from viscal.capture.configs import write_configs
+    from viscal.plan.candidates import Workspace
+    from viscal.plan.planner import PlanOptions, plan
+    from viscal.robots import load_robot
+
     model = load_robot(args.robot)
     if args.candidates < 1:
         raise CalibrationError(f"--candidates must be at least 1, got {args.candidates}")

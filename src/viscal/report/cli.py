@@ -19,8 +19,7 @@ def run_report(args) -> int:
 
 
 def register(sub) -> None:
-    from viscal.calibrate.engine import LOSSES
-    from viscal.calibrate.selection import MODES
+    from viscal.calibrate.choices import LOSSES, MODES
 
     p = sub.add_parser("report", help="calibrate a set and write an HTML report with figures",
                        description="Calibrate a set (as viscal calibrate) and write report.html "

@@ -8,11 +8,16 @@ a model file (YAML).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from viscal._lazy import lazy
 from viscal.errors import ModelError
-from viscal.kinematics.model import RobotModel
-from viscal.robots.modelfile import load_model, save_model
-from viscal.robots.robonaut import VARIANTS, robonaut
+
+if TYPE_CHECKING:
+    from viscal.kinematics.model import RobotModel
+
+# imported on first use (numpy, YAML): `import viscal.robots.cli` stays light
+__getattr__ = lazy(__name__, {"load_model": "modelfile", "save_model": "modelfile"})
 
 BUILTIN = ("robonaut-a", "robonaut-b")
 
@@ -21,6 +26,9 @@ __all__ = ["BUILTIN", "load_robot", "load_model", "save_model", "load_robot_and_
 
 def load_robot(spec: str) -> RobotModel:
     """A built-in model by name, or a model file by path."""
+    from viscal.robots.modelfile import load_model
+    from viscal.robots.robonaut import VARIANTS, robonaut
+
     base, *variants = spec.split("+")
     if base.lower() in BUILTIN:
         return robonaut(base[-1], tuple(variants))
@@ -33,6 +41,8 @@ def load_robot(spec: str) -> RobotModel:
 def load_robot_and_initial(robot: str, initial: str | None) -> RobotModel:
     """The robot ``robot``, or -- given ``initial``, a model file such as a previous
     calibration -- that file, checked to have the same parameters as the robot."""
+    from viscal.robots.modelfile import load_model
+
     model = load_robot(robot)
     if initial:
         init = load_model(initial)

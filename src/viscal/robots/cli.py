@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
-from viscal.report.tables import dh_table, other_parameters, urdf_table
-from viscal.robots import load_robot, save_model
+# the models, their tables and numpy are imported inside the run functions: `viscal --help`
+# and every other command start without them.
 
 
 def run_show(args) -> int:
+    from viscal.report.tables import dh_table, other_parameters, urdf_table
+    from viscal.robots import load_robot
+
     m = load_robot(args.model)
     print(f"{m.name}: {m.description}" if m.description else m.name)
     print()
@@ -28,12 +31,15 @@ def run_show(args) -> int:
 
 
 def run_export(args) -> int:
+    from viscal.robots import load_robot, save_model
+
     save_model(load_robot(args.model), args.output)
     print(f"wrote {args.output}")
     return 0
 
 
 def run_from_urdf(args) -> int:
+    from viscal.robots import save_model
     from viscal.robots.urdf import model_from_urdf
     m = model_from_urdf(args.urdf, args.camera_link, args.target_link, args.base_link,
                         name=args.name, target_pose=args.target_pose)
@@ -47,6 +53,7 @@ def run_to_urdf(args) -> int:
     import yaml
 
     from viscal.fileio import atomic_write_text
+    from viscal.robots import load_robot
     from viscal.robots.urdf import corrections, export_urdf
     m = load_robot(args.model)
     source = args.urdf or m.meta.get("urdf")
@@ -65,6 +72,8 @@ def run_to_urdf(args) -> int:
 
 def run_convert(args) -> int:
     from viscal.fileio import atomic_write_text
+    from viscal.report.tables import dh_table
+    from viscal.robots import load_robot, save_model
     from viscal.robots.convert import dh_from_urdf, urdf_from_dh
     m = load_robot(args.model)
     if args.to == "dh":

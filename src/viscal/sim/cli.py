@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
-from viscal.calibrate.evaluate import distances, stats
-from viscal.dataset import CalibrationSet, write_set
 from viscal.errors import CalibrationError
-from viscal.report.tables import error_line
-from viscal.robots import load_robot, save_model
-from viscal.sim.truth import as_built, drift_offsets, measure, sample_configurations
+
+# numpy, the simulator and the models are imported inside the functions: `viscal --help`
+# and every other command start without them.
 
 
 def simulate_set(robot: str, n: int, noise: float, seed: int, day: int, sample_seed: int,
@@ -19,9 +17,15 @@ def simulate_set(robot: str, n: int, noise: float, seed: int, day: int, sample_s
     ``seed`` fixes the as-built errors, ``day`` the joint offsets (a power cycle),
     ``sample_seed`` the configurations and noise. A fraction ``outliers`` of the samples
     get a gross error of 10-40 cm in a random direction (a wrong detection)."""
+    import numpy as np
+
+    from viscal.dataset import CalibrationSet
+    from viscal.robots import load_robot
+    from viscal.sim.truth import as_built, drift_offsets, measure, sample_configurations
+
     if n < 1:
         raise CalibrationError(f"-n must be at least 1, got {n}")
-    if noise < 0 or not np.isfinite(noise):
+    if noise < 0 or not math.isfinite(noise):
         raise CalibrationError(f"--noise must be a non-negative length in m, got {noise}")
     if not 0 <= outliers < 1:
         raise CalibrationError(f"--outliers must be a fraction in [0, 1), got {outliers}")
@@ -45,6 +49,11 @@ def simulate_set(robot: str, n: int, noise: float, seed: int, day: int, sample_s
 
 
 def run_simulate(args) -> int:
+    from viscal.calibrate.evaluate import distances, stats
+    from viscal.dataset import write_set
+    from viscal.report.tables import error_line
+    from viscal.robots import save_model
+
     nominal, truth, cs = simulate_set(args.robot, args.n, args.noise, args.seed, args.day,
                                       args.sample_seed, args.outliers)
     write_set(args.output, cs)

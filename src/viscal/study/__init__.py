@@ -8,8 +8,10 @@ cores or on a Dask cluster, resumable (:mod:`viscal.study.runner`), with tables 
 (:mod:`viscal.study.report`). See ``docs/planning.md``.
 """
 
-from viscal.study.runner import run_study
-from viscal.study.spec import StudySpec, Task
-from viscal.study.trial import run_task
+from viscal._lazy import lazy
+
+# imported on first use (numpy, scipy): `import viscal.study.cli` stays light
+__getattr__ = lazy(__name__, {"run_study": "runner", "StudySpec": "spec", "Task": "spec",
+                              "run_task": "trial"})
 
 __all__ = ["StudySpec", "Task", "run_study", "run_task"]

@@ -8,9 +8,8 @@ import time
 from pathlib import Path
 
 from viscal.errors import CalibrationError, DataError
-from viscal.study.report import write_report
-from viscal.study.runner import SETTINGS, ResultsFile, run_study
-from viscal.study.spec import StudySpec
+
+# the study's modules (numpy, scipy) are imported inside run_study_cmd
 
 
 def _list(text: str, kind, what: str) -> tuple:
@@ -21,6 +20,10 @@ def _list(text: str, kind, what: str) -> tuple:
 
 
 def run_study_cmd(args) -> int:
+    from viscal.study.report import write_report
+    from viscal.study.runner import SETTINGS, ResultsFile, run_study
+    from viscal.study.spec import StudySpec
+
     out = Path(args.output)
     if args.report_only:
         path = out / SETTINGS

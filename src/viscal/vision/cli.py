@@ -9,15 +9,23 @@ from __future__ import annotations
 import argparse
 import json
 import math
-
-import numpy as np
+import re
 
 from viscal.errors import VisionError
+
+# a value such as "-0.1,0.2,1" (a seed with a negative x) is a value, not an option: argparse
+# takes only plain negative numbers as values by default (numpy and OpenCV are imported in
+# _find_ball, when the command runs)
+_NUMBER_LIST = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?([, ]+[-+]?(\d+\.?\d*|\.\d+)"
+                          r"([eE][-+]?\d+)?)*$")
 
 __all__ = ["register"]
 
 
-def _seed(text: str) -> np.ndarray:
+def _seed(text: str):
+    """The seed X,Y,Z (m, eye frame) as a (3,) array."""
+    import numpy as np
+
     parts = [p.strip() for p in text.replace(" ", ",").split(",") if p.strip()]
     try:
         vals = [float(p) for p in parts]
@@ -77,7 +85,8 @@ def register(subparsers) -> None:
         description="Locate the spherical fixture of known radius in a depth image near a seed "
                     "(the kinematic prediction), in the eye frame (x right, y down, z forward; "
                     "metres). Exit code 0 = valid centre, 1 = none valid, 2 = bad input. "
-                    "Write negative seeds as --seed=-0.1,0.2,1.0.")
+                    "A negative seed is fine: --seed -0.1,0.2,1.0.")
+    p._negative_number_matcher = _NUMBER_LIST  # argparse's own test of "a negative number"
     p.add_argument("depth", metavar="DEPTH",
                    help="depth image: 16-bit PNG in mm (ROS 16UC1, 0 = none), or float "
                         ".npy / .tiff in metres (32FC1, 0/NaN = none)")

@@ -1,0 +1,23 @@
+"""CLI: ``viscal demo`` (the workflow itself is :mod:`viscal.demo`, imported when run)."""
+
+from __future__ import annotations
+
+
+def run_demo(args) -> int:
+    from viscal.demo import run_demo as run
+
+    return run(args)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("demo", help="the paper's workflow on a simulated Robonaut",
+                       description="``viscal demo``: the paper's whole workflow on a simulated "
+                                   "Robonaut Unit A.")
+    p.add_argument("-o", "--output", default="out/demo", help="folder for sets, models, summary")
+    p.add_argument("--seed", type=int, default=0, help="the simulated robot's as-built errors")
+    p.add_argument("--kinematic", action="store_true",
+                   help="measure with the kinematic simulator (Gaussian noise) instead of vision")
+    p.add_argument("--noise", type=float, default=0.01,
+                   help="--kinematic: measurement noise, m per axis")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=run_demo)
