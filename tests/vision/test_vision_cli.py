@@ -151,3 +151,16 @@ def test_debug_view_of_a_run_that_stopped_early(files):
     assert img.shape[0] == 480 and img.dtype == np.uint8
     intensity = np.full((480, 640), 128, np.uint8)
     assert debug_image(depth, CAM, res, intensity=intensity).shape == img.shape
+
+
+def test_find_ball_negative_seed_as_two_words(files, capsys):
+    """``--seed -0.1,0.2,1``: argparse would take the value for an option (issue 12)."""
+    seed = C + np.array([-0.07, -0.04, 0.06])          # x = -0.02 m
+    words = ["--seed", ",".join(f"{v:.4f}" for v in seed)]
+    assert words[1].startswith("-")
+    rc = main(["find-ball", str(files / "depth.png"), "--camera", str(files / "cam.yaml"),
+               *words, "--radius", "0.035", "--json"])
+    assert rc == 0 and json.loads(capsys.readouterr().out)["valid"] is True
+    rc = main(["find-ball", str(files / "depth.png"), "--camera", str(files / "cam.yaml"),
+               "--seed", "-0.1,0.2,-1", "--radius", "0.035"])
+    assert rc == 2 and "behind the camera" in capsys.readouterr().err
