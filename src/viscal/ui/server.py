@@ -33,6 +33,8 @@ import base64
 import hmac
 import ipaddress
 import json
+import math
+import re
 import threading
 import time
 from importlib import resources
@@ -52,6 +54,81 @@ STATIC = Path(str(resources.files("viscal.ui") / "static"))
 LOOPBACK_NAMES = ("127.0.0.1", "localhost", "::1", "[::1]")
 TOKEN_HEADER = "x-viscal-token"
 PAGES = {"live": "live.html", "summary": "summary.html", "review": "review.html"}
+MAX_BODY = 64 * 1024  # bytes of a request body; the largest real one (a q list) is < 1 KiB
+MAX_DEPTH = 8  # nesting of a request body's JSON (the real ones have 2)
+STATIC_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
+INDEX = re.compile(r"-?[0-9]{1,9}")
+
+
+class RequestError(ViscalError):
+    """A request the API refuses (400, or ``status``: 413 for a body too large)."""
+
+    def __init__(self, message: str, status: int = 400):
+        super().__init__(message)
+        self.status = status
+
+
+def _depth(value, limit: int) -> int:
+    """Nesting depth of parsed JSON ``value``, counted up to ``limit + 1``."""
+    if isinstance(value, (dict, list)) and limit >= 0:
+        items = value.values() if isinstance(value, dict) else value
+        return 1 + max((_depth(v, limit - 1) for v in items), default=0)
+    return 0
+
+
+def _no_constant(name: str):
+    raise RequestError(f"the request body holds {name}: numbers must be finite")
+
+
+def parse_body(raw: bytes) -> dict:
+    """A request body as a JSON object: at most MAX_BODY bytes and MAX_DEPTH levels, no
+    NaN or Infinity (also not as a number too large for a float); RequestError otherwise."""
+    if len(raw) > MAX_BODY:
+        raise RequestError(f"the request body exceeds {MAX_BODY} bytes", 413)
+    if not raw:
+        return {}
+    try:
+        data = json.loads(raw, parse_constant=_no_constant)
+    except RecursionError:
+        raise RequestError(f"the request body is nested deeper than {MAX_DEPTH} levels") from None
+    except ValueError:  # JSONDecodeError, UnicodeDecodeError, an integer of > 4300 digits
+        raise RequestError("the request body is not valid JSON") from None
+    if not isinstance(data, dict):
+        raise RequestError("the request body must be a JSON object")
+    if _depth(data, MAX_DEPTH) > MAX_DEPTH:
+        raise RequestError(f"the request body is nested deeper than {MAX_DEPTH} levels")
+    return data
+
+
+def _number(value, what: str) -> float:
+    """A finite JSON number (not a boolean)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise RequestError(f"{what} must be a number")
+    out = float(value)
+    if not math.isfinite(out):
+        raise RequestError(f"{what} must be finite")
+    return out
+
+
+def _integer(value, what: str) -> int:
+    """A JSON integer (not a boolean, not 1.0)."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise RequestError(f"{what} must be an integer")
+    return value
+
+
+def _boolean(data: dict, key: str, default: bool) -> bool:
+    value = data.get(key, default)
+    if not isinstance(value, bool):
+        raise RequestError(f"'{key}' must be true or false")
+    return value
+
+
+def _string(data: dict, key: str, default: str) -> str:
+    value = data.get(key, default)
+    if not isinstance(value, str):
+        raise RequestError(f"'{key}' must be a string")
+    return value
 
 
 def is_loopback(host: str) -> bool:
@@ -77,6 +154,8 @@ def http_url(host: str, port: int, path: str = "") -> str:
 
 def _error(exc: Exception) -> JSONResponse:
     status = 409 if isinstance(exc, (ConflictError, RobotError)) else 400
+    if isinstance(exc, RequestError):
+        status = exc.status
     return JSONResponse({"error": str(exc)}, status_code=status)
 
 
@@ -101,16 +180,15 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
         return None
 
     async def body(request: Request) -> dict:
-        raw = await request.body()
-        if not raw:
-            return {}
-        try:
-            data = json.loads(raw)
-        except ValueError:
-            raise ViscalError("the request body is not valid JSON") from None
-        if not isinstance(data, dict):
-            raise ViscalError("the request body must be a JSON object")
-        return data
+        declared = request.headers.get("content-length", "")
+        if declared.isdigit() and int(declared) > MAX_BODY:
+            raise RequestError(f"the request body exceeds {MAX_BODY} bytes", 413)
+        raw = bytearray()
+        async for chunk in request.stream():  # read no more than the limit (and a byte)
+            raw += chunk
+            if len(raw) > MAX_BODY:
+                break
+        return parse_body(bytes(raw))
 
     def post(fn):
         async def handler(request: Request):
@@ -134,10 +212,10 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
         return handler
 
     def index(request: Request, n_key: str = "i") -> int:
-        try:
-            return int(request.path_params[n_key])
-        except (KeyError, ValueError):
-            raise ViscalError("the sample index must be an integer") from None
+        text = request.path_params.get(n_key, "")
+        if not INDEX.fullmatch(text):
+            raise RequestError("the sample index must be an integer")
+        return int(text)
 
     # ----- pages and static files -----------------------------------------------------
     async def root(request):
@@ -150,6 +228,8 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
 
     async def static(request):
         name = request.path_params["name"]
+        if not STATIC_NAME.fullmatch(name):  # NUL, separators, dot files: never a file here
+            return JSONResponse({"error": "not found"}, status_code=404)
         path = (STATIC / name).resolve()
         if path.parent != STATIC.resolve() or not path.is_file():
             return JSONResponse({"error": "not found"}, status_code=404)
@@ -226,34 +306,27 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
 
     @post
     async def move(request, data):
+        if "sample" in data and "q" in data:
+            raise RequestError("give either 'q' or 'sample', not both")
         if "sample" in data:
-            try:
-                i = int(data["sample"])
-            except (TypeError, ValueError):
-                raise ViscalError("'sample' must be an integer") from None
+            i = _integer(data["sample"], "'sample'")
             return await run_in_threadpool(session.move_to_sample, i)
         q = data.get("q")
         if isinstance(q, dict):
-            try:
-                q = {str(k): float(v) for k, v in q.items()}
-            except (TypeError, ValueError):
-                raise ViscalError("'q' must map joint names to angles (rad)") from None
+            q = {str(k): _number(v, f"'q' angle of {k!r} (rad)") for k, v in q.items()}
         elif isinstance(q, list):
-            try:
-                q = [float(v) for v in q]
-            except (TypeError, ValueError):
-                raise ViscalError("'q' must be a list of angles (rad)") from None
+            q = [_number(v, "each 'q' angle (rad)") for v in q]
         else:
             raise ViscalError("give 'q' (joint angles, rad) or 'sample' (an index)")
         return await run_in_threadpool(session.move, q)
 
     @post
     async def set_valid(request, data):
-        valid = data.get("valid")
-        if not isinstance(valid, bool):
-            raise ViscalError("'valid' must be true or false")
+        if "valid" not in data:
+            raise RequestError("'valid' must be true or false")
+        valid = _boolean(data, "valid", False)
         return await run_in_threadpool(session.set_valid, index(request), valid,
-                                       str(data.get("reason", "")))
+                                       _string(data, "reason", ""))
 
     @post
     async def remeasure(request, data):
@@ -261,11 +334,12 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
 
     @post
     async def start_collect(request, data):
-        return await run_in_threadpool(session.start_collection, bool(data.get("resume", False)))
+        return await run_in_threadpool(session.start_collection,
+                                       _boolean(data, "resume", False))
 
     @post
     async def calibrate(request, data):
-        mode = str(data.get("mode", "daily"))
+        mode = _string(data, "mode", "daily")
         if mode not in ("daily", "full", "complete"):
             raise ViscalError(f"unknown mode {mode!r} (daily, full, complete)")
         return await run_in_threadpool(session.calibrate, mode)
