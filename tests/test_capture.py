@@ -105,7 +105,7 @@ def test_collection_survives_a_fault_and_resumes_without_loss(tmp_path, configs)
     old = cs.measured[2].copy()
     res = remeasure(SimRobot(), model, str(path), 2, finder)
     cs2 = read_set(path, model.joint_names)
-    assert len(cs2) == len(cs) and cs2.source[2].startswith("re-measured")
+    assert len(cs2) == len(cs) and cs2.source[2].startswith("config 2; re-measured")
     if res.valid and cs.valid[2]:
         assert np.linalg.norm(cs2.measured[2] - old) < 0.003
 

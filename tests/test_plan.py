@@ -346,7 +346,7 @@ def test_cli_plan_bad_input_is_one_line_exit_2(tmp_path, capsys):
 
 
 def test_cli_max_facing_is_in_radians(tmp_path, capsys, monkeypatch):
-    import viscal.plan.cli as plan_cli
+    import viscal.plan.planner as planner  # run_plan imports plan from here when it runs
     from viscal.errors import CalibrationError
 
     seen = []
@@ -354,7 +354,7 @@ def test_cli_max_facing_is_in_radians(tmp_path, capsys, monkeypatch):
     def stop(model, mode, n, opts, selection=None, given=None):
         seen.append(opts.workspace.max_facing)
         raise CalibrationError("stopped after the options")
-    monkeypatch.setattr(plan_cli, "plan", stop)
+    monkeypatch.setattr(planner, "plan", stop)
     out = str(tmp_path / "plan.yaml")
     assert main(["plan", "-n", "12", "--max-facing", "1.2", "-o", out]) == 2
     assert main(["plan", "-n", "12", "-o", out]) == 2

@@ -6,12 +6,16 @@ robot has settled, read the joints, grab a frame, run the BallFinder seeded by t
 model's prediction, and append the sample to the calibration set at once (flushed and
 fsynced by :class:`~viscal.dataset.SetWriter`). Detection failures are logged as invalid
 samples with the reason. An interrupted run keeps every sample; ``resume`` continues with
-the first configuration not yet in the file.
+the configurations not yet in the file -- known by the configuration id each row carries in
+its source (``config i; ...``), or for a row without one by its joint angles -- not by the
+number of rows: a duplicated row must not make one configuration collected twice and the
+next never. The progress (and the CLI's summary) counts the whole file.
 """
 
 from __future__ import annotations
 
 import hashlib
+import re
 import sys
 import time
 from dataclasses import dataclass, field
@@ -26,6 +30,8 @@ from viscal.kinematics.model import RobotModel
 from viscal.vision.ballfinder import BallFinder, BallResult
 
 QUALITY = ("n_points", "rms", "inlier_ratio", "margin")
+CONFIG_ID = re.compile(r"config (\d+);")
+MATCH_TOL = 0.01  # rad: a row without a configuration id is that configuration within this
 
 
 @dataclass
@@ -37,6 +43,7 @@ class Progress:
     valid: int = 0
     errors: list[float] = field(default_factory=list)  # m, measured vs the old model
     last: BallResult | None = None
+    repeated: dict[int, int] = field(default_factory=dict)  # config id -> rows, if > 1
     seconds: dict[str, float] = field(default_factory=lambda: {
         "motion (simulated or real robot time)": 0.0, "frame grab / render": 0.0,
         "ballfinder": 0.0, "viscal bookkeeping": 0.0})
@@ -83,6 +90,43 @@ def _sample(writer: SetWriter, q, stamp, frame: Frame, result: BallResult, sourc
                   reason=reason, stamp=stamp, source=source, quality=result.quality())
 
 
+def config_ids(cs, configs: np.ndarray) -> np.ndarray:
+    """The configuration index (into ``configs`` (N, J) rad, in ``cs``'s joint order) of each
+    row of the set ``cs``: from its source's ``config i;`` or, without one (a set written by
+    another tool), the configuration its joints match within MATCH_TOL; -1 for none."""
+    ids = np.array([int(m.group(1)) if (m := CONFIG_ID.match(s)) else -1 for s in cs.source],
+                   dtype=int)
+    ids[ids >= len(configs)] = -1
+    todo = np.flatnonzero(ids < 0)
+    if todo.size and len(configs):
+        gap = np.abs(cs.joints[todo][:, None, :] - configs[None, :, :]).max(axis=2)
+        best = gap.argmin(axis=1)
+        ok = gap[np.arange(todo.size), best] <= MATCH_TOL
+        ids[todo[ok]] = best[ok]
+    return ids
+
+
+def _resumed(prog: Progress, path: str, model: RobotModel, configs_model: np.ndarray,
+             ) -> np.ndarray:
+    """Fill ``prog`` with the whole file's counts; the configurations still to measure."""
+    cs = read_set(path, model.joint_names)
+    ids = config_ids(cs, configs_model)
+    unknown = np.flatnonzero(ids < 0)
+    if unknown.size:
+        raise DataError(f"sample {int(unknown[0])} (source {cs.source[unknown[0]]!r}) is none "
+                        "of the configurations: cannot tell which remain; resume with the "
+                        "configuration list the collection was started with", path=path)
+    counts = np.bincount(ids, minlength=len(configs_model))
+    prog.repeated = {int(i): int(c) for i, c in enumerate(counts) if c > 1}
+    prog.done = len(cs)
+    prog.valid = int(cs.valid.sum())
+    if prog.valid:
+        v = np.flatnonzero(cs.valid)
+        pred = model.predict(cs.joints[v]).points
+        prog.errors = list(np.linalg.norm(cs.measured[v] - pred, axis=1))
+    return np.flatnonzero(counts == 0)
+
+
 def collect(driver: RobotDriver, model: RobotModel, configs: np.ndarray, path: str,
             finder: BallFinder, *, resume: bool = False, meta: dict | None = None,
             on_sample: Callable[[Progress], None] | None = None) -> Progress:
@@ -97,13 +141,17 @@ def collect(driver: RobotDriver, model: RobotModel, configs: np.ndarray, path: s
         raise DataError("resuming with other configurations than the collection was started "
                         "with (configs-sha256 differs): give the same configuration list",
                         path=path)
-    prog = Progress(done=len(writer), total=len(configs))
-    if prog.done > len(configs):
-        writer.close()
-        raise DataError(f"the set already has {prog.done} samples, more than the "
-                        f"{len(configs)} configurations", path=path)
+    prog = Progress(total=len(configs))
+    todo = np.arange(len(configs))
+    if len(writer):
+        try:
+            todo = _resumed(prog, path, model, _model_order(driver, model, configs.T).T)
+        except BaseException:
+            writer.close()
+            raise
+        prog.total = prog.done + len(todo)
     with writer:
-        for i in range(prog.done, len(configs)):
+        for i in todo:
             t_motion = driver.now()
             driver.command(configs[i])
             driver.wait_settled()
@@ -141,7 +189,8 @@ def remeasure(driver: RobotDriver, model: RobotModel, path: str, index: int,
     cs.valid[index] = bool(res.valid)
     cs.reason[index] = "" if res.valid else f"{res.reason}: {res.detail}"
     cs.stamp[index] = stamp
-    cs.source[index] = f"re-measured; {frame.source}"
+    kept = CONFIG_ID.match(cs.source[index])  # the configuration id survives (for --resume)
+    cs.source[index] = f"{kept.group(0) + ' ' if kept else ''}re-measured; {frame.source}"
     for k, v in res.quality().items():
         if k in cs.quality:
             cs.quality[k][index] = v
@@ -149,12 +198,28 @@ def remeasure(driver: RobotDriver, model: RobotModel, path: str, index: int,
     return res
 
 
+def _is_terminal(stream) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):  # no isatty, or a closed stream
+        return False
+
+
 def terminal_progress(prog: Progress, stream=sys.stderr) -> None:
-    """A one-line progress bar with the running mean error against the old model."""
+    """A one-line progress bar with the running mean error against the old model, redrawn
+    in place on a terminal; into a log or a pipe (not a terminal), a plain line at every
+    tenth of the collection and at its end instead -- no carriage returns."""
     width = 30
     frac = prog.done / prog.total if prog.total else 1.0
-    bar = "#" * int(width * frac) + "-" * (width - int(width * frac))
     err = f"{prog.mean_error * 100:6.2f} cm" if prog.errors else "   n/a  "
+    if not _is_terminal(stream):
+        step = max(1, prog.total // 10)
+        if prog.done % step == 0 or prog.done >= prog.total:
+            stream.write(f"{prog.done}/{prog.total} samples  valid {prog.valid}  "
+                         f"mean error (old model) {err.strip()}\n")
+            stream.flush()
+        return
+    bar = "#" * int(width * frac) + "-" * (width - int(width * frac))
     stream.write(f"\r[{bar}] {prog.done}/{prog.total}  valid {prog.valid}  "
                  f"mean error (old model) {err}")
     if prog.done >= prog.total:

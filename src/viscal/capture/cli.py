@@ -70,6 +70,9 @@ def run_collect(args) -> int:
         return _interrupted(args.output, done["n"], f"viscal collect: error: {exc}")
     print(f"{prog.done} samples ({prog.valid} valid) in {args.output}; mean error with the "
           f"model used for seeding: {prog.mean_error * 100:.2f} cm")
+    if prog.repeated:
+        print("note: configurations with more than one row in the file (all kept): "
+              + ", ".join(f"{i} ({n} rows)" for i, n in sorted(prog.repeated.items())))
     print("time: " + ", ".join(f"{k} {v:.1f} s" for k, v in prog.seconds.items()))
     return 0
 
@@ -86,15 +89,24 @@ def run_observe(args) -> int:
         rng = np.random.default_rng(args.sim_seed + 1000)
         from viscal.sim.truth import sample_configurations
         driver.start_teleop(sample_configurations(model, 200, rng), speed=0.4, dwell=3.0)
-    done = {"n": 0}
+    done = {"n": 0, "shown": -1, "t": -1e9}
+    terminal = sys.stderr.isatty()
 
     def show(st):
         done["n"] = st.done
-        if not args.quiet:
-            err = f"{st.mean_error * 100:.2f} cm" if st.errors else "n/a"
-            sys.stderr.write(f"\rt = {driver.now():7.1f} s  {'moving' if st.moving else 'still '}  "
-                             f"logged {st.done} (valid {st.valid}, skipped as near {st.skipped_near})"
-                             f"  mean error {err}   ")
+        if args.quiet:
+            return
+        err = f"{st.mean_error * 100:.2f} cm" if st.errors else "n/a"
+        text = (f"t = {driver.now():7.1f} s  {'moving' if st.moving else 'still '}  "
+                f"logged {st.done} (valid {st.valid}, skipped as near {st.skipped_near})"
+                f"  mean error {err}")
+        if terminal:
+            sys.stderr.write(f"\r{text}   ")
+        elif st.done != done["shown"] or driver.now() - done["t"] >= 10.0:
+            # into a log: a plain line per logged sample and every 10 s of robot time
+            done["shown"], done["t"] = st.done, driver.now()
+            sys.stderr.write(text + "\n")
+            sys.stderr.flush()
     try:
         st = observe(driver, model, args.output, _finder(driver, model, args), args.duration,
                      resume=args.resume, meta={"backend": args.robot}, on_poll=show)
@@ -102,7 +114,9 @@ def run_observe(args) -> int:
         return _interrupted(args.output, done["n"], "interrupted")
     except RobotError as exc:
         return _interrupted(args.output, done["n"], f"viscal observe: error: {exc}")
-    print(f"\n{st.done} samples ({st.valid} valid) in {args.output}")
+    if terminal and not args.quiet:
+        sys.stderr.write("\n")  # end the status line
+    print(f"{st.done} samples ({st.valid} valid) in {args.output}")
     return 0
 
 

@@ -44,9 +44,15 @@ def observe(driver: RobotDriver, model: RobotModel, path: str, finder: BallFinde
     meta = {"robot": model.name, "capture": "passive", **(meta or {})}
     writer = SetWriter(path, model.joint_names, meta, quality_names=QUALITY, resume=resume)
     state = ObserveState()
-    if len(writer):
-        state.logged = list(read_set(path, model.joint_names).joints)
-        state.done = len(writer)
+    if len(writer):  # resumed: the state counts the whole file, not only this session
+        cs = read_set(path, model.joint_names)
+        state.logged = list(cs.joints)
+        state.done = len(cs)
+        state.valid = int(cs.valid.sum())
+        if state.valid:
+            v = np.flatnonzero(cs.valid)
+            state.errors = list(np.linalg.norm(cs.measured[v] - model.predict(cs.joints[v]).points,
+                                               axis=1))
     t_end = driver.now() + duration
     history = deque([driver.read_joints()])
     still_since: float | None = None
