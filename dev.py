@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """Set up viscal in a local virtual environment and run a job; needs only Python 3.11+.
 
-    python3 dev.py demo [ARGS...]   set up, then run the simulated Robonaut demo
+    python3 dev.py demo [ARGS...]   set up (with the report extra), then run the simulated
+                                    Robonaut demo, HTML reports included
     python3 dev.py test [ARGS...]   set up (with test extras), then run the test suite
-    python3 dev.py viscal ARGS...   set up, then run any viscal command
+    python3 dev.py viscal ARGS...   set up (with the report extra), then run any viscal command
 
 The environment lives in .venv/ next to this file and is re-installed only when
 pyproject.toml changes.
@@ -19,6 +20,9 @@ import venv
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
+# what each job installs: the demo writes HTML reports (matplotlib, the report extra), so its
+# set-up installs them -- a fresh clone's main job must not skip part of its own output
+EXTRAS = {"demo": "report", "viscal": "report", "test": "test"}
 VENV = ROOT / ".venv"
 BIN = VENV / ("Scripts" if os.name == "nt" else "bin")
 PY = BIN / ("python.exe" if os.name == "nt" else "python")
@@ -46,18 +50,16 @@ def main(argv: list[str]) -> int:
         print(__doc__)
         return 0
     job, rest = argv[0], argv[1:]
-    if job == "demo":
-        _setup("")
-        cmd = [str(BIN / "viscal"), "demo", *rest]
-    elif job == "test":
-        _setup("test")
-        cmd = [str(PY), "-m", "pytest", *rest]
-    elif job == "viscal":
-        _setup("")
-        cmd = [str(BIN / "viscal"), *rest]
-    else:
+    if job not in EXTRAS:
         print(f"dev.py: unknown job {job!r} (demo, test, viscal)", file=sys.stderr)
         return 2
+    _setup(EXTRAS[job])
+    if job == "demo":
+        cmd = [str(BIN / "viscal"), "demo", *rest]
+    elif job == "test":
+        cmd = [str(PY), "-m", "pytest", *rest]
+    else:
+        cmd = [str(BIN / "viscal"), *rest]
     return subprocess.run(cmd, cwd=ROOT).returncode
 
 
