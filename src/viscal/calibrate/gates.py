@@ -221,15 +221,16 @@ def _data_arrays(model, cs):
     return q, cs.measured[idx], 6 if pose else 3
 
 
-def calibrate_checked(model, cs, mode: str, selection, options, force: bool = False,
-                      note=lambda text: None):
+def calibrate_checked(model, cs, mode: str = "full", selection=None, options=None,
+                      force: bool = False, note=lambda text: None):
     """:func:`~viscal.calibrate.engine.calibrate_set` with the sanity gates around it.
 
     Returns ``(result, warnings)``; raises :class:`GateError` on the first failed gate
     unless ``force`` (then every failed gate is a warning). ``note(text)`` is told when the
     robust loss replaces a broken-down linear one (also recorded in ``result.message``)."""
-    from viscal.calibrate.engine import calibrate_set
+    from viscal.calibrate.engine import Options, calibrate_set
 
+    options = options or Options()
     warnings: list[Finding] = []
 
     def gate(findings):
@@ -239,7 +240,11 @@ def calibrate_checked(model, cs, mode: str, selection, options, force: bool = Fa
             warnings.append(f)
 
     q, measured, width = _data_arrays(model, cs)
-    n_sel = None if mode == "complete" or selection is None else len(selection)
+    if selection is None:
+        from viscal.calibrate.selection import select
+
+        selection = select(model, mode)  # what the engine would select
+    n_sel = None if mode == "complete" else len(selection)
     gate(check_data(model, q, measured, n_sel, width))
     res = calibrate_set(model, cs, mode, selection, options)
     text = ""
