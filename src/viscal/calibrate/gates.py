@@ -39,7 +39,7 @@ The limits (SI units), and why:
   ``RESIDUAL_LIMIT``, or an inlier RMS distance more than 1.6 times the median (1.13 for
   Gaussian noise, 1.3-1.4 for TIAGo's real tails, 1.8-2.1 at breakdown). Then the
   calibration is re-run with the robust loss ``soft_l1`` and that result kept if it fits the
-  bulk of the samples at least as well (median inlier distance), and said so.
+  bulk of the samples better (median inlier distance at least 10 % lower), and said so.
 * Nothing estimable: a calibration that estimates no parameter has calibrated nothing.
 """
 
@@ -61,6 +61,7 @@ CONDITION_LIMIT = 1e4
 RESIDUAL_LIMIT = 0.10  # m
 HEAVY_TAIL = 1.6
 ROBUST_LOSS = "soft_l1"
+ROBUST_GAIN = 0.9  # the robust fit is kept if its median inlier residual is 10 % lower
 
 _UNITS = {10.0: "decimetres", 100.0: "centimetres", 1000.0: "millimetres",
           1 / 0.3048: "feet", 1 / 0.0254: "inches"}
@@ -180,10 +181,10 @@ def breakdown(res) -> str:
 
 
 def check_result(res, q: np.ndarray | None = None, width: int = 3) -> list[Finding]:
-    """Post-checks on a :class:`CalibrationResult`: something estimated, a bounded
-    condition number, a plausible residual, enough distinct configurations for the
-    parameters estimated (with ``q``, the calibrated configurations), and no breakdown of
-    the outlier rejection."""
+    """Post-checks on a :class:`CalibrationResult`: something estimated, enough distinct
+    configurations for the parameters estimated (with ``q``, the calibrated
+    configurations), a bounded condition number, a plausible residual, and no breakdown of
+    the outlier rejection -- in that order (the first is what the CLI reports)."""
     found = []
     if res.n_free == 0:
         held = len(res.unidentifiable)
@@ -191,6 +192,11 @@ def check_result(res, q: np.ndarray | None = None, width: int = 3) -> list[Findi
                                           + (f" ({held} held at their prior values)" if held
                                              else "")))
         return found
+    if q is not None:  # the root cause first: it explains the condition and residual
+        f = check_configurations(np.asarray(q)[np.asarray(res.inliers, dtype=bool)],
+                                 res.n_free, width, "estimated")
+        if f:
+            found.append(f)
     cond = float(res.observability.get("condition", float("nan")))
     if not cond <= CONDITION_LIMIT:
         found.append(Finding("condition", f"condition number {cond:.3g} of the estimated "
@@ -204,11 +210,6 @@ def check_result(res, q: np.ndarray | None = None, width: int = 3) -> list[Findi
                                          f"is beyond any plausible measurement noise (limit "
                                          f"{RESIDUAL_LIMIT * 100:g} cm): check the units "
                                          "(metres), the x, y, z columns and --robot"))
-    if q is not None:
-        f = check_configurations(np.asarray(q)[np.asarray(res.inliers, dtype=bool)],
-                                 res.n_free, width, "estimated")
-        if f:
-            found.append(f)
     if res.message:
         found.append(Finding("rejection", f"{res.message} (loss {res.loss})"))
     return found
@@ -253,7 +254,8 @@ def calibrate_checked(model, cs, mode: str = "full", selection=None, options=Non
         why = breakdown(res)
         if why:
             robust = calibrate_set(model, cs, mode, selection, replace(options, loss=ROBUST_LOSS))
-            if robust.n_free and robust.after_inliers["median"] <= res.after_inliers["median"]:
+            if robust.n_free and (robust.after_inliers["median"]
+                                  < ROBUST_GAIN * res.after_inliers["median"]):
                 text = (f"outlier rejection broke down with the linear loss ({why}); re-ran "
                         f"with the robust loss {ROBUST_LOSS}: median inlier residual "
                         f"{res.after_inliers['median'] * 100:.3g} -> "
