@@ -342,3 +342,10 @@ def test_observe_tags_its_run(tmp_path):
                  session="teleop:1")
     cs = read_set(tmp_path / "p.csv")
     assert st.session == "teleop:1" and len(cs) == 1 and cs.sessions.tolist() == ["teleop:1"]
+
+
+def test_the_parsers_copy_of_the_label_rules_is_the_rule():
+    import viscal.capture.cli as capture_cli
+    from viscal import sessions
+    assert (capture_cli.SESSION_MAX, capture_cli.SESSION_CHARS) == (sessions.SESSION_MAX,
+                                                                     sessions.SESSION_CHARS)

@@ -6,17 +6,11 @@ import json
 import re
 import sys
 
-import numpy as np
-
-from viscal.calibrate.engine import LOSSES, SOLVERS, Options, calibrate_set
-from viscal.calibrate.evaluate import distances, stats
-from viscal.calibrate.selection import MODES, read_selection_file, select
-from viscal.dataset import concat_sets, read_set, train_test_split
+from viscal.calibrate.choices import LOSSES, MODES, SOLVERS
 from viscal.errors import CalibrationError
-from viscal.report.html import add_report_option, write_report
-from viscal.report.summary import result_dict, result_text
-from viscal.report.tables import error_line
-from viscal.robots import load_robot_and_initial, save_model
+
+# numpy, scipy and the engine are imported inside the run functions: `viscal --help`
+# and every other command start without them.
 
 
 def _csv_list(text: str | None) -> list[str]:
@@ -24,13 +18,19 @@ def _csv_list(text: str | None) -> list[str]:
 
 
 def _model(args):
+    from viscal.robots import load_robot_and_initial
+
     return load_robot_and_initial(args.robot, getattr(args, "initial", None))
 
 
 def _test_stats(model, res, cs):
     """Held-out errors before and after; with per-session mounts each test row uses its
     session's mount, and a session never seen in training refits its mount first."""
+    import numpy as np
+
+    from viscal.calibrate.evaluate import distances, stats
     from viscal.calibrate.sessions import test_distances
+
     idx = np.flatnonzero(cs.valid)
     q = cs.joint_matrix(model.joint_names)[idx]
     y = cs.measured[idx]
@@ -57,25 +57,43 @@ def _row_line(path: str, row: int) -> int | None:
     return None
 
 
-def _calibrate_sets(model, data, sets, paths, mode, sel, opts, per_session):
-    """calibrate_set, with a per-session error pointed at the file and line of the
-    session's first sample."""
+def _gated(model, data, args, sel, opts, per_session, sets):
+    """The calibration with its sanity gates (viscal.calibrate.gates); notes and, with
+    --force, the failed gates go to stderr as one line each. A session too small for its
+    own mount is pointed at the file and line of its first sample."""
+    from viscal.calibrate.gates import calibrate_checked
+
+    def say(kind, text):
+        print(f"viscal calibrate: {kind}: {text}", file=sys.stderr)
+
     try:
-        return calibrate_set(model, data, mode, sel, opts, per_session=per_session)
+        res, warnings = calibrate_checked(model, data, args.mode, sel, opts, force=args.force,
+                                          note=lambda text: say("note", text),
+                                          per_session=per_session)
     except CalibrationError as exc:
         m = re.search(r"first at sample (\d+)", exc.detail)
         if exc.column != "session" or not m:
             raise
         row = int(m.group(1))
-        for cs, path in zip(sets, paths):
+        for cs, path in zip(sets, args.data):
             if row < len(cs):
                 raise CalibrationError(exc.detail, path=path, line=_row_line(path, row),
                                        column="session") from None
             row -= len(cs)
         raise
+    for w in warnings:
+        say("warning", f"{w.message} (--force: calibrated anyway)")
+    return res
 
 
 def run_calibrate(args) -> int:
+    from viscal.calibrate.engine import Options
+    from viscal.calibrate.selection import read_selection_file, select
+    from viscal.dataset import concat_sets, read_set, train_test_split
+    from viscal.report.html import write_report
+    from viscal.report.summary import result_dict, result_text
+    from viscal.robots import save_model
+
     model = _model(args)
     per_session = tuple(_csv_list(args.per_session))
     sets = [read_set(path, model.joint_names) for path in args.data]
@@ -96,12 +114,12 @@ def run_calibrate(args) -> int:
         spec = read_selection_file(args.params)
         free, fixed, ties = free + spec["free"], fixed + spec["fixed"], ties + spec["ties"]
     sel = select(model, args.mode, free=free, fixed=fixed, ties=ties)
+    if args.no_priors and args.priors:
+        raise CalibrationError("give either --priors or --no-priors, not both")
     opts = Options(solver=args.solver, loss=args.loss, reject=not args.no_reject,
                    reject_k=args.reject_k, seed=args.seed, priors=not args.no_priors,
                    prior_files=tuple(args.priors or ()), folds=args.folds)
-    if args.no_priors and args.priors:
-        raise CalibrationError("give either --priors or --no-priors, not both")
-    res = _calibrate_sets(model, data, sets, args.data, args.mode, sel, opts, per_session)
+    res = _gated(model, data, args, sel, opts, per_session, sets)
     tb = ta = None
     if test is not None:
         tb, ta = _test_stats(model, res, test)
@@ -125,6 +143,12 @@ def run_calibrate(args) -> int:
 
 
 def run_evaluate(args) -> int:
+    import numpy as np
+
+    from viscal.calibrate.evaluate import distances, stats
+    from viscal.dataset import read_set
+    from viscal.report.tables import error_line
+
     model = _model(args)
     cs = read_set(args.data, model.joint_names)
     idx = np.flatnonzero(cs.valid)
@@ -174,13 +198,17 @@ def register(sub) -> None:
                    help="give each session label of the set(s) its own mount: 'target', "
                         "'camera' or 'target,camera'; robot parameters stay shared")
     p.add_argument("--folds", type=int, default=3,
-                   help="k of the cross-validation over workspace regions that predicts the "
-                        "held-out error and chooses complete mode's parameters (0: none; "
-                        "default 3)")
+                   help="k of the cross-validation that predicts the held-out error and "
+                        "chooses complete mode's parameters (0: none; default 3)")
     p.add_argument("--seed", type=int, default=0, help="seed of the holdout split and restarts")
     p.add_argument("-o", "--output", help="write the calibrated model (YAML) here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    add_report_option(p)
+    p.add_argument("--force", action="store_true",
+                   help="calibrate even when a sanity gate refuses the data or the result "
+                        "(units, swapped columns, repeated configurations, condition number, "
+                        "residual, nothing estimable); the failures become warnings")
+    p.add_argument("--report", metavar="DIR",  # as viscal.report.html.add_report_option
+                   help="write an HTML report (report.html + PNG figures) into this folder")
     p.set_defaults(func=run_calibrate)
 
     e = sub.add_parser("evaluate", help="distance errors of a model on a calibration set")

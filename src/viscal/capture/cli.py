@@ -5,25 +5,22 @@ from __future__ import annotations
 import argparse
 import sys
 
-import numpy as np
-
-from viscal.capture.active import collect, remeasure, terminal_progress
-from viscal.capture.configs import read_configs, write_configs
-from viscal.capture.driver import RobotDriver
-from viscal.capture.generate import generate_configs
-from viscal.capture.passive import observe
-from viscal.dataset import SESSION_CHARS, SESSION_MAX
+# viscal.sessions' label rules (SESSION_MAX, SESSION_CHARS), written out so the parser
+# needs no numpy; tests/test_sessions.py keeps them equal
+SESSION_MAX, SESSION_CHARS = 64, "A-Za-z0-9_.:-"
 from viscal.errors import RobotError
-from viscal.robots import load_model, load_robot
-from viscal.vision.ballfinder import BallFinder
+
+# numpy, the capture stages, the robots and the BallFinder are imported inside the run
+# functions: `viscal --help` and every other command start without them.
 
 BACKENDS = "sim:<robot> (the simulator, e.g. sim:robonaut-a)"
 SESSION_HELP = (f"1 to {SESSION_MAX} characters of {SESSION_CHARS}, e.g. the mount or the day; "
                 "samples of one session share one target and camera mount")
 
 
-def open_robot(spec: str, seed: int = 0, day: int = 0, **kw) -> RobotDriver:
-    """A robot driver from a backend spec; today ``sim:<built-in name or model file>``."""
+def open_robot(spec: str, seed: int = 0, day: int = 0, **kw):
+    """A robot driver (:class:`~viscal.capture.driver.RobotDriver`) from a backend spec;
+    today ``sim:<built-in name or model file>``."""
     kind, _, rest = spec.partition(":")
     if kind == "sim" and rest:
         from viscal.sim.robot import SimRobot
@@ -32,6 +29,8 @@ def open_robot(spec: str, seed: int = 0, day: int = 0, **kw) -> RobotDriver:
 
 
 def _seed_model(args, driver):
+    from viscal.robots import load_model, load_robot
+
     if args.initial:
         return load_model(args.initial)
     name = args.model or args.robot.partition(":")[2]
@@ -41,7 +40,9 @@ def _seed_model(args, driver):
     return model
 
 
-def _finder(driver, model, args) -> BallFinder:
+def _finder(driver, model, args):
+    from viscal.vision.ballfinder import BallFinder
+
     return BallFinder(driver.camera, model.fixture.radius, seed_error=args.seed_error)
 
 
@@ -52,6 +53,9 @@ def _interrupted(path: str, n: int, why: str) -> int:
 
 
 def run_collect(args) -> int:
+    from viscal.capture.active import collect, terminal_progress
+    from viscal.capture.configs import read_configs
+
     driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after)
     model = _seed_model(args, driver)
     q_model, meta = read_configs(args.configs, driver.joint_names)
@@ -72,11 +76,18 @@ def run_collect(args) -> int:
     print(f"{prog.done} samples ({prog.valid} valid) in {args.output}, session "
           f"{prog.session}; mean error with the model used for seeding: "
           f"{prog.mean_error * 100:.2f} cm")
+    if prog.repeated:
+        print("note: configurations with more than one row in the file (all kept): "
+              + ", ".join(f"{i} ({n} rows)" for i, n in sorted(prog.repeated.items())))
     print("time: " + ", ".join(f"{k} {v:.1f} s" for k, v in prog.seconds.items()))
     return 0
 
 
 def run_observe(args) -> int:
+    import numpy as np
+
+    from viscal.capture.passive import observe
+
     driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after)
     model = _seed_model(args, driver)
     if hasattr(driver, "start_teleop"):
@@ -84,15 +95,24 @@ def run_observe(args) -> int:
         rng = np.random.default_rng(args.sim_seed + 1000)
         from viscal.sim.truth import sample_configurations
         driver.start_teleop(sample_configurations(model, 200, rng), speed=0.4, dwell=3.0)
-    done = {"n": 0}
+    done = {"n": 0, "shown": -1, "t": -1e9}
+    terminal = sys.stderr.isatty()
 
     def show(st):
         done["n"] = st.done
-        if not args.quiet:
-            err = f"{st.mean_error * 100:.2f} cm" if st.errors else "n/a"
-            sys.stderr.write(f"\rt = {driver.now():7.1f} s  {'moving' if st.moving else 'still '}  "
-                             f"logged {st.done} (valid {st.valid}, skipped as near {st.skipped_near})"
-                             f"  mean error {err}   ")
+        if args.quiet:
+            return
+        err = f"{st.mean_error * 100:.2f} cm" if st.errors else "n/a"
+        text = (f"t = {driver.now():7.1f} s  {'moving' if st.moving else 'still '}  "
+                f"logged {st.done} (valid {st.valid}, skipped as near {st.skipped_near})"
+                f"  mean error {err}")
+        if terminal:
+            sys.stderr.write(f"\r{text}   ")
+        elif st.done != done["shown"] or driver.now() - done["t"] >= 10.0:
+            # into a log: a plain line per logged sample and every 10 s of robot time
+            done["shown"], done["t"] = st.done, driver.now()
+            sys.stderr.write(text + "\n")
+            sys.stderr.flush()
     try:
         st = observe(driver, model, args.output, _finder(driver, model, args), args.duration,
                      resume=args.resume, meta={"backend": args.robot}, on_poll=show,
@@ -101,11 +121,15 @@ def run_observe(args) -> int:
         return _interrupted(args.output, done["n"], "interrupted")
     except RobotError as exc:
         return _interrupted(args.output, done["n"], f"viscal observe: error: {exc}")
-    print(f"\n{st.done} samples ({st.valid} valid) in {args.output}, session {st.session}")
+    if terminal and not args.quiet:
+        sys.stderr.write("\n")  # end the status line
+    print(f"{st.done} samples ({st.valid} valid) in {args.output}, session {st.session}")
     return 0
 
 
 def run_remeasure(args) -> int:
+    from viscal.capture.active import remeasure
+
     driver = open_robot(args.robot, args.sim_seed, args.day)
     model = _seed_model(args, driver)
     res = remeasure(driver, model, args.data, args.index, _finder(driver, model, args))
@@ -115,6 +139,12 @@ def run_remeasure(args) -> int:
 
 
 def run_generate(args) -> int:
+    import numpy as np
+
+    from viscal.capture.configs import write_configs
+    from viscal.capture.generate import generate_configs
+    from viscal.robots import load_robot
+
     model = load_robot(args.robot.partition(":")[2] if args.robot.startswith("sim:") else args.robot)
     q = generate_configs(model, args.n, np.random.default_rng(args.seed))
     write_configs(args.output, model.joint_names, q,
@@ -133,6 +163,7 @@ def _sessions_text(sessions) -> str:
 def run_import_csv(args) -> int:
     from viscal.capture.importcsv import import_csv, parse_mapping
     from viscal.dataset import write_set
+    from viscal.robots import load_robot
     model = load_robot(args.robot)
     cs = import_csv(args.foreign, model, parse_mapping(args.map), robot=args.robot,
                     orientation=args.orientation, session=args.session)
@@ -145,6 +176,7 @@ def run_import_csv(args) -> int:
 
 def run_ingest(args) -> int:
     from viscal.capture.ingest import ingest_bag
+    from viscal.robots import load_model, load_robot
     from viscal.vision.camera import load_camera
     model = load_model(args.initial) if args.initial else load_robot(args.robot)
     stereo = tuple(args.stereo_topics.split(",")) if args.stereo_topics else None
