@@ -84,8 +84,13 @@ def test_units_gate_names_the_likely_unit(robot, clean, scale, unit):
 
 def test_decimetres_estimate_nothing_and_are_refused(robot, clean):
     q, y = clean
-    res = calibrate(robot, q, y * 10, "full")      # what happened before the gates
+    # what happened before the gates: without priors nothing is estimated; with them the
+    # priors decide every parameter -- either way nothing is the data's
+    res = calibrate(robot, q, y * 10, "full", options=Options(priors=False))
     assert res.n_free == 0 and res.after["rms"] > 5
+    assert [f.gate for f in gates.check_result(res, q)] == ["estimable"]
+    res = calibrate(robot, q, y * 10, "full")
+    assert res.after["rms"] > 5 and len(res.prior_decided) == res.n_free
     assert [f.gate for f in gates.check_result(res, q)] == ["estimable"]
     with pytest.raises(gates.GateError, match="decimetres") as exc:
         gates.calibrate_checked(robot, _set(robot, q, y * 10), "full", select(robot, "full"),
@@ -112,11 +117,11 @@ def test_one_configuration_repeated_is_refused(robot, clean):
         gates.calibrate_checked(robot, _set(robot, q1, y1), "full", select(robot, "full"),
                                 Options())
     assert exc.value.gate == "configurations"
-    # after solving: the few parameters the engine keeps cannot be separated
-    res = calibrate(robot, q1, y1, "full")
-    found = {f.gate for f in gates.check_result(res, q1)}
-    assert res.observability["condition"] > gates.CONDITION_LIMIT
-    assert {"condition", "configurations"} <= found
+    # after solving: the engine's identifiability keeps no more than one pose shows (its 3
+    # equations), with priors or without, and says why the rest is held
+    for opts in (Options(), Options(priors=False)):
+        res = calibrate(robot, q1, y1, "full", options=opts)
+        assert res.n_free <= 3 and len(res.unidentifiable) >= 17
     # the complete mode, which the pre-check cannot count, is caught after solving
     with pytest.raises(gates.GateError):
         gates.calibrate_checked(robot, _set(robot, q1, y1), "complete", None, Options())
@@ -128,11 +133,18 @@ def test_rejection_breakdown_switches_to_a_robust_loss(robot, truth, clean):
     qt = sample_configurations(truth, 75, rng)
     yt = measure(truth, qt, 0.01, rng)
     bad = _swap_rows(y, 0.3, 0)
-    plain = calibrate(robot, q, bad, "full")
+    # with the default priors the linear fit stays sane and the rejection takes the 20
+    # swapped rows (measured: all 5 seeds 1.65-1.71 cm held-out)
+    mapped = calibrate(robot, q, bad, "full")
+    assert not gates.breakdown(mapped) and len(mapped.rejected) >= 18
+    assert distances(mapped.model, qt, yt).mean() < 0.03
+    # plain least squares is dragged (3 of those 5 seeds), and the gate switches the loss
+    opts = Options(priors=False)
+    plain = calibrate(robot, q, bad, "full", options=opts)
     assert gates.breakdown(plain)                       # the linear loss was dragged
     notes = []
     res, warnings = gates.calibrate_checked(robot, _set(robot, q, bad), "full",
-                                            select(robot, "full"), Options(), note=notes.append)
+                                            select(robot, "full"), opts, note=notes.append)
     assert warnings == [] and res.loss == gates.ROBUST_LOSS
     assert len(notes) == 1 and "soft_l1" in notes[0] and "soft_l1" in res.message
     held_out = distances(res.model, qt, yt).mean()
@@ -165,6 +177,9 @@ def test_cli_exit_2_per_gate_and_force(robot, clean, tmp_path):
         assert r.returncode == 0 and "warning:" in r.stderr and needle in r.stderr
     path = tmp_path / "mixed.csv"
     write_set(path, _set(robot, q, _swap_rows(y, 0.3, 0)))
-    r = _cli("calibrate", path, "--robot", "robonaut-a")
+    r = _cli("calibrate", path, "--robot", "robonaut-a")  # the priors keep the rejection sane
+    assert r.returncode == 0, r.stderr
+    assert "note:" not in r.stderr and "Rejected samples (2" in r.stdout
+    r = _cli("calibrate", path, "--robot", "robonaut-a", "--no-priors")
     assert r.returncode == 0, r.stderr
     assert "note:" in r.stderr and "soft_l1" in r.stderr

@@ -167,19 +167,19 @@ def test_cli_priors_flags(tmp_path):
                         "0.01", "--day", "1", "-o", cal], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     pri = tmp_path / "p.yaml"
-    pri.write_text("offsets: 0.01\n")
-    r = subprocess.run([VISCAL, "calibrate", cal, "--robot", "robonaut-a", "--mode", "daily",
+    pri.write_text("offsets: 0.05\n")
+    r = subprocess.run([VISCAL, "calibrate", cal, "--robot", "robonaut-a", "--mode", "full",
                         "--priors", pri, "--json"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     import json
     out = json.loads(r.stdout)
     assert out["priors"] is True and out["predicted"]["rms"] > 0
     p = next(p for p in out["parameters"] if p["name"] == "neck.yaw.theta")
-    assert p["prior_sigma"] == 0.01 and p["decided_by"] in ("data", "prior")
-    r = subprocess.run([VISCAL, "calibrate", cal, "--robot", "robonaut-a", "--mode", "daily",
+    assert p["prior_sigma"] == 0.05 and p["decided_by"] in ("data", "prior")
+    r = subprocess.run([VISCAL, "calibrate", cal, "--robot", "robonaut-a", "--mode", "full",
                         "--no-priors"], capture_output=True, text=True)
     assert r.returncode == 0 and "predicted held-out" in r.stdout
-    pri.write_text("offsets: 0.01\narm.nothing.theta: 0.1\n")
+    pri.write_text("offsets: 0.05\narm.nothing.theta: 0.1\n")
     r = subprocess.run([VISCAL, "calibrate", cal, "--robot", "robonaut-a", "--mode", "daily",
                         "--priors", pri], capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr

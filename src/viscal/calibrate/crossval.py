@@ -21,7 +21,7 @@ model. Errors are distances in metres over the held-out inliers.
 from __future__ import annotations
 
 import numpy as np
-from scipy.cluster.vq import kmeans2
+from scipy.cluster.vq import ClusterError, kmeans2
 
 from viscal.calibrate.evaluate import stats
 from viscal.calibrate.problem import Problem, all_residuals
@@ -41,9 +41,16 @@ def fold_labels(q: np.ndarray, sessions: np.ndarray, k: int, seed: int,
         return out
     spread = q.std(axis=0)
     z = q / np.where(spread > 1e-9, spread, 1.0)
-    _, lab = kmeans2(z, k, seed=seed, minit="++", missing="raise") if n > k else (None, np.arange(n) % k)
-    # clusters of very unequal size are fine; an empty one is not possible with "raise"
-    return np.asarray(lab, dtype=int)
+    # cluster the distinct configurations (a repeated one is one point, in one fold)
+    uniq, back = np.unique(np.round(z, 6), axis=0, return_inverse=True)
+    back = back.ravel()
+    if len(uniq) <= k:
+        return rng.permutation(len(uniq))[back] % k
+    try:
+        _, lab = kmeans2(uniq, k, seed=seed, minit="++", missing="raise")
+    except ClusterError:  # an empty cluster: distinct configurations dealt out at random
+        lab = rng.permutation(len(uniq)) % k
+    return np.asarray(lab, dtype=int)[back]
 
 
 def _held_out(prob: Problem, x: np.ndarray, folds: np.ndarray, k: int, inl: np.ndarray,

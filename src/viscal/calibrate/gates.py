@@ -186,11 +186,15 @@ def check_result(res, q: np.ndarray | None = None, width: int = 3) -> list[Findi
     configurations), a bounded condition number, a plausible residual, and no breakdown of
     the outlier rejection -- in that order (the first is what the CLI reports)."""
     found = []
-    if res.n_free == 0:
+    by_data = res.n_free - len(res.prior_decided)
+    if by_data <= 0:
         held = len(res.unidentifiable)
+        decided = len(res.prior_decided)
         found.append(Finding("estimable", "no parameter could be estimated from these data"
                                           + (f" ({held} held at their prior values)" if held
-                                             else "")))
+                                             else "")
+                                          + (f" ({decided} decided by their priors alone)"
+                                             if decided else "")))
         return found
     if q is not None:  # the root cause first: it explains the condition and residual
         f = check_configurations(np.asarray(q)[np.asarray(res.inliers, dtype=bool)],
