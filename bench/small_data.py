@@ -11,12 +11,13 @@ measurements of the chessboard origin; see bench/tiago.py). Two kinds of draw:
   joint scaled by its spread; fixed seed), training on 3 clusters drawn at random and
   testing on the other 7 -- training poses few and clustered, test poses outside them.
 
-In every draw four calibrations: the joint-offset level ``a`` (custom offsets, camera,
-target) and ``complete`` (the ladder chosen by cross-validation), each with the default
-priors and with ``--no-priors``. Errors: RMS over all test rows of the 3-D position error
-(mm), no outlier removal. Reported per kind of draw: the median and the worst of
-``complete - a`` (the issue's target: never worse than +0.5 mm, better in the median) and
-of ``priors - none`` for both levels (never worse), plus the median errors.
+In every draw six calibrations: the joint-offset level ``a`` (custom offsets, camera,
+target), ``complete`` (the ladder chosen by cross-validation) and ``all`` (complete mode
+without the choice: every identifiable parameter), each with the default priors and with
+``--no-priors``. Errors: RMS over all test rows of the 3-D position error (mm), no outlier
+removal. Reported per kind of draw: the median and the worst of ``complete - a`` (the
+issue's target: never worse than +0.5 mm, better in the median) and of ``priors - none``
+on the same parameter set (``a``; ``all``: never worse), plus the median errors.
 """
 
 from __future__ import annotations
@@ -82,13 +83,14 @@ def run_draw(args) -> dict:
     model, data = _load()
     tr, te = data.subset(tr_idx), data.subset(te_idx)
     row = {"draw": label, "n_train": len(tr_idx)}
-    for level in ("a", "complete"):
+    for level in ("a", "complete", "all"):
         for priors in (True, False):
             key = f"{level}{'' if priors else '-nopriors'}"
             mode = "custom" if level == "a" else "complete"
             sel = select(model, mode, free=["offsets", "camera", "target"] if level == "a" else None)
             try:
-                res = calibrate_set(model, tr, mode, sel, Options(priors=priors, choose_by=RULE))
+                res = calibrate_set(model, tr, mode, sel, Options(priors=priors, choose_by=RULE,
+                                                                  choose=level != "all"))
                 row[key] = rms_error(res.model, te)
                 row[key + ":free"] = res.n_free
                 if level == "complete":
@@ -106,7 +108,7 @@ def summarise(kind: str, rows: list[dict]) -> str:
     lines = []
     c_a = diffs("complete", "a")
     p_a = diffs("a", "a-nopriors")
-    p_c = diffs("complete", "complete-nopriors")
+    p_c = diffs("all", "all-nopriors")
     chosen = [r.get("complete:chosen", "") for r in rows]
     lines.append(
         f"| {kind} | {len(rows)} | {mm(statistics.median(r['a'] for r in rows))} | "
@@ -133,7 +135,7 @@ def main():
     RULE = args.rule
     kinds = (args.kinds or f"{args.sizes},clusters").split(",")
     print("| draw | n | a (median mm) | complete | complete - a: median / worst | priors - none, a: "
-          "median / worst | priors - none, complete | a, no priors | complete, no priors | "
+          "median / worst | priors - none, all identifiable | a, no priors | complete, no priors | "
           "complete chose |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     all_rows = {}
@@ -142,11 +144,13 @@ def main():
             rows = list(pool.map(run_draw, draws(kind, args.draws, args.seed)))
             all_rows[kind] = rows
             print(summarise(kind, rows), flush=True)
-    print("\nEvery draw (held-out RMS mm: a, complete, a no priors, complete no priors; chosen):")
+    print("\nEvery draw (held-out RMS mm: a, complete, a no priors, complete no priors, all, all "
+          "no priors; chosen):")
     for kind, rows in all_rows.items():
         for r in rows:
             print(f"  {r['draw']:<24} n={r['n_train']:3d}  " + "  ".join(
-                f"{r[k] * 1000:6.1f}" for k in ("a", "complete", "a-nopriors", "complete-nopriors"))
+                f"{r[k] * 1000:6.1f}" for k in ("a", "complete", "a-nopriors", "complete-nopriors",
+                                                "all", "all-nopriors"))
                 + f"   {r.get('complete:chosen', '')}")
 
 

@@ -136,7 +136,7 @@ def test_review_steps_marks_and_remeasures(page, served, tmp_path, visual_set):
     page.click("#remeasure")
     page.wait_for_function("document.getElementById('status').textContent.includes('re-measured')",
                            timeout=30000)
-    assert read_set(session.data).source[1].startswith("re-measured")
+    assert "re-measured" in read_set(session.data).source[1]  # after its "config i;" id
     page.wait_for_function("document.getElementById('state').textContent === 'valid'",
                            timeout=20000)
     shot(page, "review-remeasured")

@@ -144,7 +144,7 @@ def test_log_mark_remeasure_calibrate(session):
     assert r.status_code == 400 and "re-measure" in r.json()["error"]
     r = c.post("/api/set/2/remeasure", json={})
     assert r.status_code == 200, r.text
-    assert r.json()["source"].startswith("re-measured")
+    assert "re-measured" in r.json()["source"]  # after its "config i;" id
     r = c.post("/api/calibrate", json={"mode": "sideways"})
     assert r.status_code == 400
     assert session.model_version == 0
