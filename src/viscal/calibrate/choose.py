@@ -19,8 +19,8 @@ simulated Robonaut: a base correction is mostly a mount correction.)
 cross-validation (:mod:`viscal.calibrate.crossval`: random folds, and workspace regions
 unlike the training, the harder test), and moves up a rung only as :func:`_climbs`
 allows: better than the noise of that prediction (one standard error of the paired
-per-sample difference of squared errors) on new configurations, and not measurably worse
-on regions it has not seen. A richer result that cannot be told apart from a simpler one
+per-sample difference of squared errors) on new configurations, and, on regions it has not
+seen, not measurably worse than the joint-offset level. A richer result that cannot be told apart from a simpler one
 is not taken.
 """
 
@@ -53,21 +53,25 @@ def _regions(res) -> dict | None:
     return (res.predicted or {}).get("regions")
 
 
-def _climbs(rich, simple, rule: str, row: dict) -> bool:
-    """Whether the richer result is taken over the simpler one under ``rule`` (recording
-    the gains and their standard errors in ``row``):
+def _climbs(rich, simple, base, rule: str, row: dict) -> bool:
+    """Whether the richer result is taken over the simpler one (the current choice) under
+    ``rule``, ``base`` being the first rung (the joint-offset level); the gains and their
+    standard errors go to ``row``:
 
-    * ``regions``: it predicts workspace regions unlike the training better by > 1 SE;
     * ``both`` (default): it predicts new configurations like the training ones (random
-      folds) better by > 1 SE, *and* regions unlike the training not worse by > 1 SE --
-      better where the robot will work, not measurably worse where it has not been."""
+      folds) better than the current choice by > 1 SE, *and* workspace regions unlike the
+      training not worse than the joint-offset level by > 1 SE -- better where the robot
+      will work, never measurably worse than the simplest calibration where it has not been;
+    * ``regions``: it predicts the regions better than the current choice by > 1 SE."""
     if not (rich.predicted and simple.predicted and _regions(rich) and _regions(simple)):
         return False
-    up_r, gain_r, se_r = _better(_regions(rich)["per_sample"], _regions(simple)["per_sample"])
     up, gain, se = _better(rich.predicted["per_sample"], simple.predicted["per_sample"])
-    row.update(gain_m2=gain, se_m2=se, regions_gain_m2=gain_r, regions_se_m2=se_r)
     if rule == "regions":
+        up_r, gain_r, se_r = _better(_regions(rich)["per_sample"], _regions(simple)["per_sample"])
+        row.update(gain_m2=gain, se_m2=se, regions_gain_m2=gain_r, regions_se_m2=se_r)
         return up_r
+    _, gain_r, se_r = _better(_regions(rich)["per_sample"], _regions(base)["per_sample"])
+    row.update(gain_m2=gain, se_m2=se, regions_gain_m2=gain_r, regions_se_m2=se_r)
     return up and not gain_r < -se_r
 
 
@@ -105,7 +109,7 @@ def complete(model, data, sel: Selection, opts, plan, fit):
                "predicted_regions_rms": (_regions(res) or {}).get("rms", math.nan),
                "gain_m2": math.nan, "se_m2": math.nan,
                "regions_gain_m2": math.nan, "regions_se_m2": math.nan}
-        if k > 0 and _climbs(res, results[chosen][1], opts.choose_by, row):
+        if k > 0 and _climbs(res, results[chosen][1], results[0][1], opts.choose_by, row):
             chosen = k
         table.append(row)
     for k, row in enumerate(table):
