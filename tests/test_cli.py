@@ -185,3 +185,17 @@ def test_custom_mode_from_flags_and_file(sets, tmp_path):
     spec.write_text("free: offsets\n")
     _expect_error(["calibrate", sets / "train.csv", "--robot", "robonaut-a", "--mode", "custom",
                    "--params", spec], "must be a list")
+
+
+def test_a_joint_column_the_model_does_not_have_is_refused_or_named(sets, tmp_path):
+    lines = (sets / "train.csv").read_text().splitlines()
+    header = next(k for k, line in enumerate(lines) if not line.startswith("#"))
+    out = lines[:header] + [lines[header] + ",torso_lift"] + [
+        line + ",0.0" for line in lines[header + 1:]]
+    extra = tmp_path / "extra.csv"
+    extra.write_text("\n".join(out) + "\n")
+    r = run("calibrate", extra, "--robot", "robonaut-a", "--mode", "full")
+    assert r.returncode == 2 and "torso_lift" in r.stderr and "Traceback" not in r.stderr
+    r = run("calibrate", extra, "--robot", "robonaut-a", "--mode", "full",
+            "--ignore-column", "torso_lift")
+    assert r.returncode == 0, r.stderr

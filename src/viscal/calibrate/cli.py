@@ -96,7 +96,8 @@ def run_calibrate(args) -> int:
 
     model = _model(args)
     per_session = tuple(_csv_list(args.per_session))
-    sets = [read_set(path, model.joint_names) for path in args.data]
+    ignore = _csv_list(args.ignore_column)
+    sets = [read_set(path, model.joint_names, ignore) for path in args.data]
     data = concat_sets(sets, file_sessions=bool(per_session))
     data_path = " + ".join(args.data)
     test = None
@@ -108,7 +109,7 @@ def run_calibrate(args) -> int:
         data, test = train_test_split(data, args.holdout, seed=args.seed)
         sets = []  # rows no longer map to the files' lines
     elif args.test:
-        test = read_set(args.test, model.joint_names)
+        test = read_set(args.test, model.joint_names, ignore)
     free, fixed, ties = _csv_list(args.free), _csv_list(args.fixed), list(args.tie or [])
     if args.params:
         spec = read_selection_file(args.params)
@@ -182,6 +183,9 @@ def register(sub) -> None:
     p.add_argument("--params", help="YAML file with 'free', 'fixed' and 'ties' lists (as the flags)")
     p.add_argument("--holdout", type=float, help="fraction of samples held out for testing")
     p.add_argument("--test", help="separate test set (CSV)")
+    p.add_argument("--ignore-column", metavar="NAMES",
+                   help="columns of the set(s) the model leaves out, comma-separated (e.g. a "
+                        "joint it does not have); any other column it does not use is refused")
     p.add_argument("--solver", choices=SOLVERS, default="lm")
     p.add_argument("--loss", choices=LOSSES, default="linear")
     p.add_argument("--no-reject", action="store_true", help="keep gross outliers")
