@@ -9,8 +9,8 @@ column names, one row per sample (see docs/calibration-set.md). Reading checks
 everything that would otherwise silently spoil a calibration (degrees for radians,
 millimetres for metres, NaN in a valid sample, a truncated last line) and reports it as
 a :class:`~viscal.errors.DataError` naming the file, line and column. Writing is atomic
-(:func:`write_set`) or append-and-fsync per sample (:class:`SetWriter`), so a capture
-killed at any moment leaves every sample it reported as written on disk.
+(:func:`write_set`) or append-and-fsync per sample (:class:`~viscal.setwriter.SetWriter`), so a
+capture killed at any moment leaves every sample it reported as written on disk.
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ import io
 import math
 import os
 import re
-from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -231,133 +230,6 @@ def write_set(path, cs: CalibrationSet) -> None:
     text = (_header_text(cs.joint_names, list(cs.quality), cs.meta, cs.sessions is not None)
             + _rows_text(cs))
     atomic_write_bytes(os.fspath(path), text.encode("utf-8"), DataError)
-
-
-class SetWriter:
-    """Append samples to a set file one at a time, as capture produces them.
-
-    Every sample is on disk (flushed and fsynced) when :meth:`append` returns, so a
-    capture killed at any time loses at most the sample being written. A new file gets
-    its header atomically. ``resume=True`` continues an existing file (or starts a
-    missing one): its header must have the same columns and robot, its rows are
-    validated, and a partial last line left by a killed writer is dropped (the file is
-    rewritten atomically without it). The file's own metadata is kept. ``len(writer)``
-    counts the samples in the file.
-
-    Session labels: every appended row gets :attr:`session`, which is ``session`` if
-    given, else (resuming a file with a session column) the label of the file's last
-    row, else ``default_session``; None means no session column. A file started without
-    a session column is continued without one (an explicit ``session`` is then an error).
-    """
-
-    def __init__(self, path, joint_names, meta, quality_names=(), resume=False,
-                 session: str | None = None, default_session: str | None = None):
-        self.path = os.fspath(path)
-        self.joint_names = list(joint_names)
-        self.quality_names = list(quality_names)
-        for label, what in ((session, "session"), (default_session, "default session")):
-            if label is not None:
-                check_session_label(label, what, self.path)
-        self.session = session if session is not None else default_session
-        self._explicit = session is not None
-        empty = CalibrationSet.from_arrays(
-            self.joint_names, np.empty((0, len(self.joint_names))), np.empty((0, 3)),
-            quality={q: [] for q in self.quality_names}, meta=meta, path=self.path,
-            sessions=None if self.session is None else [])
-        _check_meta(empty.meta, self.path)
-        self.meta = empty.meta
-        exists = os.path.lexists(self.path)
-        data = _read_bytes(self.path) if resume and exists else b""
-        if data.strip():
-            self._resume(data)
-        elif exists and not resume:
-            raise DataError("file exists; pass resume=True to continue it", path=self.path)
-        else:
-            write_set(self.path, empty)
-            self._n = 0
-        try:
-            self._file = open(self.path, "a", encoding="utf-8", newline="")
-        except OSError as exc:
-            raise DataError(f"cannot append: {exc.strerror or exc}", path=self.path) from exc
-
-    def _resume(self, data: bytes) -> None:
-        """Validate the existing file, then drop a partial last line (no line end)."""
-        end = data.rfind(b"\n") + 1
-        cs, columns, header_line = _parse(_decode(data[:end], self.path), self.path,
-                                          self.joint_names)
-        labelled = SESSION_COLUMN in columns
-        expected = _columns(self.joint_names, self.quality_names, labelled)
-        if columns != expected:
-            raise DataError(f"header {columns} does not match this capture's columns "
-                            f"{expected}", path=self.path, line=header_line)
-        if not labelled and self._explicit:
-            raise DataError(f"the file has no {SESSION_COLUMN!r} column (it was started "
-                            f"without session labels): resume it without a session label, "
-                            f"or capture into a new file", path=self.path, line=header_line)
-        if not labelled:
-            self.session = None
-        elif not self._explicit and len(cs):
-            self.session = str(cs.sessions[-1])
-        elif self.session is None:
-            raise DataError(f"the file has a {SESSION_COLUMN!r} column but no rows to "
-                            f"continue the label of: give a session label", path=self.path,
-                            line=header_line)
-        if cs.meta.get("robot", self.meta["robot"]) != self.meta["robot"]:
-            raise DataError(f"file is for robot {cs.meta['robot']!r}, this capture for "
-                            f"{self.meta['robot']!r}", path=self.path)
-        if data[end:]:
-            atomic_write_bytes(self.path, data[:end], DataError)
-        self.meta = cs.meta
-        self._n = len(cs)
-
-    def __len__(self) -> int:
-        return self._n
-
-    def append(self, joints, measured, valid=True, reason="", stamp=math.nan, source="",
-               quality: dict | None = None) -> None:
-        """Validate one sample and write it durably.
-
-        ``joints``: {name: angle} with exactly the writer's joints, or a sequence in
-        ``joint_names`` order (rad). ``measured``: (x, y, z) in the eye frame (m), or
-        None for a sample without a measurement (NaN). Quality values not given are NaN.
-        """
-        if isinstance(joints, Mapping):
-            unknown = sorted(set(joints) - set(self.joint_names))
-            missing = [n for n in self.joint_names if n not in joints]
-            if unknown or missing:
-                raise DataError(f"sample joints do not match the file: missing {missing}, "
-                                f"unknown {unknown}", path=self.path)
-            joints = [joints[n] for n in self.joint_names]
-        quality = dict(quality or {})
-        unknown = sorted(set(quality) - set(self.quality_names))
-        if unknown:
-            raise DataError(f"unknown quality fields {unknown}; the file has "
-                            f"{self.quality_names}", path=self.path)
-        if measured is None:
-            measured = (math.nan,) * 3
-        cs = _assemble(self.joint_names, [joints], [measured], valid=[valid], reason=[reason],
-                       stamp=[stamp], source=[source],
-                       quality={q: [quality.get(q, math.nan)] for q in self.quality_names},
-                       meta=None, path=self.path,
-                       sessions=None if self.session is None else [self.session])
-        _check_form(cs)
-        _check_values(cs, offset=self._n)
-        try:
-            self._file.write(_rows_text(cs))
-            self._file.flush()
-            os.fsync(self._file.fileno())
-        except OSError as exc:
-            raise DataError(f"cannot append: {exc.strerror or exc}", path=self.path) from exc
-        self._n += 1
-
-    def close(self) -> None:
-        self._file.close()
-
-    def __enter__(self) -> SetWriter:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 def train_test_split(cs: CalibrationSet, test_fraction: float, seed: int = 0,
@@ -722,3 +594,12 @@ def _column_bools(cells, path: str, row_lines) -> np.ndarray:
         i = next(i for i, c in enumerate(cells) if c.strip().lower() not in _BOOLS)
         raise DataError(f"valid must be 0, 1, true or false, not {cells[i]!r}", path=path,
                         line=int(row_lines[i]), column="valid") from None
+
+
+def __getattr__(name: str):
+    """:class:`~viscal.setwriter.SetWriter`, the per-sample writer, lives in its own module
+    (it needs this one); ``from viscal.dataset import SetWriter`` keeps working."""
+    if name == "SetWriter":
+        from viscal.setwriter import SetWriter
+        return SetWriter
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -34,7 +34,8 @@ class Plan:
 
     @property
     def active(self) -> bool:
-        return bool(self.mounts) and len(self.labels) >= 1 and self.labels != [None]
+        """Whether any parameter has a copy per session (mounts are empty without)."""
+        return bool(self.mounts)
 
     @property
     def last_label(self) -> str | None:
