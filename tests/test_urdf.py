@@ -198,3 +198,28 @@ def test_pose_calibration_determines_the_board_orientation(tiago, data):
     # started from the data's mean board orientation: no gimbal lock, each angle to < 0.5 deg
     assert max(sig["fixture.rx"], sig["fixture.ry"], sig["fixture.rz"]) < np.radians(0.5)
     assert np.degrees(res.rotation["after"]["rms"]) < 3
+
+
+def test_cli_documented_tiago_workflow_passes_the_gates(tmp_path):
+    """docs/urdf.md's commands, point and pose, levels a and complete: exit 0 (the
+    condition-number gate judges what the data decide, not what the priors hold)."""
+    import subprocess
+    import sys
+    viscal = str(Path(sys.executable).with_name("viscal"))
+
+    def run(*a):
+        return subprocess.run([viscal, *map(str, a)], capture_output=True, text=True, timeout=300)
+
+    for pose in (False, True):
+        model = tmp_path / f"t{pose}.yaml"
+        r = run("model", "from-urdf", URDF_FILE, "--camera-link", "xtion_rgb_optical_frame",
+                "--target-link", "hand_tool_link", *(["--target-pose"] if pose else []), "-o", model)
+        assert r.returncode == 0, r.stderr
+        cs = tmp_path / "t.csv"
+        r = run("import-csv", CSV_FILE, "--robot", model, "--map",
+                "x=x1,y=y1,z=z1,rx=phix1,ry=phiy1,rz=phiz1", "--orientation", "rpy", "-o", cs)
+        assert r.returncode == 0, r.stderr
+        for mode in (["--mode", "custom", "--free", "offsets,camera,target"], ["--mode", "complete"]):
+            r = run("calibrate", cs, "--robot", model, *mode, "--holdout", "0.25")
+            assert r.returncode == 0, r.stderr
+            assert "predicted held-out" in r.stdout

@@ -482,7 +482,10 @@ def _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
         iu = np.argwhere(np.triu(np.abs(corr) > 0.95, k=1))
         correlated = sorted(((cur.names[a], cur.names[b], float(corr[a, b])) for a, b in iu),
                             key=lambda t: -abs(t[2]))
-        obs = identify.observability(j)
+        # the conditioning of what the data decide: a direction the prior holds (its share
+        # above one half) is not one the data must separate
+        by_data = share <= PRIOR_DECIDED
+        obs = identify.observability(j[:, by_data]) if by_data.any() else obs
     xf = full.embed(cur, x)
     values = plan.final_params(full, xf)
     sessions = plan.session_values(full, xf)

@@ -88,8 +88,9 @@ def _held_out_lines(res: CalibrationResult) -> list[str]:
                        f"free   training rms {row['train_rms'] * 100:6.2f}   predicted rms "
                        f"{row['predicted_rms'] * 100:6.2f}, unlike the training "
                        f"{row['predicted_regions_rms'] * 100:6.2f}")
-        out.append("  (* chosen: a richer set is taken only if it predicts configurations unlike "
-                   "the training better by more than one standard error)")
+        out.append("  (* chosen: a richer set is taken only if it predicts new configurations "
+                   "better by more than one standard error, and regions unlike the training "
+                   "no worse than the first set)")
     return out
 
 
@@ -122,7 +123,8 @@ def result_text(res: CalibrationResult, title: str, test_before: dict | None = N
     out += _held_out_lines(res)
     ob = res.observability
     out += ["", f"{res.n_free} parameters estimated in {res.seconds * 1000:.1f} ms "
-                f"({res.nfev} evaluations); condition number {ob.get('condition', float('nan')):.1f}, "
+                f"({res.nfev} evaluations); condition number (of those the data decide) "
+                f"{ob.get('condition', float('nan')):.1f}, "
                 + ", ".join(f"{k} {ob[k]:.3g}" for k in ("O1", "O2", "O3", "O4", "O5") if k in ob)]
     if res.unidentifiable:
         out += ["", "Not determined by these data (held at their prior values):"]
