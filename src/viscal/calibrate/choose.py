@@ -63,7 +63,8 @@ def _climbs(rich, simple, base, rule: str, row: dict) -> bool:
       training not worse than the joint-offset level by > 1 SE -- better where the robot
       will work, never measurably worse than the simplest calibration where it has not been;
     * ``regions``: it predicts the regions better than the current choice by > 1 SE."""
-    if not (rich.predicted and simple.predicted and _regions(rich) and _regions(simple)):
+    if not (rich.predicted and simple.predicted and _regions(rich) and _regions(simple)
+            and _regions(base)):
         return False
     up, gain, se = _better(rich.predicted["per_sample"], simple.predicted["per_sample"])
     if rule == "regions":
