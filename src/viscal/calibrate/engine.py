@@ -244,7 +244,7 @@ def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotatio
     plan = sess.plan(model, sel, sessions, per_session, len(q))
     data = Data(q, measured, rot, opts.rotation_weight or 0.1, plan.index)
     ids = np.arange(len(q)) if sample_ids is None else np.asarray(sample_ids)
-    sess.check_counts(plan, data.width, ids)
+    sess.check_counts(plan, ids)
     n_eq = data.width * len(q)
     if n_eq < len(sel) and mode != "complete":
         raise CalibrationError(f"{len(q)} samples give {n_eq} equations, fewer than the "

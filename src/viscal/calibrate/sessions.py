@@ -124,7 +124,7 @@ def plan(model: RobotModel, sel: Selection, sessions, per_session, n: int) -> Pl
     return Plan(labels, index, mounts)
 
 
-def check_counts(plan_: Plan, width: int, ids=None) -> None:
+def check_counts(plan_: Plan, ids=None) -> None:
     """Every session must have at least as many samples as its mount has parameters (a
     mount fitted to fewer could not be told from noise, even with a pose per sample); the
     error names the session and its first sample (an index into ``ids`` if given)."""
