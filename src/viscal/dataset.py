@@ -103,6 +103,13 @@ class CalibrationSet:
                             path=self.path, column="rx")
         return rot
 
+    def covariances(self, width: int = 3) -> np.ndarray | None:
+        """Each sample's measurement covariance (N, width, width) in the eye frame (m^2;
+        with rotations, width 6: position then rotation vector) from the optional columns
+        ``cov_x_x, cov_x_y, ...`` (:mod:`viscal.covariance`), or None when the set has none."""
+        from viscal.covariance import from_quality
+        return from_quality(self.quality, width, self.valid, self.path)
+
     def joint_matrix(self, names: list[str]) -> np.ndarray:
         """Joint angles (N, len(names)) in rad, columns in the order of ``names``.
 
@@ -337,6 +344,10 @@ def _check_values(cs: CalibrationSet, lines=None, offset: int = 0) -> None:
             raise DataError(f"sample {offset + i}: {message}", path=cs.path, column=column)
         raise DataError(message, path=cs.path, line=int(lines[i]), column=column)
 
+    if any(k.startswith("cov_") for k in cs.quality):
+        from viscal.covariance import from_quality, width_of
+        if width_of(cs.quality):
+            from_quality(cs.quality, width_of(cs.quality), cs.valid, cs.path, lines)
     block = np.column_stack([cs.joints, cs.measured])
     names = [*cs.joint_names, "x", "y", "z"]
     bad = ~np.isfinite(block) & cs.valid[:, None]

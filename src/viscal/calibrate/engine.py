@@ -41,7 +41,7 @@ from scipy.spatial.transform import Rotation
 
 from viscal.calibrate import identify
 from viscal.calibrate.evaluate import stats
-from viscal.calibrate.problem import (Data, Layout, Problem, all_residuals, posterior,
+from viscal.calibrate.problem import (Data, Layout, Problem, all_residuals, posterior, whitening,
                                       robust_sigma, solve)
 from viscal.calibrate.selection import Selection, select
 from viscal.errors import CalibrationError
@@ -196,6 +196,26 @@ def _check_inputs(model, q, measured, rotations):
     return q, measured, rot
 
 
+def _whitening(cov, n: int, width: int):
+    """Checked whitening matrices of the measurement covariances (see ``calibrate``)."""
+    cov = np.asarray(cov, dtype=float)
+    if cov.ndim != 3 or cov.shape[0] != n or cov.shape[1:] not in ((3, 3), (6, 6)):
+        raise CalibrationError(f"measurement covariances must have shape ({n}, {width}, {width}), "
+                               f"got {cov.shape}")
+    if cov.shape[1] < width:
+        raise CalibrationError("pose measurements need their 6 x 6 covariance (position and "
+                               "rotation); only the position block was given")
+    cov = cov[:, :width, :width]
+    bad = ~np.isfinite(cov).all(axis=(1, 2)) | (np.abs(cov - np.swapaxes(cov, 1, 2)).max(
+        axis=(1, 2), initial=0.0) > 1e-9 * np.abs(cov).max(axis=(1, 2), initial=0.0))
+    if not bad.any():
+        bad = np.linalg.eigvalsh(cov)[:, 0] <= 0
+    if bad.any():
+        raise CalibrationError(f"sample {int(np.flatnonzero(bad)[0])}: its measurement covariance "
+                               "is not a finite, symmetric, positive definite matrix")
+    return whitening(cov)
+
+
 def _orient_target(model: RobotModel, sel: Selection, q, rot):
     """With the target's orientation free and measured: start from the mean of what the
     measurements say (its correction parameters are then small, far from the
@@ -214,11 +234,17 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
               selection: Selection | None = None, options: Options | None = None,
               sample_ids: np.ndarray | None = None, rotations: np.ndarray | None = None,
               sessions: np.ndarray | None = None,
-              per_session: tuple[str, ...] = ()) -> CalibrationResult:
+              per_session: tuple[str, ...] = (),
+              covariances: np.ndarray | None = None) -> CalibrationResult:
     """Calibrate ``model`` (its values are the priors' means and the starting point) on
     configurations ``q`` (N, J) rad and measured target positions ``measured`` (N, 3) m --
     and, for a target whose full pose is measured (a model with an oriented fixture), its
     measured orientation ``rotations`` (N, 3) rotation vectors, rad, eye frame.
+
+    ``covariances`` (N, w, w): each measurement's own covariance in the eye frame (w = 3,
+    m^2, for points; w = 6 for poses, position then rotation vector, rad^2; a 6 x 6 one of
+    a point measurement is cut to its position block). Each sample is then weighted by it
+    (see :mod:`viscal.calibrate.problem`) instead of by one isotropic weight.
 
     ``sessions`` (N,) labels each sample's session; the groups in ``per_session``
     (``target``, ``camera``) then get one set of mount parameters per session label,
@@ -229,11 +255,11 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
         # the matrices here are small (F <= ~100): one BLAS thread is 5-10x faster than
         # several on a shared 2-core machine (FIELD-NOTES), and leaves the other core free
         return _calibrate(model, q, measured, mode, selection, options, sample_ids,
-                          rotations, sessions, per_session)
+                          rotations, sessions, per_session, covariances)
 
 
 def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotations, sessions,
-               per_session) -> CalibrationResult:
+               per_session, covariances=None) -> CalibrationResult:
     from viscal.calibrate import choose, sessions as sess
 
     t0 = time.perf_counter()
@@ -243,6 +269,8 @@ def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotatio
     model, sel = _orient_target(model, sel, q, rot)
     plan = sess.plan(model, sel, sessions, per_session, len(q))
     data = Data(q, measured, rot, opts.rotation_weight or 0.1, plan.index)
+    if covariances is not None:
+        data.white, data.s0 = _whitening(covariances, len(q), data.width)
     ids = np.arange(len(q)) if sample_ids is None else np.asarray(sample_ids)
     sess.check_counts(plan, ids)
     n_eq = data.width * len(q)
@@ -350,7 +378,7 @@ def fit(model: RobotModel, data: Data, sel: Selection, opts: Options, plan, mode
     state = {"rejected": {}, "message": "", "nfev": 0,
              "noise": (noise if noise and math.isfinite(noise) else opts.noise_guess)
              if opts.priors else None}
-    weighted = data.rot is None or opts.rotation_weight is not None
+    weighted = data.rot is None or opts.rotation_weight is not None or data.white is not None
     for _ in range(3):
         x, mask, weighted = _fit_and_reject(model, data, cur, x, mask, opts, state, weighted)
         if not opts.priors:
@@ -407,7 +435,7 @@ def _fit_and_reject(model, data, cur: Layout, x, mask, opts: Options, state, wei
                 again = True
             state["noise"] = s
         if opts.reject:
-            new_mask, why = _inliers(*prob.all_residuals(x), mask, opts.reject_k)
+            new_mask, why = _inliers(*prob.all_residuals(x), mask, opts.reject_k, data)
             if new_mask.sum() < (1 - opts.max_reject_fraction) * len(data.q):
                 state["message"] = (f"outlier rejection stopped: more than "
                                     f"{opts.max_reject_fraction:.0%} of the samples would be rejected")
@@ -442,9 +470,19 @@ def _hold_weak(model, data, cur: Layout, x, mask, opts, state, held):
 
 
 def _inliers(r_pos: np.ndarray, r_rot: np.ndarray | None, mask: np.ndarray,
-             k: float) -> tuple[np.ndarray, dict[int, str]]:
+             k: float, data: Data | None = None) -> tuple[np.ndarray, dict[int, str]]:
     """Samples whose residual distance (and rotation angle) stay within ``k`` robust
-    per-axis standard deviations of the current inliers', and why each other one fails."""
+    per-axis standard deviations of the current inliers', and why each other one fails.
+    With measurement covariances: samples whose Mahalanobis distance stays within ``k``
+    robust standard deviations of the inliers' (so a far, noisy sample is not rejected
+    for an error its own covariance predicts)."""
+    if data is not None and data.white is not None:
+        z = data.whitened(r_pos, r_rot)
+        sig = robust_sigma(z[mask])
+        m = np.linalg.norm(z, axis=1)
+        keep = m <= k * sig
+        return keep, {int(i): f"residual {m[i]:.1f} of its own measurement sigma > {k:g} x "
+                              f"robust {sig:.2f} per axis" for i in np.flatnonzero(~keep)}
     sig = robust_sigma(r_pos[mask])
     dist = np.linalg.norm(r_pos, axis=1)
     keep = dist <= k * sig
@@ -525,7 +563,8 @@ def _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
     if data.rot is not None:
         a_b, a_a = np.linalg.norm(rot_b, axis=1), np.linalg.norm(rot_a, axis=1)
         rotation = {"before": _stats(a_b), "after": _stats(a_a), "after_inliers": _stats(a_a[mask]),
-                    "weight_m_per_rad": data.w_rot, "angles_before": a_b, "angles_after": a_a}
+                    "weight_m_per_rad": data.w_rot if data.white is None else None,
+                    "angles_before": a_b, "angles_after": a_a}
     order = {n: k for k, n in enumerate(full.names)}
     unident = sorted(held.items(), key=lambda kv: order.get(kv[0], len(order)))
     return CalibrationResult(
@@ -557,7 +596,8 @@ def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selectio
     if per_session and labels is None:
         raise CalibrationError("--per-session needs a calibration set with a 'session' column"
                                + (f" ({cs.path})" if cs.path else ""))
+    cov = cs.covariances(6 if rot is not None else 3)
     return calibrate(model, q, cs.measured[idx], mode, selection, options, sample_ids=idx,
                      rotations=None if rot is None else rot[idx],
                      sessions=None if labels is None else np.asarray(labels)[idx],
-                     per_session=per_session)
+                     per_session=per_session, covariances=None if cov is None else cov[idx])

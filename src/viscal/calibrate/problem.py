@@ -8,6 +8,12 @@ a finite prior standard deviation ``sigma`` adds the prior residual
 ``s^2`` times the negative log posterior, and its minimum the maximum a posteriori
 estimate.
 
+When the measurements carry their own covariance ``C_i`` (a BallFinder fit, a board's PnP),
+each sample's residual is whitened instead: ``s0 L_i^-1 r_i`` with ``C_i = L_i L_i^T`` and
+``s0`` (m) the median position standard deviation of the set, so a sample counts by its
+own uncertainty (stereo depth error grows with z^2) and the residuals keep the scale of
+metres; the fitted noise ``s`` is then ``s0`` times how far the stated covariances are off.
+
 Samples may belong to *sessions* that each carry their own copy of some mount
 parameters (the fixture re-grasped); the :class:`Layout` maps the free vector ``x`` to
 one full parameter vector per session.
@@ -34,13 +40,17 @@ class Data:
     """Measurements: configurations (N, J) rad, target positions (N, 3) m and, for pose
     measurements, target rotations (N, 3, 3) with the weight ``w_rot`` (m per rad) that
     puts rotation residuals on the scale of position residuals (sigma_pos / sigma_rot);
-    ``session`` (N,) the session index of each sample (all 0 without sessions)."""
+    ``session`` (N,) the session index of each sample (all 0 without sessions); ``white``
+    (N, w, w) each sample's whitening matrix (:func:`whitening`) when the measurements
+    carry covariances, which then replace ``w_rot``."""
 
     q: np.ndarray
     measured: np.ndarray
     rot: np.ndarray | None = None
     w_rot: float = 0.0
     session: np.ndarray | None = None
+    white: np.ndarray | None = None
+    s0: float = 1.0  # m, the scale of ``white``
 
     def __post_init__(self):
         if self.session is None:
@@ -52,7 +62,25 @@ class Data:
 
     def subset(self, idx: np.ndarray) -> "Data":
         return Data(self.q[idx], self.measured[idx], None if self.rot is None else self.rot[idx],
-                    self.w_rot, self.session[idx])
+                    self.w_rot, self.session[idx],
+                    None if self.white is None else self.white[idx], self.s0)
+
+    def whitened(self, r_pos: np.ndarray, r_rot: np.ndarray | None) -> np.ndarray:
+        """Residuals (N, w) in units of each sample's own standard deviation, ``L^-1 r``:
+        their norm is the Mahalanobis distance ``sqrt(r^T C^-1 r)`` (requires ``white``)."""
+        r = r_pos if r_rot is None else np.concatenate([r_pos, r_rot], axis=1)
+        return np.einsum("nij,nj->ni", self.white, r) / self.s0
+
+
+def whitening(cov: np.ndarray) -> tuple[np.ndarray, float]:
+    """Whitening matrices (N, w, w) ``s0 L^-1`` of measurement covariances ``cov`` (N, w, w)
+    (position block first, m^2; then rotation, rad^2), and ``s0`` (m), the median position
+    standard deviation ``sqrt(trace(C_pos) / 3)``: ``s0 L^-1 r`` has covariance ``s0^2 I``."""
+    cov = np.asarray(cov, dtype=float)
+    s0 = float(np.median(np.sqrt(np.trace(cov[:, :3, :3], axis1=1, axis2=2) / 3.0)))
+    low = np.linalg.cholesky(cov)
+    eye = np.broadcast_to(np.eye(cov.shape[1]), cov.shape)
+    return s0 * np.linalg.solve(low, eye), s0
 
 
 @dataclass
@@ -180,17 +208,22 @@ def sample_residuals(model: RobotModel, p: np.ndarray, d: Data, idx: np.ndarray,
     """Residuals (n, w) of samples ``idx`` at parameters ``p`` and, if asked, their
     Jacobian (n, w, F) with respect to the free vector through ``matrix``."""
     pose = d.rot is not None
+    w = 1.0 if d.white is not None else d.w_rot
     pred = model.predict(d.q[idx], p, jacobian=jacobian, wrt=moving, orientation=pose)
     r = pred.points - d.measured[idx]
     if pose:
-        r = np.concatenate([r, d.w_rot * rotvec(pred.rotations @ np.swapaxes(d.rot[idx], 1, 2))],
+        r = np.concatenate([r, w * rotvec(pred.rotations @ np.swapaxes(d.rot[idx], 1, 2))],
                            axis=1)
+    if d.white is not None:
+        r = np.einsum("nij,nj->ni", d.white[idx], r)
     if not jacobian:
         return r, None
     sm = matrix[moving]
     j = pred.d_params @ sm
     if pose:
-        j = np.concatenate([j, d.w_rot * (pred.d_rot_params @ sm)], axis=1)
+        j = np.concatenate([j, w * (pred.d_rot_params @ sm)], axis=1)
+    if d.white is not None:
+        j = np.einsum("nij,njf->nif", d.white[idx], j)
     return r, j
 
 
