@@ -19,7 +19,6 @@ import csv
 import io
 import math
 import os
-import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,21 +30,11 @@ from viscal.sessions import (DEFAULT_SESSION, SESSION_CHARS, SESSION_COLUMN,  # 
                              file_session_label, session_labels, utc_session_label)
 from viscal.sessions import check_labels as _check_sessions
 from viscal.sessions import label_array as _session_array
-
-SCHEMA_KEY = "viscal-calibration-set"
-SCHEMA_VERSION = "1"
-UNITS = "m, rad"
-FIXED_COLUMNS = ("x", "y", "z", "valid", "reason", "stamp", "source")
-MAX_ANGLE = 2 * math.pi + 0.01  # rad; anything larger is taken to be degrees
-MAX_LENGTH = 20.0  # m; a fixture centre further from the eye is taken to be millimetres
-
-_WRITER_KEYS = (SCHEMA_KEY, "units", "quality")  # metadata that viscal derives itself
-_META_LINE = re.compile(r"#\s*([A-Za-z_][\w.\-]*)\s*:(.*)\Z")
-_META_KEY = re.compile(r"[A-Za-z_][\w.\-]*\Z")
-_BAD_NAME = re.compile(r'[,"\r\n\0]|\A#|\A\s|\s\Z')
-_LINE_BREAK = re.compile(r"[\r\n\0]")
-_BOOLS = {"1": True, "0": False, "true": True, "false": False}
-_RESERVED = (*FIXED_COLUMNS, SESSION_COLUMN)  # names no joint or quality column may take
+from viscal.setchecks import (_BAD_NAME, _BOOLS, _LINE_BREAK, _META_KEY,  # noqa: F401
+                              _META_LINE, _RESERVED, _TARGET, _WRITER_KEYS, FIXED_COLUMNS,
+                              MAX_ANGLE, MAX_LENGTH, SCHEMA_KEY, SCHEMA_VERSION, TARGET_COLUMN,
+                              UNITS, _check_form, _check_meta, _check_names, _check_values,
+                              check_targets)
 
 
 @dataclass
@@ -68,6 +57,7 @@ class CalibrationSet:
     meta: dict[str, str]            # robot and free keys (day, noise, created, ...)
     path: str | None = None         # where it was read from, for messages
     sessions: np.ndarray | None = None  # (N,) object array of str labels, or None (no column)
+    targets: np.ndarray | None = None  # (N,) object array of target names ('' = primary) or None
 
     def __len__(self) -> int:
         return len(self.measured)
@@ -83,7 +73,8 @@ class CalibrationSet:
             source=[self.source[i] for i in rows],
             quality={k: v[rows] for k, v in self.quality.items()},
             meta=dict(self.meta), path=self.path,
-            sessions=None if self.sessions is None else self.sessions[rows])
+            sessions=None if self.sessions is None else self.sessions[rows],
+            targets=None if self.targets is None else self.targets[rows])
 
     def rotations(self) -> np.ndarray | None:
         """The measured target orientations (N, 3), rotation vectors in rad in the eye
@@ -152,12 +143,12 @@ class CalibrationSet:
                                         for s in sets]) for q in quality_names},
             meta={k: v for k, v in sets[0].meta.items()
                   if all(s.meta.get(k) == v for s in sets)},
-            sessions=concat_labels(sets))
+            sessions=concat_labels(sets), targets=_concat_targets(sets))
 
     @classmethod
     def from_arrays(cls, joint_names, joints, measured, valid=None, reason=None, stamp=None,
                     source=None, quality=None, meta=None, path=None,
-                    sessions=None) -> CalibrationSet:
+                    sessions=None, targets=None) -> CalibrationSet:
         """A validated set from array-likes: joints (N, J) rad, measured (N, 3) m.
 
         Defaults: every sample valid, empty reason and source, NaN stamp, no quality
@@ -167,7 +158,7 @@ class CalibrationSet:
         session labels that are not 1 to SESSION_MAX characters of SESSION_CHARS.
         """
         cs = _assemble(joint_names, joints, measured, valid, reason, stamp, source, quality,
-                       meta, path, sessions)
+                       meta, path, sessions, targets)
         _check_form(cs)
         _check_values(cs)
         return cs
@@ -224,7 +215,15 @@ def concat_sets(sets: list[CalibrationSet], file_sessions: bool = False) -> Cali
         stamp=np.concatenate([cs.stamp for cs in sets]),
         source=[x for cs in sets for x in cs.source], quality=quality,
         meta=dict(sets[0].meta), path=" + ".join(str(cs.path) for cs in sets),
-        sessions=concat_labels(sets, file_sessions))
+        sessions=concat_labels(sets, file_sessions), targets=_concat_targets(sets))
+
+
+def _concat_targets(sets) -> np.ndarray | None:
+    """Target names of concatenated sets ('' -- the primary -- for a set without them)."""
+    if all(cs.targets is None for cs in sets):
+        return None
+    return np.concatenate([np.full(len(cs), "", dtype=object) if cs.targets is None
+                           else np.asarray(cs.targets, dtype=object) for cs in sets])
 
 
 def write_set(path, cs: CalibrationSet) -> None:
@@ -234,7 +233,8 @@ def write_set(path, cs: CalibrationSet) -> None:
     _check_form(cs)
     _check_values(cs)
     _check_meta(cs.meta, cs.path)
-    text = (_header_text(cs.joint_names, list(cs.quality), cs.meta, cs.sessions is not None)
+    text = (_header_text(cs.joint_names, list(cs.quality), cs.meta, cs.sessions is not None,
+                         cs.targets is not None)
             + _rows_text(cs))
     atomic_write_bytes(os.fspath(path), text.encode("utf-8"), DataError)
 
@@ -265,7 +265,7 @@ def _floats(value, what: str, path) -> np.ndarray:
 
 
 def _assemble(joint_names, joints, measured, valid, reason, stamp, source, quality, meta,
-              path, sessions=None) -> CalibrationSet:
+              path, sessions=None, targets=None) -> CalibrationSet:
     """Coerce array-likes into a CalibrationSet (types only; shapes are _check_form's)."""
     joint_names = list(joint_names)
     joints = _floats(joints, "joints", path)
@@ -292,112 +292,26 @@ def _assemble(joint_names, joints, measured, valid, reason, stamp, source, quali
                  for k, v in (quality or {}).items()},
         meta={str(k): str(v) for k, v in (meta or {}).items()},
         path=None if path is None else os.fspath(path),
-        sessions=None if sessions is None else _session_array(sessions, n))
-
-
-def _check_names(joint_names, quality_names, path) -> None:
-    if not joint_names:
-        raise DataError("a calibration set needs at least one joint column", path=path)
-    seen = set(_RESERVED)
-    for name in [*joint_names, *quality_names]:
-        if not isinstance(name, str) or not name or _BAD_NAME.search(name):
-            raise DataError(f"bad column name {name!r}: names must not be empty, start "
-                            f"with '#' or a space, end with a space, or contain a comma, "
-                            f"double quote or line break", path=path)
-        if name in seen:
-            raise DataError(f"column name {name!r} is used twice or is a fixed column "
-                            f"({', '.join(_RESERVED)})", path=path)
-        seen.add(name)
-
-
-def _check_form(cs: CalibrationSet) -> None:
-    """Names, shapes, dtypes and text fields that a file can represent."""
-    _check_names(cs.joint_names, list(cs.quality), cs.path)
-    n = len(cs.measured)
-    shapes = {"joints": (cs.joints, (n, len(cs.joint_names))),
-              "measured": (cs.measured, (n, 3)), "valid": (cs.valid, (n,)),
-              "stamp": (cs.stamp, (n,)),
-              **{f"quality {k!r}": (v, (n,)) for k, v in cs.quality.items()}}
-    for what, (array, shape) in shapes.items():
-        if np.shape(array) != shape:
-            raise DataError(f"{what} has shape {np.shape(array)}, expected {shape}",
-                            path=cs.path)
-    for what, texts in (("reason", cs.reason), ("source", cs.source)):
-        if len(texts) != n:
-            raise DataError(f"{what} has {len(texts)} entries, expected {n}", path=cs.path)
-        for i, s in enumerate(texts):
-            if not isinstance(s, str) or _LINE_BREAK.search(s):
-                raise DataError(f"sample {i}: {what} must be text without line breaks, "
-                                f"not {s!r}", path=cs.path, column=what)
-    if cs.sessions is not None:
-        if np.shape(cs.sessions) != (n,):
-            raise DataError(f"sessions has shape {np.shape(cs.sessions)}, expected {(n,)}",
-                            path=cs.path, column=SESSION_COLUMN)
-        _check_sessions(cs.sessions, cs.path)
-
-
-def _check_values(cs: CalibrationSet, lines=None, offset: int = 0) -> None:
-    """Reject what would spoil a calibration: non-finite values in valid samples, angles
-    in degrees, lengths in millimetres. ``lines`` gives each sample's file line."""
-    def fail(i, column, message):
-        if lines is None:
-            raise DataError(f"sample {offset + i}: {message}", path=cs.path, column=column)
-        raise DataError(message, path=cs.path, line=int(lines[i]), column=column)
-
-    if any(k.startswith("cov_") for k in cs.quality):
-        from viscal.covariance import from_quality, width_of
-        if width_of(cs.quality):
-            from_quality(cs.quality, width_of(cs.quality), cs.valid, cs.path, lines)
-    block = np.column_stack([cs.joints, cs.measured])
-    names = [*cs.joint_names, "x", "y", "z"]
-    bad = ~np.isfinite(block) & cs.valid[:, None]
-    if bad.any():
-        i, j = np.argwhere(bad)[0]
-        fail(i, names[j], f"value {float(block[i, j])!r} in a valid sample; valid samples "
-                          f"need finite values")
-    bad = np.isfinite(cs.joints) & (np.abs(cs.joints) > MAX_ANGLE)
-    if bad.any():
-        i, j = np.argwhere(bad)[0]
-        fail(i, names[j], f"angle {float(cs.joints[i, j])!r} looks like degrees; "
-                          f"viscal files are in radians")
-    bad = np.isfinite(cs.measured) & (np.abs(cs.measured) > MAX_LENGTH)
-    if bad.any():
-        i, j = np.argwhere(bad)[0]
-        fail(i, "xyz"[j], f"{float(cs.measured[i, j])!r} looks like millimetres; "
-                          f"viscal files are in metres")
-
-
-def _check_meta(meta: dict[str, str], path) -> None:
-    """Metadata that write_set can write and read back unchanged."""
-    for key, value in meta.items():
-        if key in _WRITER_KEYS:
-            raise DataError(f"metadata key {key!r} is written by viscal itself; "
-                            f"remove it from meta", path=path)
-        if not _META_KEY.match(key):
-            raise DataError(f"bad metadata key {key!r}: use letters, digits, '_', '.', '-'",
-                            path=path)
-        if _LINE_BREAK.search(value) or value != value.strip():
-            raise DataError(f"metadata {key!r}: value {value!r} must be one line without "
-                            f"surrounding spaces", path=path)
-    if "robot" not in meta:
-        raise DataError("meta has no 'robot': name the robot model (name or path) whose "
-                        "joints these are", path=path)
+        sessions=None if sessions is None else _session_array(sessions, n),
+        targets=None if targets is None else _session_array(targets, n))
 
 
 # --- files -------------------------------------------------------------------------
 
-def _columns(joint_names, quality_names, sessions: bool = False) -> list[str]:
+def _columns(joint_names, quality_names, sessions: bool = False, targets: bool = False) -> list[str]:
     return [*joint_names, *FIXED_COLUMNS, *([SESSION_COLUMN] if sessions else []),
-            *quality_names]
+            *([TARGET_COLUMN] if targets else []), *quality_names]
 
 
-def _header_text(joint_names, quality_names, meta, sessions: bool = False) -> str:
+def _header_text(joint_names, quality_names, meta, sessions: bool = False,
+                 targets: bool = False) -> str:
     lines = [f"# {SCHEMA_KEY}: {SCHEMA_VERSION}", f"# robot: {meta['robot']}",
              f"# units: {UNITS}"]
     if quality_names:
         lines.append(f"# quality: {', '.join(quality_names)}")
     lines += [f"# {k}: {v}" for k, v in meta.items() if k != "robot"]
-    return ("\n".join(lines) + "\n" + ",".join(_columns(joint_names, quality_names, sessions))
+    return ("\n".join(lines) + "\n" + ",".join(_columns(joint_names, quality_names, sessions,
+                                                       targets))
             + "\n")
 
 
@@ -409,6 +323,7 @@ def _rows_text(cs: CalibrationSet) -> str:
     columns = [*(numbers(c) for c in cs.joints.T), *(numbers(c) for c in cs.measured.T),
                ("1" if v else "0" for v in cs.valid), cs.reason, numbers(cs.stamp),
                cs.source, *([] if cs.sessions is None else [cs.sessions]),
+               *([] if cs.targets is None else [cs.targets]),
                *(numbers(q) for q in cs.quality.values())]
     out = io.StringIO()
     csv.writer(out, lineterminator="\n").writerows(zip(*columns))
@@ -527,7 +442,8 @@ def _parse(text: str, path: str, joint_names, ignore=None) -> tuple[CalibrationS
         raise DataError("no joint columns", path=path, line=header_line)
 
     cells = dict(zip(names, zip(*rows))) if rows else {name: () for name in names}
-    numeric = [n for n in names if n not in ("valid", "reason", "source", SESSION_COLUMN)]
+    numeric = [n for n in names if n not in ("valid", "reason", "source", SESSION_COLUMN,
+                                             TARGET_COLUMN)]
     values, failures = {}, []
     for name in numeric:
         values[name], bad = _column_floats(cells[name])
@@ -550,7 +466,9 @@ def _parse(text: str, path: str, joint_names, ignore=None) -> tuple[CalibrationS
         quality={q: values[q] for q in quality_names},
         meta=meta, path=path,
         sessions=_session_array([c.strip() for c in cells[SESSION_COLUMN]], n)
-        if SESSION_COLUMN in cells else None)
+        if SESSION_COLUMN in cells else None,
+        targets=_session_array([c.strip() for c in cells[TARGET_COLUMN]], n)
+        if TARGET_COLUMN in cells else None)
     try:
         _check_values(cs, row_lines)
     except DataError as exc:  # a bad label on an earlier line wins
@@ -560,6 +478,8 @@ def _parse(text: str, path: str, joint_names, ignore=None) -> tuple[CalibrationS
         raise
     if cs.sessions is not None:
         _check_sessions(cs.sessions, path, row_lines)
+    if cs.targets is not None:
+        check_targets(cs.targets, path, row_lines)
     return cs, names, header_line
 
 

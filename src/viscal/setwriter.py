@@ -13,9 +13,10 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from viscal.dataset import (SESSION_COLUMN, CalibrationSet, _assemble, _check_form, _check_meta,
-                            _check_values, _columns, _decode, _parse, _read_bytes, _rows_text,
-                            check_session_label, write_set)
+from viscal.dataset import (SESSION_COLUMN, TARGET_COLUMN, CalibrationSet, _assemble,
+                            _check_form, _check_meta, _check_values, _columns, _decode, _parse,
+                            _read_bytes, _rows_text, check_session_label, check_targets,
+                            write_set)
 from viscal.errors import DataError
 from viscal.fileio import atomic_write_bytes
 
@@ -35,11 +36,19 @@ class SetWriter:
     given, else (resuming a file with a session column) the label of the file's last
     row, else ``default_session``; None means no session column. A file started without
     a session column is continued without one (an explicit ``session`` is then an error).
+
+    Target: with ``target`` (a fixture name of a model with several arms) every row names
+    the target it measures in a ``target`` column; resuming such a file without one
+    continues its last row's target.
     """
 
     def __init__(self, path, joint_names, meta, quality_names=(), resume=False,
-                 session: str | None = None, default_session: str | None = None):
+                 session: str | None = None, default_session: str | None = None,
+                 target: str | None = None):
         self.path = os.fspath(path)
+        if target is not None:
+            check_targets([target], self.path)
+        self.target = target
         self.joint_names = list(joint_names)
         self.quality_names = list(quality_names)
         for label, what in ((session, "session"), (default_session, "default session")):
@@ -50,7 +59,8 @@ class SetWriter:
         empty = CalibrationSet.from_arrays(
             self.joint_names, np.empty((0, len(self.joint_names))), np.empty((0, 3)),
             quality={q: [] for q in self.quality_names}, meta=meta, path=self.path,
-            sessions=None if self.session is None else [])
+            sessions=None if self.session is None else [],
+            targets=None if self.target is None else [])
         _check_meta(empty.meta, self.path)
         self.meta = empty.meta
         exists = os.path.lexists(self.path)
@@ -73,7 +83,8 @@ class SetWriter:
         cs, columns, header_line = _parse(_decode(data[:end], self.path), self.path,
                                           self.joint_names)
         labelled = SESSION_COLUMN in columns
-        expected = _columns(self.joint_names, self.quality_names, labelled)
+        targeted = TARGET_COLUMN in columns
+        expected = _columns(self.joint_names, self.quality_names, labelled, targeted)
         if columns != expected:
             raise DataError(f"header {columns} does not match this capture's columns "
                             f"{expected}", path=self.path, line=header_line)
@@ -81,6 +92,11 @@ class SetWriter:
             raise DataError(f"the file has no {SESSION_COLUMN!r} column (it was started "
                             f"without session labels): resume it without a session label, "
                             f"or capture into a new file", path=self.path, line=header_line)
+        if self.target is not None and not targeted:
+            raise DataError(f"the file has no {TARGET_COLUMN!r} column: resume it without a "
+                            "target, or capture into a new file", path=self.path, line=header_line)
+        if targeted and self.target is None:
+            self.target = str(cs.targets[-1]) if len(cs) else ""
         if not labelled:
             self.session = None
         elif not self._explicit and len(cs):
@@ -126,7 +142,8 @@ class SetWriter:
                        stamp=[stamp], source=[source],
                        quality={q: [quality.get(q, math.nan)] for q in self.quality_names},
                        meta=None, path=self.path,
-                       sessions=None if self.session is None else [self.session])
+                       sessions=None if self.session is None else [self.session],
+                       targets=None if self.target is None else [self.target])
         _check_form(cs)
         _check_values(cs, offset=self._n)
         try:

@@ -28,16 +28,18 @@ def _test_stats(model, res, cs):
     session's mount, and a session never seen in training refits its mount first."""
     import numpy as np
 
-    from viscal.calibrate.evaluate import distances, stats
+    from viscal.calibrate.evaluate import distances, set_targets, stats
     from viscal.calibrate.sessions import test_distances
 
     idx = np.flatnonzero(cs.valid)
     q = cs.joint_matrix(model.joint_names)[idx]
     y = cs.measured[idx]
     labels = getattr(cs, "sessions", None)
+    t = set_targets(model, cs, idx)
     d_after, tested, refits = test_distances(res, q, y, None if labels is None else
-                                             np.asarray(labels)[idx])
-    before = stats(distances(model, q[tested], y[tested]))
+                                             np.asarray(labels)[idx], target=t)
+    before = stats(distances(model, q[tested], y[tested],
+                             target=None if t is None else t[tested]))
     after = stats(d_after[tested])
     if refits:
         after["refit"] = refits
@@ -146,14 +148,15 @@ def run_calibrate(args) -> int:
 def run_evaluate(args) -> int:
     import numpy as np
 
-    from viscal.calibrate.evaluate import distances, stats
+    from viscal.calibrate.evaluate import distances, set_targets, stats
     from viscal.dataset import read_set
     from viscal.report.tables import error_line
 
     model = _model(args)
     cs = read_set(args.data, model.joint_names)
     idx = np.flatnonzero(cs.valid)
-    d = distances(model, cs.joint_matrix(model.joint_names)[idx], cs.measured[idx])
+    d = distances(model, cs.joint_matrix(model.joint_names)[idx], cs.measured[idx],
+                  target=set_targets(model, cs, idx))
     st = stats(d)
     if args.json:
         json.dump({"robot": model.name, "data": args.data, "errors": st,

@@ -44,7 +44,7 @@ from viscal.calibrate.evaluate import stats
 from viscal.calibrate.problem import (Data, Layout, Problem, all_residuals, posterior, whitening,
                                       robust_sigma, solve)
 from viscal.calibrate.selection import Selection, select
-from viscal.errors import CalibrationError
+from viscal.errors import CalibrationError, ModelError
 from viscal.kinematics.elements import ANGLE, COMPLIANCE, DISPLAY
 from viscal.kinematics.model import RobotModel
 
@@ -235,7 +235,8 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
               sample_ids: np.ndarray | None = None, rotations: np.ndarray | None = None,
               sessions: np.ndarray | None = None,
               per_session: tuple[str, ...] = (),
-              covariances: np.ndarray | None = None) -> CalibrationResult:
+              covariances: np.ndarray | None = None,
+              targets: np.ndarray | None = None) -> CalibrationResult:
     """Calibrate ``model`` (its values are the priors' means and the starting point) on
     configurations ``q`` (N, J) rad and measured target positions ``measured`` (N, 3) m --
     and, for a target whose full pose is measured (a model with an oriented fixture), its
@@ -246,6 +247,10 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
     a point measurement is cut to its position block). Each sample is then weighted by it
     (see :mod:`viscal.calibrate.problem`) instead of by one isotropic weight.
 
+    ``targets`` (N,): which target (fixture name, or index into ``model.fixtures``) each
+    sample measures, for a model with several arms (default: all the primary); the
+    parameters the arms share (head, camera) are then determined by every sample.
+
     ``sessions`` (N,) labels each sample's session; the groups in ``per_session``
     (``target``, ``camera``) then get one set of mount parameters per session label,
     shared robot parameters otherwise."""
@@ -255,20 +260,41 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
         # the matrices here are small (F <= ~100): one BLAS thread is 5-10x faster than
         # several on a shared 2-core machine (FIELD-NOTES), and leaves the other core free
         return _calibrate(model, q, measured, mode, selection, options, sample_ids,
-                          rotations, sessions, per_session, covariances)
+                          rotations, sessions, per_session, covariances, targets)
+
+
+def _target_indices(model: RobotModel, targets, n: int) -> np.ndarray | None:
+    if targets is None:
+        return None
+    t = np.asarray(targets)
+    if t.shape != (n,):
+        raise CalibrationError(f"targets must name one target per sample ({n}), got shape {t.shape}")
+    if t.dtype.kind in "iu":
+        if t.size and (t.min() < 0 or t.max() >= len(model.fixtures)):
+            raise CalibrationError(f"target index outside 0..{len(model.fixtures) - 1}")
+        idx = t.astype(int)
+    else:
+        try:
+            idx = model.target_index([None if v is None else str(v) for v in t.tolist()])
+        except ModelError as exc:
+            raise CalibrationError(exc.detail, column="target") from None
+    return None if not idx.any() else idx
 
 
 def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotations, sessions,
-               per_session, covariances=None) -> CalibrationResult:
+               per_session, covariances=None, targets=None) -> CalibrationResult:
     from viscal.calibrate import choose, sessions as sess
 
     t0 = time.perf_counter()
     opts = options or Options()
     q, measured, rot = _check_inputs(model, q, measured, rotations)
+    target = _target_indices(model, targets, len(q))
     sel = selection or select(model, mode)
-    model, sel = _orient_target(model, sel, q, rot)
+    primary = slice(None) if target is None else target == 0
+    if rot is not None and np.any(primary):
+        model, sel = _orient_target(model, sel, q[primary], rot[primary])
     plan = sess.plan(model, sel, sessions, per_session, len(q))
-    data = Data(q, measured, rot, opts.rotation_weight or 0.1, plan.index)
+    data = Data(q, measured, rot, opts.rotation_weight or 0.1, plan.index, target=target)
     if covariances is not None:
         data.white, data.s0 = _whitening(covariances, len(q), data.width)
     ids = np.arange(len(q)) if sample_ids is None else np.asarray(sample_ids)
@@ -597,7 +623,9 @@ def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selectio
         raise CalibrationError("--per-session needs a calibration set with a 'session' column"
                                + (f" ({cs.path})" if cs.path else ""))
     cov = cs.covariances(6 if rot is not None else 3)
+    tl = getattr(cs, "targets", None)
     return calibrate(model, q, cs.measured[idx], mode, selection, options, sample_ids=idx,
                      rotations=None if rot is None else rot[idx],
                      sessions=None if labels is None else np.asarray(labels)[idx],
-                     per_session=per_session, covariances=None if cov is None else cov[idx])
+                     per_session=per_session, covariances=None if cov is None else cov[idx],
+                     targets=None if tl is None else np.asarray(tl, dtype=object)[idx])

@@ -51,7 +51,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from viscal.errors import CalibrationError
+from viscal.errors import CalibrationError, ModelError
 
 UNIT_RATIO = 2.5
 SWAP_GAIN = 2.0
@@ -143,7 +143,7 @@ def check_configurations(q: np.ndarray, n_params: int, width: int = 3,
 
 
 def check_data(model, q: np.ndarray, measured: np.ndarray, n_params: int | None = None,
-               width: int = 3) -> list[Finding]:
+               width: int = 3, target: np.ndarray | None = None) -> list[Finding]:
     """Pre-checks on configurations ``q`` (N, J) rad and measured centres (N, 3) m:
     units, column order and (given the number of selected parameters) distinct
     configurations."""
@@ -151,7 +151,7 @@ def check_data(model, q: np.ndarray, measured: np.ndarray, n_params: int | None 
     measured = np.asarray(measured, dtype=float)
     found = []
     if len(q):
-        pred = model.predict(q).points
+        pred = model.predict(q, target=target).points
         found += [f for f in (check_units(pred, measured), check_columns(pred, measured)) if f]
     if n_params is not None:
         f = check_configurations(q, n_params, width, "selected")
@@ -250,7 +250,12 @@ def calibrate_checked(model, cs, mode: str = "full", selection=None, options=Non
 
         selection = select(model, mode)  # what the engine would select
     n_sel = None if mode == "complete" else len(selection)
-    gate(check_data(model, q, measured, n_sel, width))
+    from viscal.calibrate.evaluate import set_targets
+    try:
+        target = set_targets(model, cs, np.flatnonzero(cs.valid))
+    except ModelError as exc:
+        raise CalibrationError(exc.detail, path=cs.path, column="target") from None
+    gate(check_data(model, q, measured, n_sel, width, target))
     res = calibrate_set(model, cs, mode, selection, options, per_session=per_session)
     text = ""
     if (res.n_free and options.loss == "linear" and options.reject

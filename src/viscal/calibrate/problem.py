@@ -40,7 +40,8 @@ class Data:
     """Measurements: configurations (N, J) rad, target positions (N, 3) m and, for pose
     measurements, target rotations (N, 3, 3) with the weight ``w_rot`` (m per rad) that
     puts rotation residuals on the scale of position residuals (sigma_pos / sigma_rot);
-    ``session`` (N,) the session index of each sample (all 0 without sessions); ``white``
+    ``session`` (N,) the session index of each sample (all 0 without sessions); ``target``
+    (N,) the index of the target each sample measures (several arms); ``white``
     (N, w, w) each sample's whitening matrix (:func:`whitening`) when the measurements
     carry covariances, which then replace ``w_rot``."""
 
@@ -51,6 +52,7 @@ class Data:
     session: np.ndarray | None = None
     white: np.ndarray | None = None
     s0: float = 1.0  # m, the scale of ``white``
+    target: np.ndarray | None = None  # (N,) each sample's target index (None: all the primary)
 
     def __post_init__(self):
         if self.session is None:
@@ -63,7 +65,12 @@ class Data:
     def subset(self, idx: np.ndarray) -> "Data":
         return Data(self.q[idx], self.measured[idx], None if self.rot is None else self.rot[idx],
                     self.w_rot, self.session[idx],
-                    None if self.white is None else self.white[idx], self.s0)
+                    None if self.white is None else self.white[idx], self.s0,
+                    None if self.target is None else self.target[idx])
+
+    def targets(self, idx: np.ndarray) -> np.ndarray | None:
+        """The target indices of samples ``idx`` (None: every sample the primary's)."""
+        return None if self.target is None else self.target[idx]
 
     def whitened(self, r_pos: np.ndarray, r_rot: np.ndarray | None) -> np.ndarray:
         """Residuals (N, w) in units of each sample's own standard deviation, ``L^-1 r``:
@@ -209,7 +216,8 @@ def sample_residuals(model: RobotModel, p: np.ndarray, d: Data, idx: np.ndarray,
     Jacobian (n, w, F) with respect to the free vector through ``matrix``."""
     pose = d.rot is not None
     w = 1.0 if d.white is not None else d.w_rot
-    pred = model.predict(d.q[idx], p, jacobian=jacobian, wrt=moving, orientation=pose)
+    pred = model.predict(d.q[idx], p, jacobian=jacobian, wrt=moving, orientation=pose,
+                         target=d.targets(idx))
     r = pred.points - d.measured[idx]
     if pose:
         r = np.concatenate([r, w * rotvec(pred.rotations @ np.swapaxes(d.rot[idx], 1, 2))],
@@ -235,7 +243,8 @@ def all_residuals(model: RobotModel, layout: Layout, x: np.ndarray, data: Data):
         idx = np.flatnonzero(data.session == s)
         if not len(idx):
             continue
-        pred = model.predict(data.q[idx], layout.params(x, s), orientation=rot is not None)
+        pred = model.predict(data.q[idx], layout.params(x, s), orientation=rot is not None,
+                             target=data.targets(idx))
         pos[idx] = pred.points - data.measured[idx]
         if rot is not None:
             rot[idx] = rotvec(pred.rotations @ np.swapaxes(data.rot[idx], 1, 2))

@@ -1,4 +1,5 @@
-"""A hand-eye robot model: an arm chain carrying the fixture and a head chain carrying the eye.
+"""A hand-eye robot model: an arm chain carrying the fixture and a head chain carrying the eye
+(or several arms, each with its own target, sharing one head).
 
 Both chains start at the base (chest) frame. For configuration i the model predicts the
 fixture centre in the eye frame (the paper's III-B):
@@ -11,6 +12,11 @@ last element the camera mounting) and ``P_e`` the fixture centre in the hand fra
 Every parameter has a dotted name: ``<chain>.<row>.<theta|d|a|alpha|beta>`` for DH rows,
 ``<transform>.<x|y|z|rx|ry|rz>`` for fixed transforms, ``fixture.<x|y|z>``. A parameter
 vector is a float array in :attr:`RobotModel.names` order (SI units).
+
+Several arms: ``targets`` adds (arm chain, fixture) pairs beside the primary ``arm`` and
+``fixture`` (e.g. Robonaut's left hand); every arm chain starts at the base, the head is
+shared, and a prediction takes each sample's target index (``target`` (N,), 0 = the
+primary). Every fixture's parameters are named by its own name (``left_fixture.x``).
 
 Joint compliance (URDF joints with a ``compliance`` value and a model with ``gravity``,
 see :mod:`viscal.kinematics.gravity`): parameter ``<joint>.compliance`` (group
@@ -61,6 +67,14 @@ class Prediction:
 
 
 @dataclass
+class Target:
+    """An additional arm: the chain ``chain`` (from the base) carrying ``fixture``."""
+
+    chain: str
+    fixture: Fixture
+
+
+@dataclass
 class RobotModel:
     """Arm + head chains from a common base frame, and the fixture on the arm.
 
@@ -85,21 +99,29 @@ class RobotModel:
     priors: dict = field(default_factory=dict)  # name / glob / group -> prior sigma (SI)
     gravity: Gravity | None = None
     strain: Strain | None = None  # the camera's measurement strain (group vision), if modelled
+    more_targets: list[Target] = field(default_factory=list)  # further arms, each with a target
 
     def __post_init__(self):
         self._compile()
 
     # ----- structure -------------------------------------------------------------------
     def _compile(self) -> None:
-        for role, cname in (("arm", self.arm), ("head", self.head)):
+        for role, cname in (("arm", self.arm), ("head", self.head),
+                            *(("arm", t.chain) for t in self.more_targets)):
             if cname not in self.chains:
                 raise ModelError(f"model {self.name!r}: {role} chain {cname!r} is not defined")
+        fixtures = [self.fixture, *(t.fixture for t in self.more_targets)]
+        arms = [self.arm, *(t.chain for t in self.more_targets)]
+        if len({f.name for f in fixtures}) < len(fixtures) or self.head in arms:
+            raise ModelError(f"model {self.name!r}: every target needs its own name and arm "
+                             "chain, apart from the head")
         names, values, infos = [], [], []
         joints: list[str] = []
         limits: list[tuple[float, float]] = []
         compliance: list[tuple[int, int]] = []  # (parameter index, joint index)
         self._ops: dict[str, list[Op]] = {}
-        for cname in (self.arm, self.head):
+        self._chain_order = list(dict.fromkeys([*arms, self.head]))
+        for cname in self._chain_order:
             ops: list[Op] = []
             for el in self.chains[cname].elements:
                 is_dh = isinstance(el, DHJoint)
@@ -127,18 +149,22 @@ class RobotModel:
                                   param=field_index[fname] if fname is not None else None,
                                   const=const, joint=jidx if carries else None))
             self._ops[cname] = ops
-        first = len(names)
-        for fname, val, kind in self.fixture.fields():
-            pname = f"{self.fixture.name}.{fname}"
-            names.append(pname)
-            values.append(float(val))
-            infos.append(ParamInfo(pname, kind, "target", None, self.fixture.name, fname))
-        lookup = {f: first + k for k, (f, _, _) in enumerate(self.fixture.fields())}
-        self._target_ops = self._ops[self.arm] + [
-            Op(kind=kind, axis=AXES[axis], param=lookup[fname] if fname is not None else None,
-               const=const)
-            for kind, axis, fname, _, const in self.fixture.op_specs()]
-        self._fixture_index = first
+        self._all_target_ops: list[list[Op]] = []
+        for cname, fx in zip(arms, fixtures):
+            first = len(names)
+            for fname, val, kind in fx.fields():
+                pname = f"{fx.name}.{fname}"
+                if pname in names:
+                    raise ModelError(f"model {self.name!r}: parameter {pname!r} is defined twice")
+                names.append(pname)
+                values.append(float(val))
+                infos.append(ParamInfo(pname, kind, "target", None, fx.name, fname))
+            lookup = {f: first + k for k, (f, _, _) in enumerate(fx.fields())}
+            self._all_target_ops.append(self._ops[cname] + [
+                Op(kind=kind, axis=AXES[axis], param=lookup[fname] if fname is not None else None,
+                   const=const)
+                for kind, axis, fname, _, const in fx.op_specs()])
+        self._target_ops = self._all_target_ops[0]
         self._strain_index = None
         if self.strain is not None:
             self._strain_index = len(names)
@@ -159,7 +185,7 @@ class RobotModel:
             raise ModelError(f"model {self.name!r}: joint compliance needs gravity data "
                              "(masses and centres of mass)")
         if self.gravity is not None:
-            self.gravity.check([self.chains[self.arm], self.chains[self.head]])
+            self.gravity.check([self.chains[c] for c in self._chain_order])
         for t in self.ties:
             for n in (t.follower, t.leader):
                 if n not in self.index:
@@ -185,6 +211,31 @@ class RobotModel:
     def n_params(self) -> int:
         return len(self.names)
 
+    @property
+    def fixtures(self) -> list[Fixture]:
+        """Every target, the primary first (index = a sample's target index)."""
+        return [self.fixture, *(t.fixture for t in self.more_targets)]
+
+    @property
+    def arms(self) -> list[str]:
+        """The arm chain of every target, in the order of :attr:`fixtures`."""
+        return [self.arm, *(t.chain for t in self.more_targets)]
+
+    def target_index(self, labels) -> np.ndarray:
+        """Target indices (N,) of per-sample target names (fixture names; None or '' = the
+        primary); an unknown name is a ModelError naming the targets there are."""
+        names = [f.name for f in self.fixtures]
+        where = {n: k for k, n in enumerate(names)}
+        out = np.zeros(len(labels), dtype=int)
+        for i, lab in enumerate(labels):
+            if lab is None or lab == "":
+                continue
+            if lab not in where:
+                raise ModelError(f"model {self.name!r} has no target {lab!r} (its targets: "
+                                 f"{', '.join(names)})")
+            out[i] = where[lab]
+        return out
+
     def ops(self, chain: str) -> list[Op]:
         return self._ops[chain]
 
@@ -208,6 +259,8 @@ class RobotModel:
         new.chains = {c: ChainSpec(spec.name, [dataclasses.replace(e) for e in spec.elements])
                       for c, spec in self.chains.items()}
         new.fixture = dataclasses.replace(self.fixture)
+        new.more_targets = [Target(t.chain, dataclasses.replace(t.fixture))
+                            for t in self.more_targets]
         if self.strain is not None:
             new.strain = dataclasses.replace(self.strain)
         new.ties = list(self.ties)
@@ -215,9 +268,12 @@ class RobotModel:
         if name is not None:
             new.name = name
         elements = {(c, e.name): e for c, spec in new.chains.items() for e in spec.elements}
+        holders = {f.name: f for f in new.fixtures}
+        if new.strain is not None:
+            holders[new.strain.name] = new.strain
         for info, v in zip(self.infos, values):
             if info.chain is None:
-                setattr(new.strain if info.group == "vision" else new.fixture, info.field, float(v))
+                setattr(holders[info.element], info.field, float(v))
             else:
                 setattr(elements[(info.chain, info.element)], info.field, float(v))
         new._compile()
@@ -237,10 +293,10 @@ class RobotModel:
         new._compile()
         return new
 
-    def target_rotation(self, params: np.ndarray | None = None) -> np.ndarray:
+    def target_rotation(self, params: np.ndarray | None = None, target: int = 0) -> np.ndarray:
         """The target frame's rotation in the hand frame (3x3)."""
         p = self.values if params is None else params
-        ops = self._target_ops[len(self._ops[self.arm]):]
+        ops = self._all_target_ops[target][len(self._ops[self.arms[target]]):]
         return forward(ops, p, np.zeros((1, len(self.joint_names))), keep=False).rot[0]
 
     # ----- kinematics --------------------------------------------------------------------
@@ -262,7 +318,7 @@ class RobotModel:
         hit = self._tau_cache
         if hit is not None and hit[0].shape == q.shape and np.array_equal(hit[0], q):
             return hit[1]
-        tau = self.gravity.torques([self.chains[self.arm], self.chains[self.head]],
+        tau = self.gravity.torques([self.chains[c] for c in self._chain_order],
                                    self.joint_names, q)
         self._tau_cache = (q.copy(), tau)
         return tau
@@ -285,15 +341,29 @@ class RobotModel:
         return (forward(self._ops[self.arm], p, q, keep=keep),
                 forward(self._ops[self.head], p, q, keep=keep))
 
-    def hand_point_base(self, q: np.ndarray, params: np.ndarray | None = None) -> np.ndarray:
-        """Fixture centre in the base (chest) frame, (N, 3) m."""
+    def hand_point_base(self, q: np.ndarray, params: np.ndarray | None = None,
+                        target: np.ndarray | int | None = None) -> np.ndarray:
+        """Fixture centre in the base (chest) frame, (N, 3) m, of each sample's target."""
         p = self.values if params is None else params
         q, _ = self._deflected(self.check_joints(q), p)
-        return forward(self._target_ops, p, q, keep=False).pos
+        t = self._targets_of(target, len(q))
+        out = np.empty((len(q), 3))
+        for k in np.unique(t):
+            idx = np.flatnonzero(t == k)
+            out[idx] = forward(self._all_target_ops[k], p, q[idx], keep=False).pos
+        return out
+
+    def _targets_of(self, target, n: int) -> np.ndarray:
+        if target is None:
+            return np.zeros(n, dtype=int)
+        t = np.broadcast_to(np.asarray(target, dtype=int), (n,))
+        if t.size and (t.min() < 0 or t.max() >= len(self._all_target_ops)):
+            raise ModelError(f"model {self.name!r}: target index outside 0..{len(self._all_target_ops) - 1}")
+        return t
 
     def predict(self, q: np.ndarray, params: np.ndarray | None = None,
                 jacobian: bool = False, wrt: np.ndarray | None = None,
-                orientation: bool = False) -> Prediction:
+                orientation: bool = False, target: np.ndarray | int | None = None) -> Prediction:
         """Fixture centres in the eye frame for configurations ``q`` (N, J) rad, and with
         ``jacobian`` their derivatives with respect to every parameter and joint -- or,
         when ``wrt`` lists parameter indices, with respect to those only (in that order;
@@ -306,11 +376,36 @@ class RobotModel:
 
         With joint compliance the chains see the deflected angles (see the module doc);
         a compliance column is ``d point / d q_j * tau_j`` (exact: the torques do not depend
-        on the parameters) and ``d_joints`` is with respect to the deflected angles."""
+        on the parameters) and ``d_joints`` is with respect to the deflected angles.
+
+        ``target`` (N,) (or one int): each sample's target index into :attr:`fixtures`
+        (default 0, the primary)."""
         p = self.values if params is None else np.asarray(params, dtype=float)
         q, tau = self._deflected(self.check_joints(q), p)
+        t = self._targets_of(target, len(q))
+        if len(self._all_target_ops) == 1 or (t == t[:1]).all():
+            ops = self._all_target_ops[int(t[0]) if len(t) else 0]
+            return self._predict(q, tau, p, ops, jacobian, wrt, orientation)
+        parts = {int(k): (np.flatnonzero(t == k), self._predict(
+            q[t == k], None if tau is None else tau[t == k], p, self._all_target_ops[k],
+            jacobian, wrt, orientation)) for k in np.unique(t)}
+        out = {}
+        for f in ("points", "d_params", "d_joints", "rotations", "d_rot_params"):
+            first = next(iter(parts.values()))[1]
+            if getattr(first, f) is None:
+                out[f] = None
+                continue
+            arr = np.empty((len(q), *getattr(first, f).shape[1:]))
+            for idx, pred in parts.values():
+                arr[idx] = getattr(pred, f)
+            out[f] = arr
+        return Prediction(**out)
+
+    def _predict(self, q, tau, p, target_ops, jacobian, wrt, orientation) -> Prediction:
+        """:meth:`predict` for samples of one target (its operations ``target_ops``) at
+        the deflected angles ``q`` (torques ``tau``)."""
         if not jacobian:
-            arm = forward(self._target_ops, p, q, keep=False)
+            arm = forward(target_ops, p, q, keep=False)
             head = forward(self._ops[self.head], p, q, keep=False)
             y, _, rot_t = self._eye_point(arm, head)
             if self._strain_index is not None:
@@ -319,11 +414,11 @@ class RobotModel:
         cols = np.arange(self.n_params) if wrt is None else np.asarray(wrt, dtype=int)
         col_of = {int(c): k for k, c in enumerate(cols)}
         comp_of = {j: col_of[k] for k, j in self._compliance if k in col_of}  # joint -> column
-        chains = ((self._target_ops, 1.0), (self._ops[self.head], -1.0))
+        chains = ((target_ops, 1.0), (self._ops[self.head], -1.0))
         plans = [[k for k, op in enumerate(ops) if op.param in col_of or op.joint in comp_of
                   or (wrt is None and op.joint is not None)]
                  for ops, _ in chains]
-        arm = forward(self._target_ops, p, q, keep=plans[0])
+        arm = forward(target_ops, p, q, keep=plans[0])
         head = forward(self._ops[self.head], p, q, keep=plans[1])
         y, p_base, rot_t = self._eye_point(arm, head)
         n = q.shape[0]

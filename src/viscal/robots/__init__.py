@@ -1,7 +1,8 @@
 """Robot models: the built-in Robonaut units and model files.
 
 ``load_robot(spec)`` takes a built-in name (``robonaut-a``, ``robonaut-b``, optionally with
-design variants joined by ``+``, e.g. ``robonaut-a+shoulder32.94+neck27.31``) or the path of
+design variants joined by ``+``, e.g. ``robonaut-a+shoulder32.94+neck27.31``, or ``+both`` for
+both arms) or the path of
 a model file (YAML).
 """
 
@@ -35,7 +36,7 @@ def load_robot(spec: str) -> RobotModel:
     if Path(spec).suffix.lower() in (".yaml", ".yml") or Path(spec).exists():
         return load_model(spec)
     raise ModelError(f"unknown robot {spec!r}: use one of {', '.join(BUILTIN)} "
-                     f"(variants: +{', +'.join(sorted(VARIANTS))}) or a model file (.yaml)")
+                     f"(variants: +{', +'.join(sorted([*VARIANTS, 'both']))}) or a model file (.yaml)")
 
 
 def load_robot_and_initial(robot: str, initial: str | None) -> RobotModel:

@@ -20,7 +20,7 @@ from viscal.yamlfile import YamlDoc, number_hint, parse_yaml, read_yaml
 from viscal.kinematics.elements import (ChainSpec, DHJoint, Fixture, FixedTransform, Strain, Tie,
                                        URDFJoint)
 from viscal.kinematics.gravity import STANDARD_GRAVITY, Body, Gravity
-from viscal.kinematics.model import RobotModel
+from viscal.kinematics.model import RobotModel, Target
 
 SCHEMA = 1
 
@@ -58,6 +58,11 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
             items.append(d)
         chains[cname] = items
     f = model.fixture
+
+    def fixture_doc(f):
+        return {"name": f.name, "x": f.x, "y": f.y, "z": f.z, "radius": f.radius,
+                **({"rpy0": [float(v) for v in f.rpy0], "rx": f.rx, "ry": f.ry, "rz": f.rz}
+                   if f.oriented else {})}
     out: dict[str, Any] = {
         "viscal-model": SCHEMA,
         "name": model.name,
@@ -65,9 +70,9 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
         "units": "m, rad",
         "arm": model.arm,
         "head": model.head,
-        "fixture": {"name": f.name, "x": f.x, "y": f.y, "z": f.z, "radius": f.radius,
-                    **({"rpy0": [float(v) for v in f.rpy0], "rx": f.rx, "ry": f.ry, "rz": f.rz}
-                       if f.oriented else {})},
+        "fixture": fixture_doc(f),
+        **({"more_targets": [{"arm": t.chain, "fixture": fixture_doc(t.fixture)}
+                             for t in model.more_targets]} if model.more_targets else {}),
         "base_transforms": list(model.base_names),
         "camera_transforms": list(model.camera_names),
         # ties before chains: a file cut at a line end inside the chains then loses rows
@@ -185,7 +190,7 @@ def _length_check(doc: _Located, where: tuple, key: str, val: float) -> float:
 _CORRECTIONS = ("dx", "dy", "dz", "drx", "dry", "drz")
 
 
-_TOP = {"viscal-model", "name", "description", "units", "arm", "head", "fixture",
+_TOP = {"viscal-model", "name", "description", "units", "arm", "head", "fixture", "more_targets",
         "base_transforms", "camera_transforms", "chains", "ties", "camera", "meta",
         "priors", "gravity", "vision"}
 _DH = {"dh", "convention", "theta", "d", "a", "alpha", "beta", "joint", "type", "limits"}
@@ -412,9 +417,18 @@ def _model_of(doc: _Located) -> RobotModel:
         if problem:
             raise doc.error(("ties", i), problem)
     arm, head = doc.get((), "arm", str, "arm"), doc.get((), "head", str, "neck")
+    more = []
+    for i, _ in enumerate(doc.get((), "more_targets", list, [])):
+        w = ("more_targets", i)
+        doc.only(w, {"arm", "fixture"})
+        chain = doc.get(w, "arm", str)
+        if chain not in chains:
+            raise doc.error(w + ("arm",), f"arm chain {chain!r} is not one of the chains")
+        more.append(Target(chain, _fixture(doc, w + ("fixture",))))
     for cname in chains:
-        if cname not in (arm, head):
-            raise doc.error(("chains", cname), f"chain {cname!r} is neither the arm ({arm!r}) "
+        if cname not in (arm, head, *(t.chain for t in more)):
+            raise doc.error(("chains", cname), f"chain {cname!r} is neither an arm ({arm!r}"
+                                               f"{''.join(', ' + repr(t.chain) for t in more)}) "
                                                f"nor the head ({head!r})")
     fixed = {el.name for c in chains.values() for el in c.elements
              if isinstance(el, FixedTransform)}
@@ -434,7 +448,7 @@ def _model_of(doc: _Located) -> RobotModel:
                            description=doc.get((), "description", str, ""), ties=ties,
                            base_names=base_names, camera_names=camera_names,
                            camera=camera, meta=doc.get((), "meta", dict, {}), priors=priors,
-                           gravity=gravity, strain=strain)
+                           gravity=gravity, strain=strain, more_targets=more)
     except ModelError as exc:
         raise ModelError(exc.detail, path=path) from None
     from viscal.calibrate.priors import apply_overrides, default_sigmas
@@ -473,9 +487,8 @@ def _strain(doc: _Located) -> Strain:
     return Strain(**vals)
 
 
-def _fixture(doc: _Located) -> Fixture:
-    fw = ("fixture",)
-    doc.get((), "fixture", dict)
+def _fixture(doc: _Located, fw: tuple = ("fixture",)) -> Fixture:
+    doc.get(fw[:-1], fw[-1], dict)
     doc.only(fw, _FIXTURE)
     fixture = Fixture(doc.get(fw, "name", str, "fixture"),
                       *(_length_check(doc, fw, k, doc.get(fw, k, float)) for k in ("x", "y", "z")),
@@ -483,7 +496,8 @@ def _fixture(doc: _Located) -> Fixture:
     if not 0 < fixture.radius <= 1.0:
         raise doc.error(fw + ("radius",), f"fixture radius {fixture.radius} m is not in (0, 1] m "
                                           "(metres, not millimetres)")
-    oriented = [k for k in ("rx", "ry", "rz", "rpy0") if k in doc.data["fixture"]]
+    node = doc.at(fw)
+    oriented = [k for k in ("rx", "ry", "rz", "rpy0") if k in node]
     if oriented and len(oriented) != 4:
         missing = sorted({"rx", "ry", "rz", "rpy0"} - set(oriented))
         raise doc.error(fw + (missing[0],), f"a pose target needs rx, ry, rz and rpy0; "

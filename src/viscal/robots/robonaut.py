@@ -1,4 +1,5 @@
-"""Built-in models of NASA's Robonaut (Nickels & Huber, Table I), right arm and neck.
+"""Built-in models of NASA's Robonaut (Nickels & Huber, Table I), right arm and neck (and,
+as variant ``both``, the left arm too).
 
 The paper's Table I is read as **standard DH** (``Rz(theta) Tz(d) Tx(a) Rx(alpha)``), not
 as the printed ``Trans(x,a) Rot(x,alpha) Trans(z,d) Rot(z,theta)`` formula: read that way
@@ -14,6 +15,15 @@ chest-to-shoulder distance. Neck base: z up, x backward (``rz = 180 deg``), so d
 chest-to-neck height. The eye mount is nominally the identity: the eye (left camera) frame
 is the neck's last DH frame.
 
+Left arm (variant ``both``, e.g. ``robonaut-a+both``): the paper gives only the right arm's
+table; the left arm is *assumed* to be its mirror image in the chest's x-z plane (the
+sagittal plane): base ``rx = -90 deg`` (z0 to the robot's left), every alpha and theta
+offset negated, lengths equal, and each joint's positive sense mirrored, so that joint
+angles ``-q`` put the left fixture at the mirror image of where ``q`` puts the right one
+(checked in ``tests/test_multiarm.py``); limits mirrored. Its chain is ``left_arm``, its
+joints ``left_arm.<row>``, its fixture ``left_fixture`` (the same position in its hand
+frame), its base ``left_arm_base``; the paper's ties apply to it as well.
+
 Joint limits are not given in the paper; the ones here are assumptions that make a
 plausible humanoid workspace with the fixture in front of the eyes (documented in
 ``docs/kinematics.md``). Angles in rad, lengths in m.
@@ -25,7 +35,7 @@ import numpy as np
 
 from viscal.errors import ModelError
 from viscal.kinematics.elements import ChainSpec, DHJoint, Fixture, FixedTransform, Tie
-from viscal.kinematics.model import RobotModel
+from viscal.kinematics.model import RobotModel, Target
 
 DEG = np.pi / 180.0
 CM = 0.01
@@ -61,17 +71,21 @@ TIES = [Tie("arm.shoulder_pitch.a", "arm.shoulder_roll.a", -1.0),
         Tie("arm.wrist_roll.d", "arm.elbow_roll.d", 1.0)]
 
 FIXTURE = Fixture("fixture", x=0.10, y=0.0, z=0.05, radius=0.035)
+BOTH = "both"  # the variant with the left arm as well
 
 
-def _rows(chain: str, table, values=None, active_roll: bool = True) -> list[DHJoint]:
+def _rows(chain: str, table, values=None, active_roll: bool = True,
+          mirror: bool = False) -> list[DHJoint]:
     rows = []
+    m = -1.0 if mirror else 1.0
     for k, (name, th, d, al, a, lim) in enumerate(table):
         if values is not None:
             th, d, al, a = values[k]
         passive = chain == "neck" and name == "roll" and not active_roll
-        rows.append(DHJoint(name, theta=th * DEG, d=d * CM, a=a * CM, alpha=al * DEG,
+        lo, hi = (-lim[1], -lim[0]) if mirror else lim
+        rows.append(DHJoint(name, theta=m * th * DEG, d=d * CM, a=a * CM, alpha=m * al * DEG,
                             joint=None if passive else f"{chain}.{name}",
-                            limits=(lim[0] * DEG, lim[1] * DEG)))
+                            limits=(lo * DEG, hi * DEG)))
     return rows
 
 
@@ -88,10 +102,13 @@ def robonaut(unit: str = "A", variants: tuple[str, ...] = (), table: str = "I") 
     neck_vals = NECK_TABLE_II if table == "II" else None
     arm = _rows("arm", ARM_TABLE_I, arm_vals)
     neck = _rows("neck", NECK_TABLE_I, neck_vals, active_roll=unit == "B")
+    both = BOTH in variants
     for v in variants:
+        if v == BOTH:
+            continue
         if v not in VARIANTS:
             raise ModelError(f"unknown Robonaut design variant {v!r} "
-                             f"(known: {', '.join(sorted(VARIANTS))})")
+                             f"(known: {', '.join(sorted([*VARIANTS, BOTH]))})")
         chain, row, d_cm = VARIANTS[v]
         next(r for r in (arm if chain == "arm" else neck) if r.name == row).d = d_cm * CM
     name = f"robonaut-{unit.lower()}" + "".join(f"+{v}" for v in variants)
@@ -100,8 +117,22 @@ def robonaut(unit: str = "A", variants: tuple[str, ...] = (), table: str = "I") 
         "neck": ChainSpec("neck", [FixedTransform("neck_base", rz=180 * DEG), *neck,
                                    FixedTransform("eye_mount")]),
     }
+    more, ties, bases = [], list(TIES), ["arm_base", "neck_base"]
+    if both:
+        left = _rows("left_arm", ARM_TABLE_I, arm_vals, mirror=True)
+        for v in variants:
+            if v in VARIANTS and VARIANTS[v][0] == "arm":
+                next(r for r in left if r.name == VARIANTS[v][1]).d = VARIANTS[v][2] * CM
+        chains["left_arm"] = ChainSpec("left_arm", [FixedTransform("left_arm_base", rx=-90 * DEG),
+                                                    *left])
+        more = [Target("left_arm", Fixture(**{**vars(FIXTURE), "name": "left_fixture"}))]
+        ties += [Tie("left_" + t.follower, "left_" + t.leader, t.factor) for t in TIES]
+        bases.append("left_arm_base")
+    arms = "both arms" if both else "right arm"
     return RobotModel(name=name, chains=chains, fixture=Fixture(**vars(FIXTURE)),
-                      description=f"NASA Robonaut Unit {unit}, right arm and neck, Table {table} "
-                                  "(Nickels & Huber), read as standard DH",
-                      ties=list(TIES), base_names=("arm_base", "neck_base"),
-                      camera_names=("eye_mount",))
+                      description=f"NASA Robonaut Unit {unit}, {arms} and neck, Table {table} "
+                                  "(Nickels & Huber), read as standard DH"
+                                  + ("; the left arm assumed the mirror of the right" if both
+                                     else ""),
+                      ties=ties, base_names=tuple(bases), camera_names=("eye_mount",),
+                      more_targets=more)

@@ -62,8 +62,15 @@ def as_built(nominal: RobotModel, seed: int, unmodelled_length: float = 0.001,
         table2 = robonaut(unit, table="II")
         calibrated = {n for n in table2.names if n.startswith(("arm.", "neck."))}
         for i, n in enumerate(nominal.names):
+            mirror = n.startswith("left_arm.") and n[5:] in calibrated
             if n in calibrated and not n.endswith((".alpha", ".beta")):
                 values[i] = table2.values[table2.index[n]]
+            elif mirror and not n.endswith((".alpha", ".beta")):
+                # the left arm (assumed the right's mirror image): Table II's errors mirrored
+                # (theta negated, lengths equal), plus the unmodelled errors of its own
+                v = table2.values[table2.index[n[5:]]]
+                values[i] = (-v if n.endswith(".theta") else v) + rng.normal(
+                    0.0, unmodelled_angle if nominal.infos[i].kind == ANGLE else unmodelled_length)
             else:
                 kind = nominal.infos[i].kind
                 values[i] += rng.normal(0.0, unmodelled_angle if kind == ANGLE else unmodelled_length)
@@ -89,9 +96,9 @@ def drift_offsets(truth: RobotModel, seed: int, day: int) -> RobotModel:
 
 def sample_configurations(model: RobotModel, n: int, rng: np.random.Generator,
                           view: View | None = None, margin: float = 0.05,
-                          max_draws: int = 2_000_000) -> np.ndarray:
+                          max_draws: int = 2_000_000, target: int = 0) -> np.ndarray:
     """``n`` configurations (n, J) rad within joint limits (less ``margin`` rad) for which
-    ``model`` puts the fixture in view."""
+    ``model`` puts the fixture (of target ``target``, for several arms) in view."""
     view = view or View()
     lo = model.joint_limits[:, 0] + margin
     hi = model.joint_limits[:, 1] - margin
@@ -105,7 +112,8 @@ def sample_configurations(model: RobotModel, n: int, rng: np.random.Generator,
                                    "joint limits and camera direction")
         q = rng.uniform(lo, hi, size=(batch, len(lo)))
         drawn += batch
-        ok = view.visible(model.predict(q).points, model.hand_point_base(q))
+        ok = view.visible(model.predict(q, target=target).points,
+                          model.hand_point_base(q, target=target))
         found.append(q[ok])
         count += int(ok.sum())
     return np.concatenate(found)[:n]
