@@ -26,6 +26,7 @@ import numpy as np
 
 from viscal.capture.driver import Frame, JointReading, RobotDriver
 from viscal.errors import RobotError
+from viscal.kinematics.chain import forward
 from viscal.kinematics.elements import DHJoint
 from viscal.kinematics.model import RobotModel
 from viscal.robots import load_robot
@@ -83,22 +84,16 @@ def static_scene(rng: np.random.Generator, fixture_radius: float) -> list[tuple[
     return items
 
 
-def robot_scene(model: RobotModel, q: np.ndarray, surroundings=()) -> Scene:
-    """What the head camera of ``model`` sees at joint angles ``q`` (J,) rad, in the eye
-    frame: the fixture sphere and its handle, the hand (a box at the hand frame) and the
-    arm links (capsules between consecutive DH frame origins, 6.5 to 4.5 cm radius), plus
-    ``surroundings`` ((kind, solid) in the base frame: floor, clutter, distractor)."""
-    arm, head = model.chain_frames(np.asarray(q, dtype=float)[None, :])
-    r_ce, p_ce = head.rot[0], head.pos[0]
-    to_eye = np.eye(4)
-    to_eye[:3, :3] = r_ce.T
-    to_eye[:3, 3] = -r_ce.T @ p_ce
-    ends = _element_ends(model, model.arm)
-    joints = [arm.origin[0, ends[e.name]] for e in model.chains[model.arm].elements
+def _arm_solids(model: RobotModel, q: np.ndarray, target: int):
+    """(fixture centre, links incl. the fixture's handle, hand box) of one arm, base frame."""
+    chain, fx = model.arms[target], model.fixtures[target]
+    qd, _ = model._deflected(model.check_joints(q), model.values)  # compliance, if modelled
+    arm = forward(model.ops(chain), model.values, qd, keep=True)
+    ends = _element_ends(model, chain)
+    joints = [arm.origin[0, ends[e.name]] for e in model.chains[chain].elements
               if isinstance(e, DHJoint)]
     hand_o, hand_r = arm.pos[0], arm.rot[0]
-    fixture = hand_o + hand_r @ np.array([model.fixture.x, model.fixture.y, model.fixture.z])
-    r = model.fixture.radius
+    fixture = hand_o + hand_r @ np.array([fx.x, fx.y, fx.z])
     links = []
     radii = np.linspace(0.065, 0.045, max(len(joints) - 1, 1))
     for k, (a, b) in enumerate(zip(joints[:-1], joints[1:])):
@@ -106,13 +101,38 @@ def robot_scene(model: RobotModel, q: np.ndarray, surroundings=()) -> Scene:
             links.append(Capsule(a, b, float(radii[k])))
     direction = fixture - hand_o
     dist = float(np.linalg.norm(direction))
-    if dist > r:
-        links.append(Capsule(hand_o, fixture - direction / dist * (0.8 * r), 0.012))  # handle
+    if dist > fx.radius:
+        links.append(Capsule(hand_o, fixture - direction / dist * (0.8 * fx.radius), 0.012))
     hand = Box(hand_o - hand_r @ np.array([0.0, 0.0, 0.02]), np.array([0.045, 0.04, 0.03]), hand_r)
+    return fixture, links, hand
+
+
+def robot_scene(model: RobotModel, q: np.ndarray, surroundings=(), target: int = 0) -> Scene:
+    """What the head camera of ``model`` sees at joint angles ``q`` (J,) rad, in the eye
+    frame: the fixture sphere and its handle, the hand (a box at the hand frame) and the
+    arm links (capsules between consecutive DH frame origins, 6.5 to 4.5 cm radius), plus
+    ``surroundings`` ((kind, solid) in the base frame: floor, clutter, distractor).
+
+    With several arms, ``target`` is the one measured (the scene's fixture); every other
+    arm is there too, its links and hand as occluders and its fixture -- a sphere of the
+    same size -- as a distractor."""
+    q = np.asarray(q, dtype=float)[None, :]
+    _, head = model.chain_frames(q)
+    r_ce, p_ce = head.rot[0], head.pos[0]
+    to_eye = np.eye(4)
+    to_eye[:3, :3] = r_ce.T
+    to_eye[:3, 3] = -r_ce.T @ p_ce
+    fixture, links, hand = _arm_solids(model, q, target)
+    others, spheres = [], []
+    for k in range(len(model.fixtures)):
+        if k != target:
+            c, ls, h = _arm_solids(model, q, k)
+            others += [*ls, h]
+            spheres.append(Sphere(c, model.fixtures[k].radius))
     floor = next((s for k, s in surroundings if k == "floor"), None)
-    scene = Scene(fixture, r, tuple(links), hand, floor,
+    scene = Scene(fixture, model.fixtures[target].radius, tuple(links), hand, floor,
                   tuple(s for k, s in surroundings if k == "clutter"),
-                  tuple(s for k, s in surroundings if k == "distractor"))
+                  (*spheres, *(s for k, s in surroundings if k == "distractor")), tuple(others))
     return scene.transformed(to_eye)
 
 
@@ -152,6 +172,7 @@ class SimRobot(RobotDriver):
         q_home = self.limits.mean(axis=1)
         self._motion = Motion(q_home, q_home, 0.0, 0.0)
         self._teleop: list[Motion] | None = None
+        self.target = 0  # which arm's fixture a frame's truth is (several arms)
 
     # ----- power and clock -------------------------------------------------------------
     def power_cycle(self, day: int) -> None:
@@ -221,7 +242,7 @@ class SimRobot(RobotDriver):
     def scene(self, q: np.ndarray | None = None) -> Scene:
         """The true scene in the eye frame at joint angles ``q`` (default: now)."""
         q = self.actual() if q is None else np.asarray(q, dtype=float)
-        return robot_scene(self.truth, q, self._surroundings)
+        return robot_scene(self.truth, q, self._surroundings, self.target)
 
     def grab_frame(self) -> Frame:
         self._check_alive()
