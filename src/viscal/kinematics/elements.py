@@ -139,6 +139,9 @@ class Fixture:
     ry: float | None = None
     rz: float | None = None
     rpy0: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # parameter group of x..rz: "target" (the target's mount), or "geometry" where a URDF
+    # joint is the target's mount and the fixture is only its redundant twin
+    group: str = "target"
 
     @property
     def oriented(self) -> bool:

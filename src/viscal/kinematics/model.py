@@ -132,7 +132,8 @@ class RobotModel:
             pname = f"{self.fixture.name}.{fname}"
             names.append(pname)
             values.append(float(val))
-            infos.append(ParamInfo(pname, kind, "target", None, self.fixture.name, fname))
+            infos.append(ParamInfo(pname, kind, self.fixture.group, None, self.fixture.name,
+                                   fname))
         lookup = {f: first + k for k, (f, _, _) in enumerate(self.fixture.fields())}
         self._target_ops = self._ops[self.arm] + [
             Op(kind=kind, axis=AXES[axis], param=lookup[fname] if fname is not None else None,

@@ -47,7 +47,8 @@ def run_from_urdf(args) -> int:
     m = model_from_urdf(args.urdf, args.camera_link, args.target_link, args.base_link,
                         name=args.name, target_pose=args.target_pose,
                         compliance=args.compliance, vision=not args.no_vision, force=args.force,
-                        warnings=warnings)
+                        warnings=warnings, setup=args.setup, camera_joint=args.camera_joint,
+                        target_joint=args.target_joint)
     for w in warnings:
         print(f"viscal model from-urdf: warning: {args.urdf}: {w}", file=sys.stderr)
     from viscal.robots.modelfile import check_model
@@ -55,7 +56,15 @@ def run_from_urdf(args) -> int:
     save_model(m, args.output)
     print(f"{m.name}: {len(m.joint_names)} joints ({', '.join(m.joint_names)}), "
           f"{m.n_params} parameters, chains from {m.meta['base_link']} -> {args.output}")
+    print(f"setup {m.meta['setup']}: " + "; ".join(
+        f"{role} mount {_mount_text(m, role)}" for role in ("camera", "target")))
     return 0
+
+
+def _mount_text(model, role: str) -> str:
+    """The elements whose parameters are group ``role`` (a mount), for a one-line summary."""
+    els = list(dict.fromkeys(i.element for i in model.infos if i.group == role))
+    return ", ".join(els) if els else "(none)"
 
 
 def run_to_urdf(args) -> int:
@@ -121,6 +130,15 @@ def register(sub) -> None:
     u.add_argument("--target-link", required=True, help="link that carries the target")
     u.add_argument("--base-link", help="a link above both (the chains start at their deepest "
                                         "common ancestor either way)")
+    u.add_argument("--setup", choices=("head", "eye-in-hand", "eye-to-hand"), default="head",
+                   help="head (default): a camera on a moving head and a target in the hand, every "
+                        "fixed joint after a chain's last moving joint its mount; eye-in-hand: the "
+                        "camera moves with the arm, the target is fixed; eye-to-hand: the reverse "
+                        "(checked against the URDF; one mount joint per chain)")
+    u.add_argument("--camera-joint", help="the fixed joint whose origin is the camera's mount "
+                                          "(its corrections alone are group camera)")
+    u.add_argument("--target-joint", help="the fixed joint whose origin is the target's mount "
+                                          "(its corrections alone are group target)")
     u.add_argument("--target-pose", action="store_true",
                    help="the target's full pose is measured (e.g. a chessboard), not only its centre")
     u.add_argument("--no-vision", action="store_true",

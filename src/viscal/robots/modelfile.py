@@ -67,7 +67,8 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
         "head": model.head,
         "fixture": {"name": f.name, "x": f.x, "y": f.y, "z": f.z, "radius": f.radius,
                     **({"rpy0": [float(v) for v in f.rpy0], "rx": f.rx, "ry": f.ry, "rz": f.rz}
-                       if f.oriented else {})},
+                       if f.oriented else {}),
+                    **({"group": f.group} if f.group != "target" else {})},
         "base_transforms": list(model.base_names),
         "camera_transforms": list(model.camera_names),
         # ties before chains: a file cut at a line end inside the chains then loses rows
@@ -194,7 +195,7 @@ _URDF = {"urdf", "type", "xyz", "rpy", "axis", "joint", "limits", "offset", "gro
          "dx", "dy", "dz", "drx", "dry", "drz", "compliance"}
 _GRAVITY = {"g", "source", "bodies"}
 _BODY = {"mass", "com"}
-_FIXTURE = {"name", "x", "y", "z", "radius", "rx", "ry", "rz", "rpy0"}
+_FIXTURE = {"name", "x", "y", "z", "radius", "rx", "ry", "rz", "rpy0", "group"}
 _TIE = {"follower", "leader", "factor"}
 
 
@@ -479,7 +480,11 @@ def _fixture(doc: _Located) -> Fixture:
     doc.only(fw, _FIXTURE)
     fixture = Fixture(doc.get(fw, "name", str, "fixture"),
                       *(_length_check(doc, fw, k, doc.get(fw, k, float)) for k in ("x", "y", "z")),
-                      radius=doc.get(fw, "radius", float))
+                      radius=doc.get(fw, "radius", float),
+                      group=doc.get(fw, "group", str, "target"))
+    if fixture.group not in ("target", "geometry"):
+        raise doc.error(fw + ("group",), f"fixture group {fixture.group!r} is neither 'target' "
+                                         "nor 'geometry'")
     if not 0 < fixture.radius <= 1.0:
         raise doc.error(fw + ("radius",), f"fixture radius {fixture.radius} m is not in (0, 1] m "
                                           "(metres, not millimetres)")

@@ -8,7 +8,8 @@ are ``offsets``; the origin corrections of the fixed joints after the camera cha
 moving joint are ``camera``, of the fixed joints after the arm chain's last moving joint
 ``target`` (with the target offset) -- every joint of a chain without a moving joint (a
 camera fixed in the world: eye-to-hand) is a mount; of the first joint of a chain that
-moves ``base``; all others ``geometry``. Parsing uses the standard library's ElementTree; meshes are not read.
+moves ``base``; all others ``geometry``. With a setup (``eye-in-hand``, ``eye-to-hand``)
+or a named mount joint, only the mount joint's corrections are ``camera`` (``target``). Parsing uses the standard library's ElementTree; meshes are not read.
 
 Export (:func:`export_urdf`): edits the original file's text in place -- only the ``xyz``
 and ``rpy`` attributes of the ``<origin>`` of the joints whose calibration changed (and,
@@ -212,12 +213,27 @@ class URDF:
             raise ModelError(f"{where}: {exc.detail}", path=self.path) from None
 
 
+SETUPS = ("head", "eye-in-hand", "eye-to-hand")
+
+
 def model_from_urdf(path: str | Path, camera_link: str, target_link: str,
                     base_link: str | None = None, name: str | None = None,
                     target_pose: bool = False, arm: str = "arm", head: str = "head",
                     compliance: bool = False, vision: bool = True, force: bool = False,
-                    warnings: list[str] | None = None) -> RobotModel:
+                    warnings: list[str] | None = None, setup: str = "head",
+                    camera_joint: str | None = None,
+                    target_joint: str | None = None) -> RobotModel:
     """A hand-eye model of the URDF's camera and target chains (see the module doc).
+
+    ``setup``: ``head`` (a camera on a moving head watching a target in the hand, the
+    Robonaut case; nothing is checked, every fixed joint after a chain's last moving joint
+    is its mount), ``eye-in-hand`` (the camera chain moves, the target chain has no moving
+    joint) or ``eye-to-hand`` (the reverse); a named setup is checked against the URDF
+    and has one mount joint per chain (:func:`mount_joints`). ``camera_joint`` /
+    ``target_joint``: the fixed joint whose origin is the camera's (target's) mount, in
+    any setup -- its corrections alone are group ``camera`` (``target``), the other
+    fixed joints of the chain ``geometry``, and with a target mount joint the fixture
+    offset is ``geometry`` too (the same correction twice).
 
     ``target_pose``: the target's full pose is measured (a chessboard), so the target gets
     an orientation (``fixture.rx/ry/rz``) besides its position. ``compliance``: every
@@ -225,7 +241,10 @@ def model_from_urdf(path: str | Path, camera_link: str, target_link: str,
     the gravity data of :func:`gravity_from_urdf`. ``vision``: the model has the camera's
     measurement strain (group ``vision``, 0 nominally; see
     :class:`~viscal.kinematics.elements.Strain`). ``force`` and ``warnings``: see
-    :class:`URDF` (the warnings are appended to the list)."""
+    :class:`URDF` (the warnings are appended to the list; so is a mount joint that
+    something else hangs from)."""
+    if setup not in SETUPS:
+        raise ModelError(f"unknown setup {setup!r} ({', '.join(SETUPS)})")
     urdf = URDF(path, force=force)
     cam, tgt = urdf.lineage(camera_link), urdf.lineage(target_link)
     common = 0
@@ -239,37 +258,134 @@ def model_from_urdf(path: str | Path, camera_link: str, target_link: str,
         raise ModelError(f"base link {base_link!r} is not above both {camera_link!r} and "
                          f"{target_link!r}", path=urdf.path)
 
-    def chain(links: list[str], role: str) -> list[URDFJoint]:
+    def elements(links: list[str], role: str) -> list[URDFJoint]:
         els = [urdf.element(urdf.by_child[l]) for l in links[common:]]
         if not els:
             raise ModelError(f"the {role} link is the common ancestor itself: no chain",
                              path=urdf.path)
+        return els
+
+    cam_els, tgt_els = elements(cam, "camera"), elements(tgt, "target")
+    notes: list[str] = []
+    mounts = mount_joints(urdf, setup, ancestor, {"camera": (camera_link, cam_els, camera_joint),
+                                                  "target": (target_link, tgt_els, target_joint)},
+                          notes)
+    for role, els in (("camera", cam_els), ("target", tgt_els)):
         last_moving = max((k for k, e in enumerate(els) if e.moving), default=-1)
         for k, e in enumerate(els):
             if k > last_moving:
                 # after the last moving joint (or every joint of a chain that has none: a
-                # camera fixed in the world, a board on the base) -- the mount
-                e.group = "camera" if role == "camera" else "target"
+                # camera fixed in the world, a board on the base) -- the mount, or only the
+                # named mount joint when there is one (the others are then geometry)
+                if mounts[role] is None or e.name == mounts[role]:
+                    e.group = role
             elif k == 0:
                 e.group = "base"
-        return els
 
-    fixture = Fixture("fixture", radius=0.035)
+    fixture = Fixture("fixture", radius=0.035,
+                      group="target" if mounts["target"] is None else "geometry")
     if target_pose:
         fixture.rx = fixture.ry = fixture.rz = 0.0
+    meta = {"urdf": str(path), "base_link": ancestor, "camera_link": camera_link,
+            "target_link": target_link, "setup": setup}
+    meta.update({f"{role}_joint": j for role, j in mounts.items() if j is not None})
     model = RobotModel(
         name=name or f"{urdf.name}:{camera_link}:{target_link}",
-        chains={arm: ChainSpec(arm, chain(tgt, "target")), head: ChainSpec(head, chain(cam, "camera"))},
+        chains={arm: ChainSpec(arm, tgt_els), head: ChainSpec(head, cam_els)},
         fixture=fixture, arm=arm, head=head,
         description=f"{urdf.name} from {Path(path).name}: {ancestor} -> {camera_link} (eye), "
-                    f"{ancestor} -> {target_link} (target)",
-        meta={"urdf": str(path), "base_link": ancestor, "camera_link": camera_link,
-              "target_link": target_link}, strain=Strain() if vision else None)
+                    f"{ancestor} -> {target_link} (target), setup {setup}",
+        meta=meta, strain=Strain() if vision else None)
     if compliance:
         model = with_compliance(model, urdf)
     if warnings is not None:
-        warnings.extend(urdf.warnings)
+        warnings.extend(urdf.warnings + notes)
     return model
+
+
+def _chain_text(ancestor: str, link: str, els: list[URDFJoint]) -> str:
+    return f"{ancestor} -> {link}: {', '.join(e.name for e in els)}"
+
+
+def mount_joints(urdf: URDF, setup: str, ancestor: str,
+                 chains: dict[str, tuple[str, list[URDFJoint], str | None]],
+                 notes: list[str] | None = None) -> dict[str, str | None]:
+    """The mount joint of each chain (``camera``, ``target``; None = every fixed joint
+    after the chain's last moving joint), checked against the URDF.
+
+    ``chains``: role -> (end link, the chain's elements from ``ancestor``, the joint the
+    user named or None). A named setup must match the URDF: ``eye-in-hand`` has moving
+    joints on the camera chain and none on the target chain, ``eye-to-hand`` the reverse.
+    A named joint must be a fixed joint of its chain after the chain's last moving joint;
+    a note (``notes``) says when something else also hangs below it (a gripper below a
+    flange joint: a correction of the mount moves it too). In a named setup an unnamed
+    mount is the first fixed joint after the last link of the chain that carries
+    something else (the flange that also carries the hand, the base that also carries the
+    arm): the joint nearest the camera (target) from which nothing else hangs, so a
+    correction of it moves nothing but the camera (target). ``head``: unnamed mounts stay
+    None."""
+    children: dict[str, list[str]] = {}
+    for j in urdf.joints.values():
+        children.setdefault(j.find("parent").get("link"), []).append(j.get("name"))
+
+    def parent(e: URDFJoint) -> str:
+        return urdf.joints[e.name].find("parent").get("link")
+
+    moving = {role: [e.name for e in els if e.moving] for role, (_, els, _) in chains.items()}
+    if setup != "head":
+        should, should_not = ("camera", "target") if setup == "eye-in-hand" else ("target", "camera")
+        if not moving[should]:
+            link, els, _ = chains[should]
+            raise ModelError(f"--setup {setup}: the {should} chain ({_chain_text(ancestor, link, els)}) "
+                             f"has no moving joint; in {setup} the {should} moves with the robot "
+                             f"(--setup {'eye-to-hand' if setup == 'eye-in-hand' else 'eye-in-hand'}?)",
+                             path=urdf.path)
+        if moving[should_not]:
+            link, els, _ = chains[should_not]
+            raise ModelError(f"--setup {setup}: the {should_not} chain ({ancestor} -> {link}) has "
+                             f"moving joint{'s' if len(moving[should_not]) > 1 else ''} "
+                             f"{', '.join(repr(n) for n in moving[should_not])}; in {setup} the "
+                             f"{should_not} is fixed (--setup head for a moving camera and "
+                             "target)", path=urdf.path)
+    out: dict[str, str | None] = {}
+    for role, (link, els, named) in chains.items():
+        last = max((k for k, e in enumerate(els) if e.moving), default=-1)
+        option = f"--{role}-joint"
+        if named is not None:
+            if named not in urdf.joints:
+                raise ModelError(f"{option} {named!r}: no joint {named!r} in the URDF", path=urdf.path)
+            k = next((k for k, e in enumerate(els) if e.name == named), None)
+            if k is None:
+                raise ModelError(f"{option} {named!r} is not on the {role} chain "
+                                 f"({_chain_text(ancestor, link, els)})", path=urdf.path)
+            if els[k].moving:
+                raise ModelError(f"{option} {named!r} is a {els[k].kind} joint; a mount is a "
+                                 "fixed joint", path=urdf.path)
+            if k < last:
+                raise ModelError(f"{option} {named!r} comes before the {role} chain's last "
+                                 f"moving joint {els[last].name!r}; a mount is a fixed joint "
+                                 "after it", path=urdf.path)
+            others = [(parent(e), c) for e in els[k + 1:] for c in children.get(parent(e), [])
+                      if c != e.name]
+            if others and notes is not None:
+                notes.append(f"{option} {named!r}: " + ", ".join(
+                    f"{c!r} also hangs from {p!r}" for p, c in others)
+                    + f" below it, so a correction of the {role} mount moves "
+                    + ("it" if len(others) == 1 else "them") + " too")
+            out[role] = named
+        elif setup == "head":
+            out[role] = None
+        else:
+            if last == len(els) - 1:
+                raise ModelError(f"--setup {setup}: the {role} link {link!r} is the child of "
+                                 f"the moving joint {els[-1].name!r}: no fixed joint carries the "
+                                 f"{role} (add its mount joint to the URDF)", path=urdf.path)
+            k = last + 1
+            for i in range(last + 1, len(els)):
+                if len(children.get(parent(els[i]), [])) > 1:
+                    k = i
+            out[role] = els[k].name
+    return out
 
 
 def with_compliance(model: RobotModel, urdf: "URDF | str | Path") -> RobotModel:
