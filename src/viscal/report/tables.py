@@ -138,3 +138,43 @@ def urdf_table(model: RobotModel, title: str, sigmas: dict[str, float] | None = 
         "offset (deg)", "dx (cm)", "dy (cm)", "dz (cm)", "drx (deg)", "dry (deg)", "drz (deg)",
         *(("c (deg/(N m))",) if compliance else ())))
     return "\n".join([title, "", head, *rows])
+
+
+def parameter_table(model: RobotModel, priors: np.ndarray | None = None) -> str:
+    """Every parameter of ``model``, one row each: its element (URDF joint, DH row, fixed
+    transform, fixture, vision), parameter, value and prior standard deviation (cm, deg,
+    %; labelled) and its group -- what ``--free GROUP`` frees. ``priors``: (P,) SI prior
+    sigmas (default: :func:`viscal.calibrate.priors.prior_sigmas`; inf = no prior)."""
+    if priors is None:
+        from viscal.calibrate.priors import prior_sigmas
+        priors = prior_sigmas(model)
+    rows = []
+    for info, v, s in zip(model.infos, model.values, priors):
+        unit = DISPLAY[info.kind][1]
+        element = info.element if info.chain is None or not isinstance(
+            _element(model, info.chain, info.element), DHJoint) else f"{info.chain}.{info.element}"
+        sig = f"{_display(info.kind, s):.3f}" if np.isfinite(s) else "none"
+        rows.append((element, info.field, f"{_display(info.kind, v):.3f}", unit, info.group, sig))
+    head = ("element", "parameter", "value", "unit", "group", "prior σ")
+    widths = [max(len(str(r[k])) for r in [head, *rows]) for k in range(len(head))]
+    align = ("<", "<", ">", "<", "<", ">")
+
+    def line(r):
+        return "  " + "  ".join(f"{str(c):{a}{w}}" for c, a, w in zip(r, align, widths)).rstrip()
+
+    return "\n".join([line(head), *(line(r) for r in rows)])
+
+
+def group_summary(model: RobotModel) -> str:
+    """One line per parameter group: how many parameters and on which elements."""
+    groups: dict[str, list[str]] = {}
+    count: dict[str, int] = {}
+    for info in model.infos:
+        els = groups.setdefault(info.group, [])
+        label = info.element if info.chain is None or not isinstance(
+            _element(model, info.chain, info.element), DHJoint) else f"{info.chain}.{info.element}"
+        if label not in els:
+            els.append(label)
+        count[info.group] = count.get(info.group, 0) + 1
+    return "\n".join(f"  {g:<11} {count[g]:>3} parameters: {', '.join(els)}"
+                     for g, els in groups.items())

@@ -9,19 +9,26 @@ import sys
 
 
 def run_show(args) -> int:
-    from viscal.report.tables import dh_table, other_parameters, urdf_table
+    from viscal.kinematics.elements import DHJoint
+    from viscal.report.tables import dh_table, group_summary, parameter_table
     from viscal.robots import load_robot
 
     m = load_robot(args.model)
     print(f"{m.name}: {m.description}" if m.description else m.name)
+    if m.meta.get("setup"):
+        print("setup " + m.meta["setup"] + "".join(
+            f", {role} mount {m.meta[role + '_joint']}" for role in ("camera", "target")
+            if m.meta.get(role + "_joint")))
     print()
-    for table in (dh_table(m, "D-H PARAMETERS. ANGLES ARE IN DEGREES AND LENGTHS IN CM."),
-                  urdf_table(m, "URDF JOINTS: OFFSETS AND ORIGIN CORRECTIONS (CM, DEG).")):
-        if table:
-            print(table)
-            print()
-    print("Fixed transforms and fixture (cm, deg):")
-    print(other_parameters(m, skip_urdf=True))
+    if any(isinstance(e, DHJoint) for c in m.chains.values() for e in c.elements):
+        print(dh_table(m, "D-H PARAMETERS. ANGLES ARE IN DEGREES AND LENGTHS IN CM."))
+        print()
+    print("Parameters (cm, deg, %; group = what --free GROUP frees; prior σ: the model's "
+          "priors, none = flat):")
+    print(parameter_table(m))
+    print()
+    print("Groups:")
+    print(group_summary(m))
     print(f"  fixture radius {m.fixture.radius * 100:.2f} cm")
     print()
     print("Joints (limits in deg): " + ", ".join(
@@ -117,7 +124,8 @@ def run_convert(args) -> int:
 def register(sub) -> None:
     p = sub.add_parser("model", help="show or export a robot model")
     msub = p.add_subparsers(dest="model_command", metavar="ACTION", required=True)
-    s = msub.add_parser("show", help="print a model's DH table in the paper's layout")
+    s = msub.add_parser("show", help="print a model's parameters with their groups and priors "
+                                      "(and a DH table in the paper's layout)")
     s.add_argument("model", help="built-in robot name or model file")
     s.set_defaults(func=run_show)
     e = msub.add_parser("export", help="write a model (e.g. a built-in one) to a YAML file")
