@@ -168,7 +168,8 @@ def run_import_csv(args) -> int:
     cs = import_csv(args.foreign, model, parse_mapping(args.map), robot=args.robot,
                     orientation=args.orientation, session=args.session)
     write_set(args.output, cs)
-    pose = " with target orientations" if cs.rotations() is not None else ""
+    pose = (f" with target orientations (read as {cs.meta['imported-orientation']})"
+            if cs.rotations() is not None else "")
     labels = "" if cs.sessions is None else f", {_sessions_text(cs.sessions)}"
     print(f"{len(cs)} samples{pose}{labels} -> {args.output}")
     return 0
@@ -241,11 +242,15 @@ def register(sub) -> None:
     i = sub.add_parser("import-csv", help="a foreign CSV table as a calibration set")
     i.add_argument("foreign", help="foreign CSV (a header row; trailing commas are fine)")
     i.add_argument("--robot", required=True, help="built-in robot name or model file")
-    i.add_argument("--map", help="set column=foreign column, comma-separated (e.g. x=x1,y=y1,z=z1; "
+    i.add_argument("--map", help="set column=foreign column, comma-separated (e.g. x=x1,y=y1,z=z1, "
+                                 "qw=w; "
                                  "session=COLUMN takes each row's session label from COLUMN)")
     i.add_argument("--session", help=f"session label for every row ({SESSION_HELP})")
-    i.add_argument("--orientation", choices=("rotvec", "rpy"), default="rotvec",
-                   help="what the foreign rx, ry, rz columns hold (default: rotation vector)")
+    i.add_argument("--orientation", choices=("rotvec", "rpy", "quaternion", "none"),
+                   help="what the foreign orientation holds: rx, ry, rz as a rotation vector or "
+                        "roll-pitch-yaw (rad), qx, qy, qz, qw (a quaternion), or none (position "
+                        "only); default: from the columns (qx..qw: quaternion, rx..rz: rotation "
+                        "vector, neither: none; both: refused)")
     i.add_argument("-o", "--output", required=True, help="calibration set (CSV)")
     i.set_defaults(func=run_import_csv)
 

@@ -1,14 +1,20 @@
 """Import a foreign CSV table (e.g. another tool's eye-hand data) as a calibration set.
 
 Columns map to the set's columns by ``mapping`` (set column -> foreign column, e.g.
-``x=x1``); columns already named like the model's joints, or ``x, y, z`` (m) and
-``rx, ry, rz`` (rotation vector, rad, of a pose target), map themselves. Session labels
-come from ``session`` (one label for every row) or from a foreign column mapped with
+``x=x1``); columns already named like the model's joints, or ``x, y, z`` (m), ``rx, ry,
+rz`` (rotation vector or roll-pitch-yaw, rad) and ``qx, qy, qz, qw`` (a quaternion, scalar
+last, as easy_handeye and MoveIt write it) of a pose target, map themselves. The
+orientation is read as ``orientation`` says (:data:`ORIENTATIONS`); without it
+(``None``), from the columns the table has: a quaternion if it has (or maps) ``qx, qy,
+qz, qw``, a rotation vector if ``rx, ry, rz``, none if neither -- a table with both is
+refused, so an orientation is never silently dropped or chosen. Session labels come from
+``session`` (one label for every row) or from a foreign column mapped with
 ``session=COLUMN`` (never by name alone). A trailing comma on every line (an empty last
 column) is tolerated. Every number and label is checked; a bad cell is reported with its
 file, line and column. Refused: duplicate or empty column names, missing columns (all
-listed at once), a partial orientation (some of rx, ry, rz mapped or present but not all),
-an orientation component beyond 2 pi rad (degrees), a file with a header and no rows.
+listed at once), a partial orientation, an orientation angle beyond 2 pi rad (degrees), a
+quaternion of zero norm or more than :data:`QUAT_TOL` from unit norm, a file with a
+header and no rows. Quaternions are normalised; q and -q are the same rotation.
 """
 
 from __future__ import annotations
@@ -25,6 +31,11 @@ from viscal.errors import DataError
 from viscal.kinematics.model import RobotModel
 
 POSE = ("rx", "ry", "rz")
+QUAT = ("qx", "qy", "qz", "qw")
+ORIENTATIONS = ("rotvec", "rpy", "quaternion", "none")
+# |norm - 1| a written unit quaternion may have: 4 printed decimals give < 1e-4, so 1 %
+# is never round-off -- a quaternion that far off is other columns (or a scaled one)
+QUAT_TOL = 0.01
 MAX_ANGLE = 2 * math.pi + 0.01  # rad, as for joint angles: anything larger is degrees
 
 
@@ -46,17 +57,20 @@ def parse_mapping(text: str | None) -> dict[str, str]:
 
 
 def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | None = None,
-               robot: str | None = None, orientation: str = "rotvec",
+               robot: str | None = None, orientation: str | None = None,
                session: str | None = None) -> CalibrationSet:
     """The foreign table at ``path`` as a calibration set for ``model``.
 
-    ``orientation`` says what the foreign rx, ry, rz columns hold: ``rotvec`` (a rotation
-    vector, rad) or ``rpy`` (roll, pitch, yaw, rad: R = Rz(yaw) Ry(pitch) Rx(roll), as
-    URDF and FIGAROH write them); the set always stores rotation vectors. ``session``
+    ``orientation`` says what the foreign orientation columns hold: ``rotvec`` (rx, ry, rz:
+    a rotation vector, rad), ``rpy`` (rx, ry, rz: roll, pitch, yaw, rad: R = Rz(yaw)
+    Ry(pitch) Rx(roll), as URDF and FIGAROH write them), ``quaternion`` (qx, qy, qz, qw),
+    ``none`` (position only, orientation columns ignored), or ``None``: from the columns
+    (see the module doc); the set always stores rotation vectors. ``session``
     labels every row (e.g. the day the table was recorded); ``mapping["session"]`` takes
     each row's label from a foreign column instead."""
-    if orientation not in ("rotvec", "rpy"):
-        raise DataError(f"orientation must be 'rotvec' or 'rpy', not {orientation!r}")
+    if orientation is not None and orientation not in ORIENTATIONS:
+        raise DataError(f"orientation must be one of {', '.join(ORIENTATIONS)}, not "
+                        f"{orientation!r}")
     path = str(path)
     if session is not None:
         if SESSION_COLUMN in (mapping or {}):
@@ -85,22 +99,23 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
     where = {h: k for k, h in enumerate(header)}
     mapping = dict(mapping or {})
     unknown = [k for k in mapping
-               if k not in (*model.joint_names, "x", "y", "z", *POSE, SESSION_COLUMN)]
+               if k not in (*model.joint_names, "x", "y", "z", *POSE, *QUAT, SESSION_COLUMN)]
     if unknown:
         raise DataError(f"--map names {unknown}, which are neither joints of {model.name!r} "
-                        "nor x, y, z, rx, ry, rz, session", path=path)
+                        "nor x, y, z, rx, ry, rz, qx, qy, qz, qw, session", path=path)
+    kind = _orientation(orientation, mapping, where, path, lines[0])
     wanted = [*model.joint_names, "x", "y", "z"]
-    # the orientation is read when it is mapped or any of rx, ry, rz is a column; then
-    # all three must be there (a missing one must not silently drop the orientations)
-    pose = any(k in mapping for k in POSE) or any(k in where for k in POSE)
-    if pose:
-        wanted += list(POSE)
+    rot_cols = QUAT if kind == "quaternion" else POSE if kind in ("rotvec", "rpy") else ()
+    wanted += list(rot_cols)
     missing = [(name, mapping.get(name, name)) for name in wanted
                if mapping.get(name, name) not in where]
+    if SESSION_COLUMN in mapping and mapping[SESSION_COLUMN] not in where:
+        missing.append((SESSION_COLUMN, mapping[SESSION_COLUMN]))
     if missing:
         shown = ", ".join(f"{src!r}" + (f" (for {name})" if src != name else "")
                           for name, src in missing)
-        raise DataError(f"missing column{'s' if len(missing) > 1 else ''} {shown} (map "
+        why = f" ({kind} orientation)" if rot_cols and any(n in rot_cols for n, _ in missing) else ""
+        raise DataError(f"missing column{'s' if len(missing) > 1 else ''} {shown}{why} (map "
                         "with --map NAME=COLUMN)", path=path, line=lines[0],
                         column=missing[0][1])
     cols = {name: where[mapping.get(name, name)] for name in wanted}
@@ -133,16 +148,20 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
                             line=lines[i + 1], column=header[cols[name]])
     nj = len(model.joint_names)
     quality = None
-    if pose:
+    if kind == "quaternion":
+        rot = _quaternion_rotvecs(data[:, nj + 3:nj + 7], [header[cols[k]] for k in QUAT],
+                                  path, lines)
+        quality = {k: rot[:, m] for m, k in enumerate(POSE)}
+    elif rot_cols:
         rot = data[:, nj + 3:nj + 6]
         big = np.abs(rot) > MAX_ANGLE
         if big.any():
             i, m = (int(v[0]) for v in np.nonzero(big))
             raise DataError(f"orientation {column_text(table, i, cols[POSE[m]])} looks like "
-                            f"degrees ({orientation} angles are in radians, at most "
+                            f"degrees ({kind} angles are in radians, at most "
                             "2 pi in magnitude)", path=path, line=lines[i + 1],
                             column=header[cols[POSE[m]]])
-        if orientation == "rpy":
+        if kind == "rpy":
             rot = Rotation.from_euler("xyz", rot).as_rotvec()
         quality = {k: rot[:, m] for m, k in enumerate(POSE)}
     sessions = session
@@ -152,7 +171,8 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
         return CalibrationSet.from_arrays(
             model.joint_names, data[:, :nj], data[:, nj:nj + 3], quality=quality,
             source=[f"{Path(path).name}:{lines[i + 1]}" for i in range(len(data))],
-            meta={"robot": robot or model.name, "imported-from": Path(path).name},
+            meta={"robot": robot or model.name, "imported-from": Path(path).name,
+                  **({"imported-orientation": kind} if rot_cols else {})},
             sessions=sessions)
     except DataError as exc:
         raise DataError(exc.detail, path=path, column=exc.column) from None
@@ -171,3 +191,40 @@ def _labels(table, header, where, column: str, path: str, lines) -> list[str]:
         except DataError as exc:
             raise DataError(exc.detail, path=path, line=lines[i + 1], column=column) from None
     return labels
+
+
+def _orientation(orientation: str | None, mapping: dict[str, str], where: dict[str, int],
+                 path: str, line: int) -> str:
+    """What the table's orientation is: the given ``orientation``, or (None) from the
+    columns it has or maps -- ``quaternion`` (any of qx, qy, qz, qw), ``rotvec`` (any of
+    rx, ry, rz), ``none``; both kinds at once is refused (say which with --orientation)."""
+    has_q = any(k in mapping for k in QUAT) or any(k in where for k in QUAT)
+    has_r = any(k in mapping for k in POSE) or any(k in where for k in POSE)
+    if orientation is not None:
+        mapped = [k for k in mapping if k in QUAT + POSE]
+        wrong = [k for k in mapped if (k in QUAT) != (orientation == "quaternion")]
+        if wrong and orientation != "none":
+            raise DataError(f"--map {wrong[0]}=... does not go with --orientation {orientation} "
+                            f"({'qx, qy, qz, qw' if orientation != 'quaternion' else 'rx, ry, rz'} "
+                            "columns are for another kind)", path=path)
+        return orientation
+    if has_q and has_r:
+        raise DataError("the table has both quaternion (qx, qy, qz, qw) and rx, ry, rz "
+                        "columns: say which to read with --orientation quaternion|rotvec|rpy "
+                        "(or none)", path=path, line=line)
+    return "quaternion" if has_q else "rotvec" if has_r else "none"
+
+
+def _quaternion_rotvecs(q: np.ndarray, names: list[str], path: str, lines) -> np.ndarray:
+    """(N, 3) rotation vectors (rad) of (N, 4) quaternions (x, y, z, w; finite, checked
+    before): refused when the norm is zero or more than QUAT_TOL from 1, naming the
+    file, line and the quaternion's columns; normalised; q and -q give the same rotation."""
+    norm = np.linalg.norm(q, axis=1)
+    bad = ~(np.abs(norm - 1.0) <= QUAT_TOL)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        cells = ", ".join(f"{v:g}" for v in q[i])
+        what = "zero norm" if norm[i] == 0 else f"norm {norm[i]:.6g}, not 1 (within {QUAT_TOL:g})"
+        raise DataError(f"quaternion ({cells}) has {what}: not a rotation (columns "
+                        f"{', '.join(names)})", path=path, line=lines[i + 1], column=names[0])
+    return Rotation.from_quat(q / norm[:, None]).as_rotvec()
