@@ -28,6 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "remeasure": ("viscal.capture.cli",
                   "drive to one sample's configuration and measure it again"),
     "import-csv": ("viscal.capture.cli", "a foreign CSV table as a calibration set"),
+    "export-csv": ("viscal.capture.cli", "a calibration set as a plain CSV table for other tools"),
     "ingest": ("viscal.capture.cli", "a ROS 1 / ROS 2 bag as a calibration set"),
     "configs": ("viscal.capture.cli", "prerecorded configuration sets"),
     "calibrate": ("viscal.calibrate.cli",

@@ -175,6 +175,16 @@ def run_import_csv(args) -> int:
     return 0
 
 
+def run_export_csv(args) -> int:
+    from viscal.capture.exportcsv import export_csv
+    from viscal.capture.importcsv import parse_mapping
+    from viscal.dataset import read_set
+    cs = read_set(args.data)
+    n = export_csv(cs, args.output, args.orientation, parse_mapping(args.map), args.all)
+    print(f"{n} samples of {args.data} -> {args.output}")
+    return 0
+
+
 def run_ingest(args) -> int:
     from viscal.capture.ingest import ingest_bag
     from viscal.robots import load_model, load_robot
@@ -253,6 +263,18 @@ def register(sub) -> None:
                         "vector, neither: none; both: refused)")
     i.add_argument("-o", "--output", required=True, help="calibration set (CSV)")
     i.set_defaults(func=run_import_csv)
+
+    x = sub.add_parser("export-csv", help="a calibration set as a plain CSV table for other tools")
+    x.add_argument("data", help="calibration set (CSV)")
+    x.add_argument("--orientation", choices=("quaternion", "rotvec", "rpy", "none"),
+                   help="target orientation columns: qx, qy, qz, qw (unit, qw >= 0), rx, ry, rz "
+                        "as a rotation vector or roll-pitch-yaw (rad), or none; default: "
+                        "quaternion if the set has orientations, else none")
+    x.add_argument("--map", help="set column=output column, comma-separated (e.g. qw=w,x=tx)")
+    x.add_argument("--all", action="store_true",
+                   help="every sample, with valid and reason columns (default: valid ones only)")
+    x.add_argument("-o", "--output", required=True, help="CSV table")
+    x.set_defaults(func=run_export_csv)
 
     b = sub.add_parser("ingest", help="a ROS 1 / ROS 2 bag as a calibration set")
     b.add_argument("bag", help="ROS 1 .bag file or ROS 2 bag folder")
