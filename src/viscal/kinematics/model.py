@@ -158,7 +158,7 @@ class RobotModel:
                     raise ModelError(f"model {self.name!r}: parameter {pname!r} is defined twice")
                 names.append(pname)
                 values.append(float(val))
-                infos.append(ParamInfo(pname, kind, "target", None, fx.name, fname))
+                infos.append(ParamInfo(pname, kind, fx.group, None, fx.name, fname))
             lookup = {f: first + k for k, (f, _, _) in enumerate(fx.fields())}
             self._all_target_ops.append(self._ops[cname] + [
                 Op(kind=kind, axis=AXES[axis], param=lookup[fname] if fname is not None else None,

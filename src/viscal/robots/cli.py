@@ -9,19 +9,26 @@ import sys
 
 
 def run_show(args) -> int:
-    from viscal.report.tables import dh_table, other_parameters, urdf_table
+    from viscal.kinematics.elements import DHJoint
+    from viscal.report.tables import dh_table, group_summary, parameter_table
     from viscal.robots import load_robot
 
     m = load_robot(args.model)
     print(f"{m.name}: {m.description}" if m.description else m.name)
+    if m.meta.get("setup"):
+        print("setup " + m.meta["setup"] + "".join(
+            f", {role} mount {m.meta[role + '_joint']}" for role in ("camera", "target")
+            if m.meta.get(role + "_joint")))
     print()
-    for table in (dh_table(m, "D-H PARAMETERS. ANGLES ARE IN DEGREES AND LENGTHS IN CM."),
-                  urdf_table(m, "URDF JOINTS: OFFSETS AND ORIGIN CORRECTIONS (CM, DEG).")):
-        if table:
-            print(table)
-            print()
-    print("Fixed transforms and fixture (cm, deg):")
-    print(other_parameters(m, skip_urdf=True))
+    if any(isinstance(e, DHJoint) for c in m.chains.values() for e in c.elements):
+        print(dh_table(m, "D-H PARAMETERS. ANGLES ARE IN DEGREES AND LENGTHS IN CM."))
+        print()
+    print("Parameters (cm, deg, %; group = what --free GROUP frees; prior σ: the model's "
+          "priors, none = flat):")
+    print(parameter_table(m))
+    print()
+    print("Groups:")
+    print(group_summary(m))
     print(f"  fixture radius {m.fixture.radius * 100:.2f} cm")
     print()
     print("Joints (limits in deg): " + ", ".join(
@@ -47,7 +54,8 @@ def run_from_urdf(args) -> int:
     m = model_from_urdf(args.urdf, args.camera_link, args.target_link, args.base_link,
                         name=args.name, target_pose=args.target_pose,
                         compliance=args.compliance, vision=not args.no_vision, force=args.force,
-                        warnings=warnings)
+                        warnings=warnings, setup=args.setup, camera_joint=args.camera_joint,
+                        target_joint=args.target_joint)
     for w in warnings:
         print(f"viscal model from-urdf: warning: {args.urdf}: {w}", file=sys.stderr)
     from viscal.robots.modelfile import check_model
@@ -55,7 +63,15 @@ def run_from_urdf(args) -> int:
     save_model(m, args.output)
     print(f"{m.name}: {len(m.joint_names)} joints ({', '.join(m.joint_names)}), "
           f"{m.n_params} parameters, chains from {m.meta['base_link']} -> {args.output}")
+    print(f"setup {m.meta['setup']}: " + "; ".join(
+        f"{role} mount {_mount_text(m, role)}" for role in ("camera", "target")))
     return 0
+
+
+def _mount_text(model, role: str) -> str:
+    """The elements whose parameters are group ``role`` (a mount), for a one-line summary."""
+    els = list(dict.fromkeys(i.element for i in model.infos if i.group == role))
+    return ", ".join(els) if els else "(none)"
 
 
 def run_to_urdf(args) -> int:
@@ -108,7 +124,8 @@ def run_convert(args) -> int:
 def register(sub) -> None:
     p = sub.add_parser("model", help="show or export a robot model")
     msub = p.add_subparsers(dest="model_command", metavar="ACTION", required=True)
-    s = msub.add_parser("show", help="print a model's DH table in the paper's layout")
+    s = msub.add_parser("show", help="print a model's parameters with their groups and priors "
+                                      "(and a DH table in the paper's layout)")
     s.add_argument("model", help="built-in robot name or model file")
     s.set_defaults(func=run_show)
     e = msub.add_parser("export", help="write a model (e.g. a built-in one) to a YAML file")
@@ -121,6 +138,15 @@ def register(sub) -> None:
     u.add_argument("--target-link", required=True, help="link that carries the target")
     u.add_argument("--base-link", help="a link above both (the chains start at their deepest "
                                         "common ancestor either way)")
+    u.add_argument("--setup", choices=("head", "eye-in-hand", "eye-to-hand"), default="head",
+                   help="head (default): a camera on a moving head and a target in the hand, every "
+                        "fixed joint after a chain's last moving joint its mount; eye-in-hand: the "
+                        "camera moves with the arm, the target is fixed; eye-to-hand: the reverse "
+                        "(checked against the URDF; one mount joint per chain)")
+    u.add_argument("--camera-joint", help="the fixed joint whose origin is the camera's mount "
+                                          "(its corrections alone are group camera)")
+    u.add_argument("--target-joint", help="the fixed joint whose origin is the target's mount "
+                                          "(its corrections alone are group target)")
     u.add_argument("--target-pose", action="store_true",
                    help="the target's full pose is measured (e.g. a chessboard), not only its centre")
     u.add_argument("--no-vision", action="store_true",
