@@ -159,6 +159,8 @@ class CalibrationResult:
     predicted: dict | None = None  # cross-validated held-out error (see crossval)
     levels: list[dict] = field(default_factory=list)  # complete mode: the sets it chose among
     sessions: dict | None = None  # per-session mounts: label -> {name: value}
+    # (names, matrix): the posterior correlation of the free (estimated) parameters
+    correlation: tuple[list[str], np.ndarray] | None = None
 
     @property
     def n_free(self) -> int:
@@ -471,6 +473,7 @@ def _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
     f_share = np.zeros(len(full))
     correlated: list[tuple[str, str, float]] = []
     obs = {"condition": float("nan")}
+    corr_full = None
     if len(cur):
         r, j = prob.data_part(x)
         cov, share, _ = posterior(j, r, cur.sigma, state["noise"])
@@ -479,6 +482,7 @@ def _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
         f_sig[pos], f_share[pos] = sd, share
         with np.errstate(invalid="ignore", divide="ignore"):
             corr = cov / np.outer(sd, sd)
+        corr_full = (list(cur.names), np.where(np.isfinite(corr), corr, 0.0))
         iu = np.argwhere(np.triu(np.abs(corr) > 0.95, k=1))
         correlated = sorted(((cur.names[a], cur.names[b], float(corr[a, b])) for a, b in iu),
                             key=lambda t: -abs(t[2]))
@@ -537,7 +541,7 @@ def _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
         solver=opts.solver, loss=opts.loss, nfev=state["nfev"], seconds=0.0,
         message=state["message"], rotation=rotation,
         noise=state["noise"] if state["noise"] is not None else _noise(prob, x) if len(cur) else math.nan,
-        priors=opts.priors, sessions=sessions or None)
+        priors=opts.priors, sessions=sessions or None, correlation=corr_full)
 
 
 def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selection | None = None,
