@@ -24,24 +24,91 @@ def _model(args):
 
 
 def _test_stats(model, res, cs):
-    """Held-out errors before and after; with per-session mounts each test row uses its
-    session's mount, and a session never seen in training refits its mount first."""
+    """Held-out errors before and after (positions m; with measured orientations also
+    their rotation angles, rad, under ``rotation``); with per-session mounts each test row
+    uses its session's mount, and a session never seen in training refits its mount first
+    (its rows then have no rotation statistics). 'Before' is the model the calibration
+    started from (``res.initial``: with an oriented target, its orientation taken from the
+    training measurements' mean)."""
     import numpy as np
 
-    from viscal.calibrate.evaluate import distances, stats
+    from viscal.calibrate.evaluate import distances, rotation_angles, stats
     from viscal.calibrate.sessions import test_distances
 
     idx = np.flatnonzero(cs.valid)
     q = cs.joint_matrix(model.joint_names)[idx]
     y = cs.measured[idx]
     labels = getattr(cs, "sessions", None)
-    d_after, tested, refits = test_distances(res, q, y, None if labels is None else
-                                             np.asarray(labels)[idx])
+    labels = None if labels is None else np.asarray(labels)[idx]
+    d_after, tested, refits = test_distances(res, q, y, labels)
     before = stats(distances(model, q[tested], y[tested]))
     after = stats(d_after[tested])
+    rv = cs.rotations() if res.initial.fixture.oriented else None
+    if rv is not None:
+        rv = rv[idx]
+        before["rotation"] = stats(rotation_angles(res.initial, q[tested], rv[tested]))
+        ang = np.full(len(q), np.nan)
+        sessions = res.sessions or {}
+        if not sessions or labels is None:
+            ang[:] = rotation_angles(res.model, q, rv)
+        else:
+            for lab, vals in sessions.items():
+                rows = np.flatnonzero(labels == lab)
+                p = res.model.values.copy()
+                for n, v in vals.items():
+                    p[res.model.index[n]] = v
+                ang[rows] = rotation_angles(res.model, q[rows], rv[rows], p)
+        after["rotation"] = stats(ang[tested & np.isfinite(ang)])
     if refits:
         after["refit"] = refits
     return before, after
+
+
+def selection_from_args(model, args):
+    """The parameter selection of ``--mode``, ``--free``, ``--fixed``, ``--tie`` and
+    ``--params`` (shared by ``calibrate`` and ``report``)."""
+    from viscal.calibrate.selection import read_selection_file, select
+
+    free, fixed = _csv_list(args.free), _csv_list(getattr(args, "fixed", None))
+    ties = list(getattr(args, "tie", None) or [])
+    if getattr(args, "params", None):
+        spec = read_selection_file(args.params)
+        free, fixed, ties = free + spec["free"], fixed + spec["fixed"], ties + spec["ties"]
+    return select(model, args.mode, free=free, fixed=fixed, ties=ties)
+
+
+def split_from_args(model, data, args, ignore=()):
+    """(training set, test set or None) from ``--holdout`` or ``--test`` (shared by
+    ``calibrate`` and ``report``)."""
+    from viscal.dataset import read_set, train_test_split
+
+    holdout = getattr(args, "holdout", None)
+    if args.test and holdout:
+        raise CalibrationError("give either --holdout or --test, not both")
+    if holdout:
+        if not 0 < holdout < 1:
+            raise CalibrationError(f"--holdout must be a fraction in (0, 1), got {holdout}")
+        return train_test_split(data, holdout, seed=args.seed)
+    if args.test:
+        return data, read_set(args.test, model.joint_names, list(ignore))
+    return data, None
+
+
+def closed_form_check(res, data):
+    """The closed-form cross-check (:func:`viscal.calibrate.closedform.cross_check`) of
+    calibration ``res`` on its training inliers, or None (no pose measurements, or a setup
+    without a closed form)."""
+    import numpy as np
+
+    from viscal.calibrate import closedform
+
+    rv = data.rotations() if res.initial.fixture.oriented else None
+    if rv is None or res.sessions:
+        return None  # per-session mounts: no one mount to compare
+    ids = np.asarray(res.sample_ids, dtype=int)[np.asarray(res.inliers, bool)]
+    q = data.joint_matrix(res.initial.joint_names)[ids]
+    cf = closedform.estimate(res.initial, q, data.measured[ids], rv[ids])
+    return None if cf is None else closedform.cross_check(cf, res.model)
 
 
 def _row_line(path: str, row: int) -> int | None:
@@ -88,8 +155,7 @@ def _gated(model, data, args, sel, opts, per_session, sets):
 
 def run_calibrate(args) -> int:
     from viscal.calibrate.engine import Options
-    from viscal.calibrate.selection import read_selection_file, select
-    from viscal.dataset import concat_sets, read_set, train_test_split
+    from viscal.dataset import concat_sets, read_set
     from viscal.report.html import write_report
     from viscal.report.summary import result_dict, result_text
     from viscal.robots import save_model
@@ -100,21 +166,10 @@ def run_calibrate(args) -> int:
     sets = [read_set(path, model.joint_names, ignore) for path in args.data]
     data = concat_sets(sets, file_sessions=bool(per_session))
     data_path = " + ".join(args.data)
-    test = None
-    if args.test and args.holdout:
-        raise CalibrationError("give either --holdout or --test, not both")
+    data, test = split_from_args(model, data, args, ignore)
     if args.holdout:
-        if not 0 < args.holdout < 1:
-            raise CalibrationError(f"--holdout must be a fraction in (0, 1), got {args.holdout}")
-        data, test = train_test_split(data, args.holdout, seed=args.seed)
         sets = []  # rows no longer map to the files' lines
-    elif args.test:
-        test = read_set(args.test, model.joint_names, ignore)
-    free, fixed, ties = _csv_list(args.free), _csv_list(args.fixed), list(args.tie or [])
-    if args.params:
-        spec = read_selection_file(args.params)
-        free, fixed, ties = free + spec["free"], fixed + spec["fixed"], ties + spec["ties"]
-    sel = select(model, args.mode, free=free, fixed=fixed, ties=ties)
+    sel = selection_from_args(model, args)
     if args.no_priors and args.priors:
         raise CalibrationError("give either --priors or --no-priors, not both")
     opts = Options(solver=args.solver, loss=args.loss, reject=not args.no_reject,
@@ -124,48 +179,75 @@ def run_calibrate(args) -> int:
     tb = ta = None
     if test is not None:
         tb, ta = _test_stats(model, res, test)
+    check = closed_form_check(res, data)
     if args.output:
         save_model(res.model, args.output)
+    if args.tf_yaml:
+        from viscal.calibrate.mounts import write_tf
+        write_tf(args.tf_yaml, res.model, res.initial)
     if args.report:
-        write_report(res, data, args.report, data_path=data_path, test=None if test is None else (tb, ta))
+        write_report(res, data, args.report, data_path=data_path,
+                     test=None if test is None else (tb, ta), test_set=test, closed_form=check)
     if args.json:
-        out = result_dict(res, tb, ta)
+        out = result_dict(res, tb, ta, closed_form=check)
         out["output"] = args.output
+        out["tf_yaml"] = args.tf_yaml
         json.dump(out, sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
         title = {"daily": "D-H PARAMETERS AFTER DAILY CALIBRATION",
                  "full": "D-H PARAMETERS AFTER FULL CALIBRATION"}.get(
             args.mode, f"PARAMETERS AFTER {args.mode.upper()} CALIBRATION")
-        print(result_text(res, title, tb, ta))
+        print(result_text(res, title, tb, ta, closed_form=check))
         if args.output:
             print(f"\nCalibrated model written to {args.output}")
+        if args.tf_yaml:
+            print(f"Static transforms of the mounts written to {args.tf_yaml}")
     return 0
 
 
 def run_evaluate(args) -> int:
     import numpy as np
 
-    from viscal.calibrate.evaluate import distances, stats
+    from viscal.calibrate.evaluate import distances, rotation_angles, stats
     from viscal.dataset import read_set
-    from viscal.report.tables import error_line
+    from viscal.report.tables import error_line, rotation_line
 
     model = _model(args)
     cs = read_set(args.data, model.joint_names)
     idx = np.flatnonzero(cs.valid)
-    d = distances(model, cs.joint_matrix(model.joint_names)[idx], cs.measured[idx])
+    q = cs.joint_matrix(model.joint_names)[idx]
+    d = distances(model, q, cs.measured[idx])
     st = stats(d)
+    rv = cs.rotations() if model.fixture.oriented else None
+    ang = None
+    if rv is not None:
+        ang = rotation_angles(model, q, rv[idx])
+        st["rotation"] = stats(ang)
     if args.json:
+        per = [{"index": int(i), "error": float(e)} for i, e in zip(idx, d)]
+        if ang is not None:
+            for row, a in zip(per, ang):
+                row["rotation_error"] = float(a)
         json.dump({"robot": model.name, "data": args.data, "errors": st,
-                   "n_invalid": int((~cs.valid).sum()),
-                   "per_sample": [{"index": int(i), "error": float(e)} for i, e in zip(idx, d)]},
+                   "n_invalid": int((~cs.valid).sum()), "per_sample": per},
                   sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
         print(error_line(f"{model.name} on {args.data}", st))
+        if "rotation" in st:
+            print(rotation_line("  rotation error", st["rotation"]))
         if (~cs.valid).any():
             print(f"({int((~cs.valid).sum())} invalid samples not evaluated)")
     return 0
+
+
+def add_selection_options(p) -> None:
+    """``--free``, ``--fixed``, ``--tie``, ``--params`` (shared by calibrate and report)."""
+    p.add_argument("--free", help="custom mode: groups and glob patterns to free, comma-separated")
+    p.add_argument("--fixed", help="groups or patterns to hold fixed, comma-separated")
+    p.add_argument("--tie", action="append", help="custom tie 'follower = [factor*]leader' (repeatable)")
+    p.add_argument("--params", help="YAML file with 'free', 'fixed' and 'ties' lists (as the flags)")
 
 
 def register(sub) -> None:
@@ -177,10 +259,7 @@ def register(sub) -> None:
     p.add_argument("--robot", required=True, help="built-in robot name or model file")
     p.add_argument("--mode", choices=MODES, default="full")
     p.add_argument("--initial", help="model file to start from (e.g. a previous full calibration)")
-    p.add_argument("--free", help="custom mode: groups and glob patterns to free, comma-separated")
-    p.add_argument("--fixed", help="groups or patterns to hold fixed, comma-separated")
-    p.add_argument("--tie", action="append", help="custom tie 'follower = [factor*]leader' (repeatable)")
-    p.add_argument("--params", help="YAML file with 'free', 'fixed' and 'ties' lists (as the flags)")
+    add_selection_options(p)
     p.add_argument("--holdout", type=float, help="fraction of samples held out for testing")
     p.add_argument("--test", help="separate test set (CSV)")
     p.add_argument("--ignore-column", metavar="NAMES",
@@ -207,6 +286,9 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the holdout split and restarts")
     p.add_argument("-o", "--output", help="write the calibrated model (YAML) here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--tf-yaml", metavar="FILE",
+                   help="write the calibrated camera and target mounts as static transforms "
+                        "(static_transform_publisher arguments, a ROS 2 launch snippet) here")
     p.add_argument("--force", action="store_true",
                    help="calibrate even when a sanity gate refuses the data or the result "
                         "(units, swapped columns, repeated configurations, condition number, "

@@ -1,9 +1,15 @@
-"""CLI: ``viscal report`` — calibrate a set and write the HTML report (+ PNG figures)."""
+"""CLI: ``viscal report`` — calibrate a set and write the HTML report (+ PNG figures).
+
+The parameter selection (``--mode``, ``--free``, ``--fixed``, ``--tie``, ``--params``) and
+the held-out samples (``--test``, ``--holdout``) are read by the same code as
+``viscal calibrate``'s (:mod:`viscal.calibrate.cli`)."""
 
 from __future__ import annotations
 
 
 def run_report(args) -> int:
+    from viscal.calibrate.cli import (_test_stats, closed_form_check, selection_from_args,
+                                      split_from_args)
     from viscal.calibrate.engine import Options, calibrate_set
     from viscal.dataset import read_set
     from viscal.report.html import write_report
@@ -11,15 +17,26 @@ def run_report(args) -> int:
 
     model = load_robot_and_initial(args.robot, args.initial)
     cs = read_set(args.data, model.joint_names)
-    res = calibrate_set(model, cs, args.mode, options=Options(loss=args.loss))
-    path = write_report(res, cs, args.output, data_path=args.data)
-    print(f"report: {path} (figures as PNG beside it); mean error "
-          f"{res.before['mean'] * 100:.2f} -> {res.after['mean'] * 100:.2f} cm")
+    cs, test = split_from_args(model, cs, args)
+    sel = selection_from_args(model, args)
+    res = calibrate_set(model, cs, args.mode, sel, options=Options(loss=args.loss, seed=args.seed))
+    tb = ta = None
+    if test is not None:
+        tb, ta = _test_stats(model, res, test)
+    path = write_report(res, cs, args.output, data_path=args.data,
+                        test=None if test is None else (tb, ta), test_set=test,
+                        closed_form=closed_form_check(res, cs))
+    line = (f"report: {path} (figures as PNG beside it); mean error "
+            f"{res.before['mean'] * 100:.2f} -> {res.after['mean'] * 100:.2f} cm")
+    if ta is not None:
+        line += f", held-out {tb['mean'] * 100:.2f} -> {ta['mean'] * 100:.2f} cm"
+    print(line)
     return 0
 
 
 def register(sub) -> None:
     from viscal.calibrate.choices import LOSSES, MODES
+    from viscal.calibrate.cli import add_selection_options
 
     p = sub.add_parser("report", help="calibrate a set and write an HTML report with figures",
                        description="Calibrate a set (as viscal calibrate) and write report.html "
@@ -27,7 +44,11 @@ def register(sub) -> None:
     p.add_argument("data", help="calibration set (CSV)")
     p.add_argument("--robot", required=True, help="built-in robot name or model file")
     p.add_argument("--initial", help="model file to start from (the previous calibration)")
-    p.add_argument("--mode", choices=[m for m in MODES if m != "custom"], default="full")
+    p.add_argument("--mode", choices=MODES, default="full")
+    add_selection_options(p)
+    p.add_argument("--test", help="separate test set (CSV): held-out errors and figures")
+    p.add_argument("--holdout", type=float, help="fraction of samples held out for testing")
+    p.add_argument("--seed", type=int, default=0, help="seed of the holdout split")
     p.add_argument("--loss", choices=LOSSES, default="linear")
     p.add_argument("-o", "--output", required=True, help="report folder (created if missing)")
     p.set_defaults(func=run_report)

@@ -37,33 +37,48 @@ def _png(fig) -> bytes:
 
 
 def error_per_sample(ids: np.ndarray, before: np.ndarray, after: np.ndarray,
-                     inliers: np.ndarray) -> bytes:
-    """Distance error (cm) of every sample before (blue) and after (green); rejected
-    samples circled."""
+                     inliers: np.ndarray, test: tuple | None = None, scale: float = 100.0,
+                     unit: str = "distance error (cm)", title: str = "Error per sample") -> bytes:
+    """Error of every sample before (blue) and after (green), in display units
+    (``scale`` x SI; cm by default); rejected samples circled; ``test`` = (before, after)
+    errors of held-out samples, drawn as triangles to the right of the training ones."""
     fig = _figure(9, 3.2)
     ax = fig.add_subplot()
-    ax.plot(ids, before * 100, "o", ms=3.5, color=BLUE, label="before (previous calibration)")
-    ax.plot(ids, after * 100, "o", ms=3.5, color=GREEN, label="after (updated calibration)")
+    ids = np.asarray(ids)
+    ax.plot(ids, before * scale, "o", ms=3.5, color=BLUE, label="before (previous calibration)")
+    ax.plot(ids, after * scale, "o", ms=3.5, color=GREEN, label="after (updated calibration)")
     out = ~np.asarray(inliers, bool)
     if out.any():
-        ax.plot(ids[out], after[out] * 100, "o", ms=9, mfc="none", mec="k", label="rejected")
-    ax.set_xlabel("sample (row of the set)")
-    ax.set_ylabel("distance error (cm)")
-    ax.set_title("Error per sample")
+        ax.plot(ids[out], after[out] * scale, "o", ms=9, mfc="none", mec="k", label="rejected")
+    if test is not None and len(test[0]):
+        x = (ids.max(initial=-1) + 1) + np.arange(len(test[0]))
+        ax.axvline(x[0] - 0.5, color="#999999", lw=0.8, ls="--")
+        ax.plot(x, np.asarray(test[0]) * scale, "^", ms=4, color=BLUE, mfc="none",
+                label="held-out, before")
+        ax.plot(x, np.asarray(test[1]) * scale, "^", ms=4, color=GREEN, label="held-out, after")
+    ax.set_xlabel("sample (row of the set; held-out samples after the dashed line)"
+                  if test is not None and len(test[0]) else "sample (row of the set)")
+    ax.set_ylabel(unit)
+    ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     return _png(fig)
 
 
-def error_histogram(before: np.ndarray, after: np.ndarray) -> bytes:
-    """Histograms of the distance errors (cm) before and after."""
+def error_histogram(before: np.ndarray, after: np.ndarray, test_after: np.ndarray | None = None) -> bytes:
+    """Histograms of the distance errors (cm) before and after (and of the held-out
+    samples after, outlined)."""
     fig = _figure(6, 3.2)
     ax = fig.add_subplot()
-    top = max(float(np.max(before, initial=0)), float(np.max(after, initial=0))) * 100
+    top = max(float(np.max(before, initial=0)), float(np.max(after, initial=0)),
+              float(np.max(test_after, initial=0)) if test_after is not None else 0.0) * 100
     bins = np.linspace(0, max(top, 1e-3) * 1.02, 31)
     ax.hist(before * 100, bins=bins, color=BLUE, alpha=0.6, label="before")
     ax.hist(after * 100, bins=bins, color=GREEN, alpha=0.75, label="after")
+    if test_after is not None and len(test_after):
+        ax.hist(np.asarray(test_after) * 100, bins=bins, histtype="step", color="k", lw=1.2,
+                label="held-out, after")
     ax.set_xlabel("distance error (cm)")
     ax.set_ylabel("samples")
     ax.set_title("Error histogram")
@@ -124,4 +139,23 @@ def residuals_vs_joints(q: np.ndarray, residuals: np.ndarray, joint_names: list[
                  fontsize=10)
     fig.subplots_adjust(left=0.07, right=0.99, bottom=0.4 / fig.get_figheight() + 0.04,
                         top=1 - 0.65 / fig.get_figheight(), wspace=0.22, hspace=0.5)
+    return _png(fig)
+
+
+def correlation_matrix(names: list[str], corr: np.ndarray) -> bytes:
+    """The posterior correlation of the estimated parameters as a colour matrix (-1 blue
+    to +1 red), labelled by parameter."""
+    n = len(names)
+    size = min(max(4.0, 0.22 * n + 2.5), 16.0)
+    fig = _figure(size + 1.0, size)
+    ax = fig.add_subplot()
+    im = ax.imshow(np.asarray(corr), vmin=-1, vmax=1, cmap="RdBu_r", interpolation="nearest")
+    fs = max(4, min(8, int(240 / max(n, 1))))
+    ax.set_xticks(range(n))
+    ax.set_yticks(range(n))
+    ax.set_xticklabels(names, rotation=90, fontsize=fs)
+    ax.set_yticklabels(names, fontsize=fs)
+    ax.set_title("Posterior correlation of the estimated parameters", fontsize=10)
+    fig.colorbar(im, ax=ax, fraction=0.04, pad=0.02)
+    fig.tight_layout()
     return _png(fig)

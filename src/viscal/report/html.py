@@ -29,10 +29,15 @@ from viscal.kinematics.elements import ANGLE, DISPLAY
 from viscal.report import figures
 from viscal.report.tables import DH_ROWS, dh_columns
 
-FIGURES = ("errors", "histogram", "points3d", "residuals")
+FIGURES = ("errors", "rotation", "histogram", "points3d", "residuals", "correlation")
 CAPTIONS = {
+    "rotation": "Rotation error (angle between the predicted and the measured target "
+                "orientation, degrees) of every sample before (blue) and after (green).",
+    "correlation": "Posterior correlation of the estimated parameters (−1 blue, +1 red): "
+                   "pairs near ±1 are what these data barely tell apart.",
     "errors": "Distance error of every sample before (blue, previous calibration) and after "
-              "(green, updated calibration) the calibration.",
+              "(green, updated calibration) the calibration; held-out samples (triangles) "
+              "after the training ones.",
     "histogram": "Histogram of the distance errors before and after.",
     "points3d": "Measured fixture centres (red) and the predictions before (blue) and after "
                 "(green), in the eye frame.",
@@ -87,6 +92,71 @@ def dh_html(model, caption: str, sigmas: dict[str, float] | None = None) -> str:
             f"<tr><th></th>{head}</tr>{''.join(rows)}</table>")
 
 
+GROUPS = (("Joints: offsets", ("offsets",)), ("Mounts: camera and target", ("camera", "target")),
+          ("Origins: joint origins and base", ("geometry", "base")),
+          ("Camera measurement strain", ("vision",)), ("Joint compliance", ("compliance",)))
+
+
+def parameter_tables(params, skip: set[str] = frozenset()) -> str:
+    """The estimated parameters by group (joints, mounts, origins, ...): before, after,
+    σ and unit in display units (deg, cm), a row each."""
+    out = []
+    for title, groups in GROUPS:
+        rows = [p for p in params if p.free and p.group in groups and p.name not in skip]
+        if not rows:
+            continue
+        body = "".join(
+            f"<tr><th>{_e(p.name)}</th><td>{_fmt(_disp(p.kind, p.prior))}</td>"
+            f"<td>{_fmt(_disp(p.kind, p.value))}</td><td>±{_fmt(_disp(p.kind, p.sigma))}</td>"
+            f"<td>{DISPLAY[p.kind][1]}</td>"
+            f"<td>{'tied to ' + _e(p.tied_to) if p.tied_to else f'{p.prior_share:.0%}'}</td></tr>"
+            for p in rows)
+        out.append(f"<h3>{_e(title)} ({len(rows)})</h3><table class='num params'><tr>"
+                   "<th>parameter</th><th>before</th><th>after</th><th>σ</th><th>unit</th>"
+                   f"<th>prior share</th></tr>{body}</table>")
+    return "".join(out)
+
+
+def _rot_row(label: str, st: dict | None) -> str:
+    if not st or not st.get("n"):
+        return f"<tr><th>{_e(label)}</th><td colspan=5>no samples</td></tr>"
+    return (f"<tr><th>{_e(label)}</th>" + "".join(
+        f"<td>{np.degrees(st[k]):.3f}</td>" for k in ("mean", "median", "rms", "max")) +
+        f"<td>{st['n']}</td></tr>")
+
+
+def mounts_html(res: CalibrationResult, closed_form: dict | None) -> str:
+    """The calibrated mounts as transforms in their parent links, and the closed-form
+    cross-check."""
+    from viscal.calibrate.mounts import mounts
+    ms = mounts(res.model, res.initial)
+    rows = []
+    for role, m in ms.items():
+        ch = m.change()
+        rows.append(f"<tr><th>{_e(role)}</th><td class='text'>{_e(m.child)} in {_e(m.parent)}</td>"
+                    + "".join(f"<td>{v:+.5f}</td>" for v in (*m.xyz, *m.quaternion, *m.rpy))
+                    + (f"<td>{ch[0] * 1000:.2f}</td><td>{np.degrees(ch[1]):.3f}</td>" if ch else
+                       "<td></td><td></td>") + "</tr>")
+    out = ("<h2>Calibrated mounts</h2><table class='num' id='mounts'><tr><th>mount</th>"
+           "<th>frame</th><th>x (m)</th><th>y</th><th>z</th><th>qx</th><th>qy</th><th>qz</th>"
+           "<th>qw</th><th>roll (rad)</th><th>pitch</th><th>yaw</th><th>moved (mm)</th>"
+           f"<th>turned (deg)</th></tr>{''.join(rows)}</table>")
+    if closed_form:
+        far = "".join(f"<tr><th>{_e(r)} mount</th><td>{d['translation'] * 1000:.2f}</td>"
+                      f"<td>{np.degrees(d['rotation']):.3f}</td></tr>"
+                      for r, d in closed_form["from_calibrated"].items())
+        meth = "".join(f"<tr><th>{_e(k)}</th><td>{v['rms_position'] * 1000:.2f}</td>"
+                       f"<td>{np.degrees(v['rms_rotation']):.3f}</td></tr>"
+                       for k, v in closed_form["methods"].items())
+        out += (f"<p>Closed-form cross-check ({_e(closed_form['setup'])}; OpenCV "
+                f"{_e(closed_form['method'])}, the lowest residual at the initial kinematics):</p>"
+                "<table class='num' id='closed-form'><tr><th>calibrated vs closed form</th>"
+                f"<th>mm</th><th>deg</th></tr>{far}</table>"
+                "<table class='num'><tr><th>method (residual at the initial kinematics)</th>"
+                f"<th>rms mm</th><th>rms deg</th></tr>{meth}</table>")
+    return out
+
+
 def _stats_row(label: str, st: dict) -> str:
     if not st or not st.get("n"):
         return f"<tr><th>{_e(label)}</th><td colspan=5>no samples</td></tr>"
@@ -104,20 +174,47 @@ def _samples(res: CalibrationResult, cs):
     return ids, q, measured
 
 
+def _test_errors(res: CalibrationResult, test_set):
+    """Held-out (distances before, after; rotation angles before, after or None) of
+    ``test_set``'s valid samples."""
+    from viscal.calibrate.evaluate import distances, rotation_angles
+    idx = np.flatnonzero(test_set.valid)
+    q = test_set.joint_matrix(res.initial.joint_names)[idx]
+    y = test_set.measured[idx]
+    d = (distances(res.initial, q, y), distances(res.model, q, y))
+    rv = test_set.rotations() if res.initial.fixture.oriented else None
+    a = None if rv is None else (rotation_angles(res.initial, q, rv[idx]),
+                                 rotation_angles(res.model, q, rv[idx]))
+    return d, a
+
+
 def build_report(res: CalibrationResult, cs, *, title: str | None = None,
-                 data_path: str | None = None, test: tuple[dict, dict] | None = None) -> Report:
-    """The report of calibration ``res`` on set ``cs`` (the set it was computed on)."""
+                 data_path: str | None = None, test: tuple[dict, dict] | None = None,
+                 test_set=None, closed_form: dict | None = None) -> Report:
+    """The report of calibration ``res`` on set ``cs`` (the set it was computed on);
+    ``test``: the held-out statistics (before, after), ``test_set``: the held-out set
+    itself (its samples join the figures); ``closed_form``: the closed-form cross-check."""
     t0 = time.perf_counter()
     ids, q, measured = _samples(res, cs)
     before = res.initial.predict(q).points
     after = res.model.predict(q).points
     inl = np.asarray(res.inliers, bool)
+    t_dist, t_ang = _test_errors(res, test_set) if test_set is not None and not res.sessions \
+        else (None, None)
     figs = {
-        "errors": figures.error_per_sample(ids, res.distances_before, res.distances_after, inl),
-        "histogram": figures.error_histogram(res.distances_before, res.distances_after),
+        "errors": figures.error_per_sample(ids, res.distances_before, res.distances_after, inl,
+                                           test=t_dist),
+        "histogram": figures.error_histogram(res.distances_before, res.distances_after,
+                                             None if t_dist is None else t_dist[1]),
         "points3d": figures.points_3d(measured, before, after),
         "residuals": figures.residuals_vs_joints(q, after - measured, res.initial.joint_names, inl),
     }
+    if res.rotation:
+        figs["rotation"] = figures.error_per_sample(
+            ids, res.rotation["angles_before"], res.rotation["angles_after"], inl, test=t_ang,
+            scale=180.0 / np.pi, unit="rotation error (deg)", title="Rotation error per sample")
+    if res.correlation is not None and len(res.correlation[0]) > 1:
+        figs["correlation"] = figures.correlation_matrix(*res.correlation)
     title = title or f"viscal {res.mode} calibration of {res.initial.name}"
     sig = {p.name: p.sigma for p in res.parameters if p.free}
     est = [p for p in res.parameters if p.free]
@@ -143,17 +240,31 @@ def build_report(res: CalibrationResult, cs, *, title: str | None = None,
         parts += [_stats_row("before, held-out samples", test[0]),
                   _stats_row("after, held-out samples", test[1])]
     parts.append("</table>")
-    parts += ["<h2>DH parameters</h2>",
-              dh_html(res.initial, "Before (previous calibration). Angles in degrees, lengths in cm."),
-              dh_html(res.model, "After, with σ under each estimated parameter. Angles in "
-                                 "degrees, lengths in cm.", sig)]
+    if res.rotation:
+        rot = res.rotation
+        parts += ["<table class='num' id='rotation-errors'><tr><th>rotation error (deg)</th>"
+                  "<th>mean</th><th>median</th><th>rms</th><th>max</th><th>n</th></tr>",
+                  _rot_row("before, calibration samples", rot["before"]),
+                  _rot_row("after, calibration samples", rot["after"])]
+        if res.rejected:
+            parts.append(_rot_row("after, inliers", rot["after_inliers"]))
+        if test is not None and "rotation" in test[1]:
+            parts += [_rot_row("before, held-out samples", test[0].get("rotation")),
+                      _rot_row("after, held-out samples", test[1]["rotation"])]
+        parts.append("</table>")
+    if dh_columns(res.model):
+        parts += ["<h2>DH parameters</h2>",
+                  dh_html(res.initial, "Before (previous calibration). Angles in degrees, lengths in cm."),
+                  dh_html(res.model, "After, with σ under each estimated parameter. Angles in "
+                                     "degrees, lengths in cm.", sig)]
     if others:
-        rows = "".join(
-            f"<tr><th>{_e(p.name)}</th><td>{_fmt(_disp(p.kind, p.prior))}</td>"
-            f"<td>{_fmt(_disp(p.kind, p.value))}</td><td>±{_fmt(_disp(p.kind, p.sigma))}</td>"
-            f"<td>{DISPLAY[p.kind][1]}</td></tr>" for p in others)
-        parts.append("<h3>Other estimated parameters</h3><table class='num'><tr><th>parameter</th>"
-                     f"<th>before</th><th>after</th><th>σ</th><th>unit</th></tr>{rows}</table>")
+        parts += ["<h2>Estimated parameters</h2>" if not dh_columns(res.model) else
+                  "<h3>Other estimated parameters</h3>",
+                  "<p class='meta'>Angles in degrees, lengths in cm; σ the posterior standard "
+                  "deviation; prior share: how much of its variance the prior decided.</p>",
+                  parameter_tables(others)]
+    if res.model.meta.get("urdf") or closed_form:
+        parts.append(mounts_html(res, closed_form))
     # identifiability
     obs = "".join(f"<tr><th>{k}</th><td>{ob[k]:.4g}</td></tr>" for k in
                   ("condition", "O1", "O2", "O3", "O4", "O5") if k in ob and np.isfinite(ob[k]))
@@ -183,7 +294,7 @@ def build_report(res: CalibrationResult, cs, *, title: str | None = None,
     if res.message:
         parts.append(f"<p class='note'>Note: {_e(res.message)}</p>")
     parts.append("<h2>Figures</h2>")
-    for name in FIGURES:
+    for name in (n for n in FIGURES if n in figs):
         b64 = base64.b64encode(figs[name]).decode("ascii")
         parts.append(f"<figure id='fig-{name}'><img alt='{name}' src='data:image/png;base64,{b64}'>"
                      f"<figcaption>{_e(CAPTIONS[name])} ({name}.png)</figcaption></figure>")
@@ -197,7 +308,7 @@ _CSS = """
 body{font:14px/1.45 system-ui,sans-serif;margin:2em;color:#222;max-width:1200px}
 h1{font-size:22px}h2{font-size:18px;margin-top:1.6em;border-bottom:1px solid #ccc}
 table{border-collapse:collapse;margin:.6em 0 1em;font-variant-numeric:tabular-nums}
-caption{text-align:left;font-weight:600;padding:.3em 0}
+caption{text-align:left;font-weight:600;padding:.3em 0;white-space:nowrap}
 td,th{padding:2px 8px;border-bottom:1px solid #e3e3e3;text-align:right}
 th{text-align:left;font-weight:normal;color:#555}td.text{text-align:left}
 tr.sigma td,td.sigma{color:#777;font-size:12px}
@@ -212,7 +323,8 @@ figure{margin:1em 0}figure img{max-width:100%}figcaption{color:#555;font-size:13
 
 def write_report(res: CalibrationResult, cs, out_dir: str | os.PathLike, *,
                  title: str | None = None, data_path: str | None = None,
-                 test: tuple[dict, dict] | None = None) -> Path:
+                 test: tuple[dict, dict] | None = None, test_set=None,
+                 closed_form: dict | None = None) -> Path:
     """Write ``report.html`` and the figures as PNG files into ``out_dir`` (created if
     missing; its parent must exist). Returns the HTML file's path."""
     out = Path(out_dir)
@@ -224,7 +336,8 @@ def write_report(res: CalibrationResult, cs, out_dir: str | os.PathLike, *,
     if not out.parent.exists():
         raise ViscalError("the report folder's parent does not exist", path=str(out_dir))
     out.mkdir(exist_ok=True)
-    rep = build_report(res, cs, title=title, data_path=data_path, test=test)
+    rep = build_report(res, cs, title=title, data_path=data_path, test=test, test_set=test_set,
+                       closed_form=closed_form)
     for name, png in rep.figures.items():
         atomic_write_bytes(str(out / f"{name}.png"), png, ViscalError)
     path = out / "report.html"

@@ -9,7 +9,7 @@ import numpy as np
 from viscal.calibrate.engine import CalibrationResult
 from viscal.calibrate.evaluate import stats
 from viscal.kinematics.elements import DISPLAY, SI_UNIT, DHJoint
-from viscal.report.tables import dh_table, error_line, other_parameters, urdf_table
+from viscal.report.tables import dh_table, error_line, other_parameters, rotation_line, urdf_table
 
 
 def _clean(v):
@@ -18,18 +18,45 @@ def _clean(v):
     return v
 
 
-def result_dict(res: CalibrationResult, test_before: dict | None = None,
-                test_after: dict | None = None) -> dict:
-    """The JSON contract of ``viscal calibrate --json``: errors in metres, parameters in
-    SI units, sigma null where a parameter was not estimated."""
+def _with_rotation(st: dict, rot: dict | None) -> dict:
+    return {**st, "rotation": rot} if rot is not None else st
+
+
+def _clean_stats(d: dict) -> dict:
+    return {m: (_clean_stats(v) if isinstance(v, dict) and m == "rotation" else _clean(v))
+            for m, v in d.items()}
+
+
+def error_blocks(res: CalibrationResult, test_before: dict | None = None,
+                 test_after: dict | None = None) -> dict:
+    """The ``errors`` block: before/after x train/train_inliers/test, each the distance
+    statistics (m) and, for pose measurements, ``rotation``: the same statistics of the
+    rotation angles (rad)."""
     empty = stats(np.zeros(0))
+    rot = res.rotation or {}
+    r_empty = empty if res.rotation else None
+    t_before = test_before or (_with_rotation(empty, r_empty))
+    t_after = test_after or (_with_rotation(empty, r_empty))
     errors = {
-        "before": {"train": res.before, "test": test_before or empty},
-        "after": {"train": res.after, "train_inliers": res.after_inliers,
-                  "test": test_after or empty},
+        "before": {"train": _with_rotation(res.before, rot.get("before")), "test": t_before},
+        "after": {"train": _with_rotation(res.after, rot.get("after")),
+                  "train_inliers": _with_rotation(res.after_inliers, rot.get("after_inliers")),
+                  "test": t_after},
     }
-    errors = {k: {s: {m: _clean(v) for m, v in d.items()} for s, d in v.items()}
-              for k, v in errors.items()}
+    return {k: {s: _clean_stats(d) for s, d in v.items()} for k, v in errors.items()}
+
+
+def result_dict(res: CalibrationResult, test_before: dict | None = None,
+                test_after: dict | None = None, closed_form: dict | None = None) -> dict:
+    """The JSON contract of ``viscal calibrate --json``: errors in metres (rotation
+    errors in rad, under ``rotation`` beside the position statistics), parameters in SI
+    units, sigma null where a parameter was not estimated; ``mounts``: the calibrated
+    camera and target mounts as transforms in their parent frames
+    (:mod:`viscal.calibrate.mounts`); ``closed_form``: the closed-form cross-check
+    (:func:`viscal.calibrate.closedform.cross_check`) or null."""
+    from viscal.calibrate.mounts import mounts_dict
+
+    errors = error_blocks(res, test_before, test_after)
     return {
         "mode": res.mode,
         "robot": res.initial.name,
@@ -54,6 +81,8 @@ def result_dict(res: CalibrationResult, test_before: dict | None = None,
         "rejected": [{"index": i, "reason": r} for i, r in res.rejected],
         "correlated": [{"a": a, "b": b, "rho": rho} for a, b, rho in res.correlated],
         "observability": {k: _clean(v) for k, v in res.observability.items()},
+        "mounts": mounts_dict(res.model, res.initial),
+        "closed_form": closed_form,
         "nfev": res.nfev,
         "seconds": res.seconds,
         "message": res.message,
@@ -95,7 +124,8 @@ def _held_out_lines(res: CalibrationResult) -> list[str]:
 
 
 def result_text(res: CalibrationResult, title: str, test_before: dict | None = None,
-                test_after: dict | None = None, noise_note: str = "") -> str:
+                test_after: dict | None = None, noise_note: str = "",
+                closed_form: dict | None = None) -> str:
     """Human-readable report: errors before/after, the DH table with σ, other estimated
     parameters, what could not be identified, rejected samples."""
     sig = {p.name: p.sigma for p in res.parameters if p.free}
@@ -117,10 +147,30 @@ def result_text(res: CalibrationResult, title: str, test_before: dict | None = N
     if test_before is not None:
         out += [error_line("  before, held-out samples", test_before),
                 error_line("  after,  held-out samples", test_after)]
+    out += _held_out_lines(res)
+    rot = res.rotation
+    if rot:
+        out += ["", "Rotation errors (angle between predicted and measured target orientation, "
+                "degrees):",
+                rotation_line("  before, training samples", rot["before"]),
+                rotation_line("  after,  training samples", rot["after"])]
+        if res.rejected:
+            out.append(rotation_line("  after,  training inliers", rot["after_inliers"]))
+        if test_before is not None and "rotation" in (test_after or {}):
+            out += [rotation_line("  before, held-out samples", test_before.get("rotation")),
+                    rotation_line("  after,  held-out samples", test_after["rotation"])]
         for lab, n in (test_after or {}).get("refit", {}).items():
             out.append(f"  (held-out session {lab!r}: its mount refitted on its first {n} "
                        "samples, tested on the rest)")
-    out += _held_out_lines(res)
+    if res.model.meta.get("urdf"):
+        from viscal.calibrate.mounts import mount_lines, mounts
+        ms = mounts(res.model, res.initial)
+        if ms:
+            out += ["", "Calibrated mounts (transform of the frame in its parent link; m, "
+                        "quaternion qx qy qz qw, rpy rad):", *mount_lines(ms)]
+    if closed_form:
+        from viscal.calibrate.closedform import cross_check_lines
+        out += ["", *cross_check_lines(closed_form)]
     ob = res.observability
     out += ["", f"{res.n_free} parameters estimated in {res.seconds * 1000:.1f} ms "
                 f"({res.nfev} evaluations); condition number (of those the data decide) "

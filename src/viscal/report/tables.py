@@ -102,6 +102,15 @@ def error_line(label: str, st: dict) -> str:
             f"rms {st['rms'] * 100:6.2f}   max {st['max'] * 100:6.2f}   (n = {st['n']})")
 
 
+def rotation_line(label: str, st: dict) -> str:
+    """One line of rotation-error statistics (angles, rad in ``st``) in degrees."""
+    if not st or st.get("n", 0) == 0:
+        return f"{label:<34} (no samples)"
+    d = 180.0 / np.pi
+    return (f"{label:<34} mean {st['mean'] * d:6.3f} deg  median {st['median'] * d:6.3f}  "
+            f"rms {st['rms'] * d:6.3f}   max {st['max'] * d:6.3f}   (n = {st['n']})")
+
+
 def urdf_table(model: RobotModel, title: str, sigmas: dict[str, float] | None = None) -> str:
     """URDF joints, one row each: offset (deg, or cm for prismatic joints), origin
     correction (cm, deg) and, if modelled, compliance (deg per N m), with ± sigma where

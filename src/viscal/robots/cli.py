@@ -83,6 +83,11 @@ def run_to_urdf(args) -> int:
              "units": "m, rad; compliance rad/(N m), m/N if prismatic",
              "joints": corrections(m)}, sort_keys=False))
         print(f"corrections -> {args.corrections}")
+    if args.tf_yaml:
+        from viscal.calibrate.mounts import write_tf
+        ms = write_tf(args.tf_yaml, m)
+        print(f"static transforms of the {' and '.join(ms)} mount{'s' if len(ms) > 1 else ''} "
+              f"-> {args.tf_yaml}")
     return 0
 
 
@@ -146,5 +151,8 @@ def register(sub) -> None:
     t.add_argument("--offsets", choices=("origin", "calibration"), default="origin",
                    help="fold joint offsets into <origin> (default) or write <calibration rising=...>")
     t.add_argument("--corrections", help="also write the corrections (YAML) here")
+    t.add_argument("--tf-yaml", metavar="FILE",
+                   help="also write the camera and target mounts as static transforms "
+                        "(static_transform_publisher arguments, a ROS 2 launch snippet) here")
     t.add_argument("-o", "--output", required=True, help="calibrated URDF")
     t.set_defaults(func=run_to_urdf)
