@@ -45,7 +45,7 @@ def test_report_html_has_every_section(calibrated):
     res, cs = calibrated
     rep = build_report(res, cs, data_path="day0.csv")
     h = rep.html
-    assert set(rep.figures) == set(FIGURES)
+    assert set(rep.figures) == set(FIGURES) | {"correlation"}  # no pose measurements: no rotation
     assert h.count("<table class='dh'>") == 2
     assert "Angles in degrees, lengths in cm" in h and "±" in h      # σ under the estimates
     assert "condition" in h and all(f"<th>O{k}</th>" in h for k in range(1, 6))
@@ -59,7 +59,7 @@ def test_report_html_has_every_section(calibrated):
     assert "visual measurement" in h and "previous calibration" in h and "updated calibration" in h
     # self-contained: every image is embedded, nothing is fetched
     srcs = re.findall(r"src='([^']*)'", h)
-    assert len(srcs) == 4 and all(s.startswith("data:image/png;base64,") for s in srcs)
+    assert len(srcs) == 5 and all(s.startswith("data:image/png;base64,") for s in srcs)
     assert "http://" not in h and "https://" not in h
 
 

@@ -1,13 +1,17 @@
 """The calibration report: one self-contained HTML file (figures embedded as base64 PNG)
 and the same figures as PNG files beside it.
 
-Contents: the errors before and after; the DH tables before and after in the paper's
-layout (degrees and cm, σ under each estimate); the other estimated parameters; the
-identifiability table (what was held and why, condition number, O1–O5, strongly
+Contents: the errors before and after (distances and, for pose measurements, rotation
+angles; training and held-out samples); the DH tables before and after in the paper's
+layout (degrees and cm, σ under each estimate) for DH models; the estimated parameters
+grouped (joints, mounts, origins, strain, compliance) with σ and the prior's share; the
+calibrated mounts as transforms in their parent links and the closed-form cross-check;
+the identifiability table (what was held and why, condition number, O1–O5, strongly
 correlated pairs); the rejected samples and the samples the set marks invalid; figures:
-error per sample before/after, error histogram, measured vs predicted points in 3-D,
-residuals against each joint. Every number in the API is SI; the report's tables are in
-cm and degrees and say so.
+error per sample before/after (held-out samples after the training ones), rotation error
+per sample, error histogram, measured vs predicted points in 3-D, residuals against each
+joint, the correlation matrix of the estimates. Every number in the API is SI; the
+report's tables are in cm and degrees and say so.
 """
 
 from __future__ import annotations
@@ -29,7 +33,11 @@ from viscal.kinematics.elements import ANGLE, DISPLAY
 from viscal.report import figures
 from viscal.report.tables import DH_ROWS, dh_columns
 
-FIGURES = ("errors", "rotation", "histogram", "points3d", "residuals", "correlation")
+FIGURES = ("errors", "histogram", "points3d", "residuals")  # in every report
+# the figures of some reports: rotation errors (pose measurements), the correlation matrix
+# (more than one estimated parameter); ORDER is how the report shows them all
+OPTIONAL_FIGURES = ("rotation", "correlation")
+ORDER = ("errors", "rotation", "histogram", "points3d", "residuals", "correlation")
 CAPTIONS = {
     "rotation": "Rotation error (angle between the predicted and the measured target "
                 "orientation, degrees) of every sample before (blue) and after (green).",
@@ -294,7 +302,7 @@ def build_report(res: CalibrationResult, cs, *, title: str | None = None,
     if res.message:
         parts.append(f"<p class='note'>Note: {_e(res.message)}</p>")
     parts.append("<h2>Figures</h2>")
-    for name in (n for n in FIGURES if n in figs):
+    for name in (n for n in ORDER if n in figs):
         b64 = base64.b64encode(figs[name]).decode("ascii")
         parts.append(f"<figure id='fig-{name}'><img alt='{name}' src='data:image/png;base64,{b64}'>"
                      f"<figcaption>{_e(CAPTIONS[name])} ({name}.png)</figcaption></figure>")
