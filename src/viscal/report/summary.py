@@ -147,6 +147,9 @@ def result_text(res: CalibrationResult, title: str, test_before: dict | None = N
     if test_before is not None:
         out += [error_line("  before, held-out samples", test_before),
                 error_line("  after,  held-out samples", test_after)]
+        for lab, n in (test_after or {}).get("refit", {}).items():
+            out.append(f"  (held-out session {lab!r}: its mount refitted on its first {n} "
+                       "samples, tested on the rest)")
     out += _held_out_lines(res)
     rot = res.rotation
     if rot:
@@ -159,9 +162,6 @@ def result_text(res: CalibrationResult, title: str, test_before: dict | None = N
         if test_before is not None and "rotation" in (test_after or {}):
             out += [rotation_line("  before, held-out samples", test_before.get("rotation")),
                     rotation_line("  after,  held-out samples", test_after["rotation"])]
-        for lab, n in (test_after or {}).get("refit", {}).items():
-            out.append(f"  (held-out session {lab!r}: its mount refitted on its first {n} "
-                       "samples, tested on the rest)")
     if res.model.meta.get("urdf"):
         from viscal.calibrate.mounts import mount_lines, mounts
         ms = mounts(res.model, res.initial)
