@@ -219,7 +219,6 @@ def _put(model: RobotModel, values: np.ndarray, role: str, start: int, desired: 
         fix = segment(model, role, len(chain), values)
         pre = total @ _inv(fix)
         new = _inv(pre) @ desired
-        r0 = np.eye(4)
         from viscal.robots.urdf import _origin_matrix
         r0 = _origin_matrix((0, 0, 0), f.rpy0)
         corr = FixedTransform.from_matrix("c", _hom(r0[:3, :3].T @ new[:3, :3], np.zeros(3)))
