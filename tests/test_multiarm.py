@@ -167,3 +167,29 @@ def test_cli_calibrates_both_arms_from_one_set(both, tmp_path):
     cal = load_model(tmp_path / "cal.yaml")
     assert len(cal.fixtures) == 2
     assert math.isfinite(cal.value("left_arm.elbow_roll.theta"))
+
+
+def test_collect_each_arm_in_the_simulator_then_calibrate_both(tmp_path):
+    """The whole path on the simulated two-armed Robonaut: configurations per arm (the
+    other arm parked), rendered depth + BallFinder, one set per arm with its target
+    column, both calibrated together."""
+    sets = []
+    for target in ("fixture", "left_fixture"):
+        cfg, out = tmp_path / f"{target}.yaml", tmp_path / f"{target}.csv"
+        r = subprocess.run([VISCAL, "configs", "generate", "--robot", "robonaut-a+both", "-n", "30",
+                            "--seed", "3", "--target", target, "-o", str(cfg)],
+                           capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        r = subprocess.run([VISCAL, "collect", "--robot", "sim:robonaut-a+both", "--configs",
+                            str(cfg), "--target", target, "-o", str(out), "--quiet"],
+                           capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        cs = read_set(out)
+        assert set(cs.targets) == {target} and cs.valid.mean() > 0.7, cs.reason
+        sets.append(str(out))
+    r = subprocess.run([VISCAL, "calibrate", *sets, "--robot", "robonaut-a+both", "--mode", "daily",
+                        "--json"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    import json
+    res = json.loads(r.stdout)
+    assert res["errors"]["after"]["train"]["mean"] < 0.5 * res["errors"]["before"]["train"]["mean"]

@@ -25,7 +25,7 @@ import numpy as np
 
 from viscal.capture.driver import Frame, RobotDriver
 from viscal.dataset import SetWriter, read_set, utc_session_label, write_set
-from viscal.errors import DataError, RobotError
+from viscal.errors import DataError, ModelError, RobotError
 from viscal.kinematics.model import RobotModel
 from viscal.vision.ballfinder import BallFinder, BallResult
 
@@ -55,13 +55,15 @@ class Progress:
 
 
 def measure(driver: RobotDriver, model: RobotModel, finder: BallFinder,
-            progress: Progress | None = None) -> tuple[np.ndarray, float, Frame, BallResult]:
-    """Read the joints, grab a frame and find the fixture, seeded by ``model``'s
-    prediction. Returns (joint angles in the model's order, stamp, frame, result)."""
+            progress: Progress | None = None,
+            target: int = 0) -> tuple[np.ndarray, float, Frame, BallResult]:
+    """Read the joints, grab a frame and find the fixture (of target ``target``, for
+    several arms), seeded by ``model``'s prediction. Returns (joint angles in the model's
+    order, stamp, frame, result)."""
     t0 = time.perf_counter()
     reading = driver.read_joints()
     q = _model_order(driver, model, reading.positions)
-    seed = model.predict(q[None, :]).points[0]
+    seed = model.predict(q[None, :], target=target).points[0]
     t1 = time.perf_counter()
     frame = driver.grab_frame()
     t2 = time.perf_counter()
@@ -108,7 +110,7 @@ def config_ids(cs, configs: np.ndarray) -> np.ndarray:
 
 
 def _resumed(prog: Progress, path: str, model: RobotModel, configs_model: np.ndarray,
-             ) -> np.ndarray:
+             target: int = 0) -> np.ndarray:
     """Fill ``prog`` with the whole file's counts; the configurations still to measure."""
     cs = read_set(path, model.joint_names)
     ids = config_ids(cs, configs_model)
@@ -123,7 +125,7 @@ def _resumed(prog: Progress, path: str, model: RobotModel, configs_model: np.nda
     prog.valid = int(cs.valid.sum())
     if prog.valid:
         v = np.flatnonzero(cs.valid)
-        pred = model.predict(cs.joints[v]).points
+        pred = model.predict(cs.joints[v], target=target).points
         prog.errors = list(np.linalg.norm(cs.measured[v] - pred, axis=1))
     return np.flatnonzero(counts == 0)
 
@@ -131,9 +133,12 @@ def _resumed(prog: Progress, path: str, model: RobotModel, configs_model: np.nda
 def collect(driver: RobotDriver, model: RobotModel, configs: np.ndarray, path: str,
             finder: BallFinder, *, resume: bool = False, meta: dict | None = None,
             on_sample: Callable[[Progress], None] | None = None,
-            session: str | None = None) -> Progress:
+            session: str | None = None, target: str | None = None) -> Progress:
     """Drive ``driver`` through ``configs`` (N, J) rad (in ``driver.joint_names`` order) and
     log a sample per configuration into the calibration set at ``path``.
+
+    ``target``: the fixture (name) measured, for a model with several arms; every row then
+    names it in the set's ``target`` column.
 
     Every sample gets the session label ``session``; by default the run's start time in
     UTC (:func:`~viscal.dataset.utc_session_label`), or on ``resume`` the label of the
@@ -141,8 +146,11 @@ def collect(driver: RobotDriver, model: RobotModel, configs: np.ndarray, path: s
     configs = np.asarray(configs, dtype=float)
     digest = hashlib.sha256(np.ascontiguousarray(configs).tobytes()).hexdigest()[:16]
     meta = {"robot": model.name, **(meta or {}), "configs-sha256": digest}
+    t_index = 0 if target is None else int(model.target_index([target])[0])
     writer = SetWriter(path, model.joint_names, meta, quality_names=QUALITY, resume=resume,
-                       session=session, default_session=utc_session_label())
+                       session=session, default_session=utc_session_label(), target=target)
+    if hasattr(driver, "target"):
+        driver.target = t_index  # a simulator: which hand's fixture its frames' truth is
     if resume and len(writer) and writer.meta.get("configs-sha256", digest) != digest:
         writer.close()
         raise DataError("resuming with other configurations than the collection was started "
@@ -152,7 +160,7 @@ def collect(driver: RobotDriver, model: RobotModel, configs: np.ndarray, path: s
     todo = np.arange(len(configs))
     if len(writer):
         try:
-            todo = _resumed(prog, path, model, _model_order(driver, model, configs.T).T)
+            todo = _resumed(prog, path, model, _model_order(driver, model, configs.T).T, t_index)
         except BaseException:
             writer.close()
             raise
@@ -163,13 +171,14 @@ def collect(driver: RobotDriver, model: RobotModel, configs: np.ndarray, path: s
             driver.command(configs[i])
             driver.wait_settled()
             prog.seconds["motion (simulated or real robot time)"] += driver.now() - t_motion
-            q, stamp, frame, res = measure(driver, model, finder, prog)
+            q, stamp, frame, res = measure(driver, model, finder, prog, t_index)
             _sample(writer, q, stamp, frame, res, f"config {i}; {frame.source}")
             prog.done += 1
             prog.last = res
             if res.valid:
                 prog.valid += 1
-                prog.errors.append(float(np.linalg.norm(res.center - model.predict(q[None]).points[0])))
+                pred = model.predict(q[None], target=t_index).points[0]
+                prog.errors.append(float(np.linalg.norm(res.center - pred)))
             if on_sample is not None:
                 on_sample(prog)
     return prog
@@ -187,9 +196,17 @@ def remeasure(driver: RobotDriver, model: RobotModel, path: str, index: int,
     missing = [n for n in driver.joint_names if n not in target]
     if missing:
         raise DataError(f"the set lacks joints {missing} that the robot needs", path=path)
+    t_index = 0
+    if cs.targets is not None:  # the target this sample measures (several arms)
+        try:
+            t_index = int(model.target_index([cs.targets[index]])[0])
+        except ModelError as exc:
+            raise DataError(exc.detail, path=path, column="target") from None
+        if hasattr(driver, "target"):
+            driver.target = t_index
     driver.command({n: target[n] for n in driver.joint_names})
     driver.wait_settled()
-    q, stamp, frame, res = measure(driver, model, finder)
+    q, stamp, frame, res = measure(driver, model, finder, target=t_index)
     by_name = dict(zip(model.joint_names, q))
     cs.joints[index] = [by_name.get(n, old) for n, old in zip(cs.joint_names, cs.joints[index])]
     cs.measured[index] = res.center if res.valid else np.nan

@@ -68,7 +68,7 @@ def run_collect(args) -> int:
     try:
         prog = collect(driver, model, q_model, args.output, _finder(driver, model, args),
                        resume=args.resume, meta={"configs": args.configs, "backend": args.robot},
-                       on_sample=show, session=args.session)
+                       on_sample=show, session=args.session, target=args.target)
     except KeyboardInterrupt:
         return _interrupted(args.output, done["n"], "interrupted")
     except RobotError as exc:
@@ -116,7 +116,7 @@ def run_observe(args) -> int:
     try:
         st = observe(driver, model, args.output, _finder(driver, model, args), args.duration,
                      resume=args.resume, meta={"backend": args.robot}, on_poll=show,
-                     session=args.session)
+                     session=args.session, target=args.target)
     except KeyboardInterrupt:
         return _interrupted(args.output, done["n"], "interrupted")
     except RobotError as exc:
@@ -146,7 +146,8 @@ def run_generate(args) -> int:
     from viscal.robots import load_robot
 
     model = load_robot(args.robot.partition(":")[2] if args.robot.startswith("sim:") else args.robot)
-    q = generate_configs(model, args.n, np.random.default_rng(args.seed))
+    target = 0 if args.target is None else int(model.target_index([args.target])[0])
+    q = generate_configs(model, args.n, np.random.default_rng(args.seed), target=target)
     write_configs(args.output, model.joint_names, q,
                   {"robot": model.name, "generator": f"viscal configs generate -n {args.n} "
                                                      f"--seed {args.seed}"})
@@ -214,6 +215,12 @@ def _robot_args(p):
     p.add_argument("--day", type=int, default=0, help="simulator: the power cycle")
     p.add_argument("--seed-error", type=float, default=0.25,
                    help="largest expected error of the model's prediction, m (BallFinder search)")
+    _target_arg(p)
+
+
+def _target_arg(p) -> None:
+    p.add_argument("--target", help="the fixture measured, for a model with several arms (e.g. "
+                                    "left_fixture of robonaut-a+both; default: the primary)")
 
 
 def _session_arg(p) -> None:
@@ -301,6 +308,7 @@ def register(sub) -> None:
     gen.add_argument("--robot", required=True, help="built-in robot name or model file")
     gen.add_argument("-n", type=int, default=65)
     gen.add_argument("--seed", type=int, default=0)
+    _target_arg(gen)
     gen.add_argument("-o", "--output", required=True)
     gen.set_defaults(func=run_generate)
 

@@ -13,6 +13,9 @@ the model's own kinematics, the fixture is
 
 Configurations closer than ``min_separation`` (rad, largest joint difference) to one
 already chosen are skipped, so a set does not measure the same pose twice.
+
+With several arms, configurations are for one ``target`` (its arm brings its fixture into
+view); every other arm is parked at :func:`park`, out of the camera's way.
 """
 
 from __future__ import annotations
@@ -43,14 +46,26 @@ def _cap_points(center: np.ndarray, radius: float, n: int = 48) -> np.ndarray:
     return center + 0.98 * radius * local @ basis.T
 
 
-def occluded_fraction(model: RobotModel, q: np.ndarray) -> float:
-    """Share of the fixture's camera-facing half hidden by the hand or the arm at ``q``."""
-    scene = robot_scene(model, q)
+def park(model: RobotModel, q: np.ndarray, target: int) -> np.ndarray:
+    """``q`` (N, J) rad with the joints of every arm but ``target``'s at their parking
+    angle: 0 (Robonaut's arms straight out to the side, out of view), clipped to the limits."""
+    q = np.array(q, dtype=float)
+    own = set(model.joints_of(model.arms[target])) | set(model.joints_of(model.head))
+    lo, hi = model.joint_limits.T
+    for k, n in enumerate(model.joint_names):
+        if n not in own:
+            q[:, k] = np.clip(0.0, lo[k], hi[k])
+    return q
+
+
+def occluded_fraction(model: RobotModel, q: np.ndarray, target: int = 0) -> float:
+    """Share of the fixture's camera-facing half hidden by a hand or an arm at ``q``."""
+    scene = robot_scene(model, q, target=target)
     pts = _cap_points(scene.fixture_center, scene.fixture_radius)
     dist = np.linalg.norm(pts, axis=1)
     dirs = pts / pts[:, 2:3]               # rays with unit z, as the renderer casts them
     t_hit = np.full(len(pts), np.inf)
-    for solid in (*scene.links, scene.hand):
+    for solid in (*scene.links, scene.hand, *scene.occluders):
         if solid is not None:
             t_hit = np.minimum(t_hit, solid.intersect(np.zeros(3), dirs))
     return float(np.mean(t_hit * np.linalg.norm(dirs, axis=1) < dist - 1e-6))
@@ -58,8 +73,10 @@ def occluded_fraction(model: RobotModel, q: np.ndarray) -> float:
 
 def generate_configs(model: RobotModel, n: int, rng: np.random.Generator,
                      view: View | None = None, max_occluded: float = 0.05,
-                     min_separation: float = 0.15, max_candidates: int = 200_000) -> np.ndarray:
-    """``n`` configurations (n, J) rad for an active collection with ``model``."""
+                     min_separation: float = 0.15, max_candidates: int = 200_000,
+                     target: int = 0) -> np.ndarray:
+    """``n`` configurations (n, J) rad for an active collection with ``model`` (of target
+    ``target``'s arm, the other arms parked)."""
     if n < 1:
         raise CalibrationError(f"the number of configurations must be at least 1, got {n}")
     view = view or CENTRAL_VIEW
@@ -70,12 +87,15 @@ def generate_configs(model: RobotModel, n: int, rng: np.random.Generator,
             raise CalibrationError(f"found only {len(chosen)} of {n} usable configurations in "
                                    f"{tried} candidates: relax the view, occlusion or "
                                    "separation limits")
-        batch = sample_configurations(model, max(4 * (n - len(chosen)), 64), rng, view)
+        batch = sample_configurations(model, max(4 * (n - len(chosen)), 64), rng, view,
+                                      target=target)
+        if len(model.fixtures) > 1:
+            batch = park(model, batch, target)
         tried += len(batch)
         for q in batch:
             if chosen and np.min(np.max(np.abs(np.array(chosen) - q), axis=1)) < min_separation:
                 continue
-            if occluded_fraction(model, q) <= max_occluded:
+            if occluded_fraction(model, q, target) <= max_occluded:
                 chosen.append(q)
                 if len(chosen) == n:
                     break

@@ -40,14 +40,18 @@ def observe(driver: RobotDriver, model: RobotModel, path: str, finder: BallFinde
             resume: bool = False,
             meta: dict | None = None,
             on_poll: Callable[[ObserveState], None] | None = None,
-            session: str | None = None) -> ObserveState:
+            session: str | None = None, target: str | None = None) -> ObserveState:
     """Watch ``driver`` for ``duration`` s (robot clock) and log still configurations.
 
     Samples get the session label ``session`` (default as for
-    :func:`~viscal.capture.active.collect`: the start time, or continued on resume)."""
+    :func:`~viscal.capture.active.collect`: the start time, or continued on resume);
+    ``target`` names the fixture observed, for a model with several arms."""
     meta = {"robot": model.name, "capture": "passive", **(meta or {})}
+    t_index = 0 if target is None else int(model.target_index([target])[0])
     writer = SetWriter(path, model.joint_names, meta, quality_names=QUALITY, resume=resume,
-                       session=session, default_session=utc_session_label())
+                       session=session, default_session=utc_session_label(), target=target)
+    if hasattr(driver, "target"):
+        driver.target = t_index
     state = ObserveState(session=writer.session)
     if len(writer):  # resumed: the state counts the whole file, not only this session
         cs = read_set(path, model.joint_names)
@@ -56,8 +60,8 @@ def observe(driver: RobotDriver, model: RobotModel, path: str, finder: BallFinde
         state.valid = int(cs.valid.sum())
         if state.valid:
             v = np.flatnonzero(cs.valid)
-            state.errors = list(np.linalg.norm(cs.measured[v] - model.predict(cs.joints[v]).points,
-                                               axis=1))
+            pred = model.predict(cs.joints[v], target=t_index).points
+            state.errors = list(np.linalg.norm(cs.measured[v] - pred, axis=1))
     t_end = driver.now() + duration
     history = deque([driver.read_joints()])
     still_since: float | None = None
@@ -85,7 +89,7 @@ def observe(driver: RobotDriver, model: RobotModel, path: str, finder: BallFinde
                                                       axis=1)) < min_separation:
                         state.skipped_near += 1
                     else:
-                        q, stamp, frame, res = measure(driver, model, finder, state)
+                        q, stamp, frame, res = measure(driver, model, finder, state, t_index)
                         _sample(writer, q, stamp, frame, res, f"passive; {frame.source}")
                         state.logged.append(q)
                         state.done += 1
@@ -93,7 +97,7 @@ def observe(driver: RobotDriver, model: RobotModel, path: str, finder: BallFinde
                         if res.valid:
                             state.valid += 1
                             state.errors.append(float(np.linalg.norm(
-                                res.center - model.predict(q[None]).points[0])))
+                                res.center - model.predict(q[None], target=t_index).points[0])))
             if on_poll is not None:
                 on_poll(state)
     return state

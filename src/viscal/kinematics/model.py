@@ -221,6 +221,11 @@ class RobotModel:
         """The arm chain of every target, in the order of :attr:`fixtures`."""
         return [self.arm, *(t.chain for t in self.more_targets)]
 
+    def joints_of(self, chain: str) -> list[str]:
+        """The joint names of chain ``chain``, base to tip."""
+        return [el.joint for el in self.chains[chain].elements
+                if getattr(el, "joint", None) is not None]
+
     def target_index(self, labels) -> np.ndarray:
         """Target indices (N,) of per-sample target names (fixture names; None or '' = the
         primary); an unknown name is a ModelError naming the targets there are."""
