@@ -13,19 +13,19 @@ from viscal.errors import RobotError
 # numpy, the capture stages, the robots and the BallFinder are imported inside the run
 # functions: `viscal --help` and every other command start without them.
 
-BACKENDS = "sim:<robot> (the simulator, e.g. sim:robonaut-a)"
+BACKENDS = ("sim:<robot> (the simulator, e.g. sim:robonaut-a), "
+            "ros2:<ROBOT.yaml> (a robot over ROS 2; viscal sim ros2 writes one)")
 SESSION_HELP = (f"1 to {SESSION_MAX} characters of {SESSION_CHARS}, e.g. the mount or the day; "
                 "samples of one session share one target and camera mount")
 
 
 def open_robot(spec: str, seed: int = 0, day: int = 0, **kw):
-    """A robot driver (:class:`~viscal.capture.driver.RobotDriver`) from a backend spec;
-    today ``sim:<built-in name or model file>``."""
-    kind, _, rest = spec.partition(":")
-    if kind == "sim" and rest:
-        from viscal.sim.robot import SimRobot
-        return SimRobot(rest, seed=seed, day=day, **kw)
-    raise RobotError(f"unknown robot backend {spec!r}; available: {BACKENDS}")
+    """A robot driver (:class:`~viscal.capture.driver.RobotDriver`) from a backend spec:
+    ``sim:<built-in name or model file>`` or ``ros2:<ROBOT.yaml>``
+    (:func:`viscal.capture.backends.open_robot`)."""
+    from viscal.capture.backends import open_robot as _open
+
+    return _open(spec, seed=seed, day=day, **kw)
 
 
 def _seed_model(args, driver):
@@ -33,7 +33,8 @@ def _seed_model(args, driver):
 
     if args.initial:
         return load_model(args.initial)
-    name = args.model or args.robot.partition(":")[2]
+    # a live backend names its model (ros2: the YAML's robot); the simulator's spec is one
+    name = args.model or getattr(driver, "model_name", None) or args.robot.partition(":")[2]
     model = load_robot(name)
     if model.joint_names != [n for n in model.joint_names if n in driver.joint_names]:
         raise RobotError(f"model {name!r} has joints the robot does not report")
