@@ -23,6 +23,7 @@ from viscal.errors import ViscalError
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("viscal.demo_cli", "the paper's workflow on a simulated Robonaut"),
     "simulate": ("viscal.sim.cli", "simulate a calibration set (kinematic simulator)"),
+    "sim": ("viscal.sim.cli", "the simulated robot as a live robot (ROS 2)"),
     "collect": ("viscal.capture.cli", "drive the robot through prerecorded configurations"),
     "observe": ("viscal.capture.cli", "log samples while something else moves the robot"),
     "remeasure": ("viscal.capture.cli",

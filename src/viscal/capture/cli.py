@@ -58,6 +58,13 @@ def run_collect(args) -> int:
     from viscal.capture.configs import read_configs
 
     driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after)
+    try:
+        return _collect(args, driver, collect, terminal_progress, read_configs)
+    finally:
+        driver.close()  # a live robot: hold if moving, leave the network
+
+
+def _collect(args, driver, collect, terminal_progress, read_configs) -> int:
     model = _seed_model(args, driver)
     q_model, meta = read_configs(args.configs, driver.joint_names)
     done = {"n": 0}
@@ -90,6 +97,13 @@ def run_observe(args) -> int:
     from viscal.capture.passive import observe
 
     driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after)
+    try:
+        return _observe(args, driver, np, observe)
+    finally:
+        driver.close()
+
+
+def _observe(args, driver, np, observe) -> int:
     model = _seed_model(args, driver)
     if hasattr(driver, "start_teleop"):
         # the simulator's stand-in for a teleoperator: random visible poses with pauses
@@ -132,8 +146,11 @@ def run_remeasure(args) -> int:
     from viscal.capture.active import remeasure
 
     driver = open_robot(args.robot, args.sim_seed, args.day)
-    model = _seed_model(args, driver)
-    res = remeasure(driver, model, args.data, args.index, _finder(driver, model, args))
+    try:
+        model = _seed_model(args, driver)
+        res = remeasure(driver, model, args.data, args.index, _finder(driver, model, args))
+    finally:
+        driver.close()
     state = "valid" if res.valid else f"invalid ({res.reason})"
     print(f"sample {args.index} re-measured: {state}")
     return 0

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
 import math
+import sys
 
 from viscal.errors import CalibrationError
 
@@ -80,3 +82,63 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", required=True, help="calibration set to write (CSV)")
     p.add_argument("--truth", help="also write the true model (YAML)")
     p.set_defaults(func=run_simulate)
+    register_sim(sub)
+
+
+def run_sim_ros2(args) -> int:
+    import os
+
+    import numpy as np
+
+    from viscal.capture.backends.ros2 import require_cyclonedds
+    from viscal.capture.backends.ros2.config import write_robot_config
+    from viscal.sim.robot import SimRobot
+    from viscal.sim.truth import sample_configurations
+
+    require_cyclonedds()
+    from viscal.sim.ros2node import SimNode, sim_config
+
+    if not args.max_speed > 0 or not math.isfinite(args.max_speed):
+        raise CalibrationError(f"--max-speed must be a positive speed in rad/s, got {args.max_speed}")
+    robot = SimRobot(args.robot, seed=args.seed, day=args.day, max_speed=args.max_speed)
+    spec = os.path.abspath(args.robot) if os.path.exists(args.robot) else args.robot
+    cfg = sim_config(robot, spec, args.config_out)
+    write_robot_config(args.config_out, cfg)
+    print(f"viscal sim ros2: wrote {args.config_out} (use --robot ros2:{args.config_out})",
+          file=sys.stderr, flush=True)
+    if args.teleop:
+        rng = np.random.default_rng(args.seed + 1000)
+        script = robot.start_teleop(sample_configurations(robot.nominal, 200, rng), speed=0.4,
+                                    dwell=3.0)
+        print(f"viscal sim ros2: teleoperation script of {script:.0f} s", file=sys.stderr)
+    node = SimNode(robot, cfg, joint_rate=args.joint_rate, fps=args.fps,
+                   freeze_joints_after=args.freeze_joints_after)
+    try:
+        st = node.run(args.duration)
+    except KeyboardInterrupt:
+        st = node.stats
+    print(f"viscal sim ros2: {st.joint_states} joint states, {st.frames} frames, "
+          f"{st.commands} commands ({st.refused} refused, {st.holds} holds)", file=sys.stderr)
+    return 0
+
+
+def register_sim(sub) -> None:
+    g = sub.add_parser("sim", help="the simulated robot as a live robot (ROS 2)")
+    gs = g.add_subparsers(dest="sim_command", metavar="ACTION", required=True)
+    r = gs.add_parser("ros2", help="run the simulated robot as a ROS 2 robot over DDS",
+                      description="Write the ROBOT.yaml that `--robot ros2:ROBOT.yaml` reads, "
+                                  "then run the simulated robot as a DDS participant speaking "
+                                  "ROS 2 (domain from ROS_DOMAIN_ID, DDS configuration from "
+                                  "CYCLONEDDS_URI) until interrupted.")
+    r.add_argument("--robot", default="robonaut-a", help="built-in robot name or model file")
+    r.add_argument("--config-out", required=True, help="ROBOT.yaml to write")
+    r.add_argument("--seed", type=int, default=0, help="the simulated robot's as-built errors")
+    r.add_argument("--day", type=int, default=0, help="power cycle: re-draws the joint offsets")
+    r.add_argument("--teleop", action="store_true",
+                   help="move along the teleoperation script (for viscal observe)")
+    r.add_argument("--max-speed", type=float, default=0.6, help="speed limit, rad/s")
+    r.add_argument("--fps", type=float, default=10.0, help="most depth frames per second")
+    r.add_argument("--joint-rate", type=float, default=50.0, help="joint states per second")
+    r.add_argument("--duration", type=float, help="stop after this many seconds (default: never)")
+    r.add_argument("--freeze-joints-after", type=int, help=argparse.SUPPRESS)
+    r.set_defaults(func=run_sim_ros2)

@@ -197,6 +197,23 @@ class SimRobot(RobotDriver):
             raise RobotError(f"the robot did not settle within {timeout:g} s")
         self._advance(wait)
 
+    def stop(self) -> None:
+        """Stop where the robot is now and hold that position (a controller's hold; ends a
+        teleoperation script)."""
+        q = self.actual()
+        self._teleop = None
+        self._motion = Motion(q, q, self._t, self._t)
+
+    def moving(self, dt: float = 0.05) -> bool:
+        """Whether the true joints change over the next ``dt`` s."""
+        t = self._t
+        try:
+            self._t = t + dt
+            later = self.actual()
+        finally:
+            self._t = t
+        return bool(np.max(np.abs(later - self.actual())) > 1e-9)
+
     def start_teleop(self, waypoints: np.ndarray, speed: float = 0.4, dwell: float = 2.0) -> float:
         """Put the robot under external control: it moves through ``waypoints`` (K, J) rad
         at ``speed`` rad/s, pausing ``dwell`` s at each. Returns the script's duration (s)."""
