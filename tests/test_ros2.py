@@ -1,0 +1,333 @@
+"""The ros2: backend over real DDS: message wire format, the ROBOT.yaml, and end to end
+between processes (`viscal sim ros2` + `viscal collect --robot ros2:...`), restricted to
+loopback (CYCLONEDDS_URI below; never any other address). Every DDS process a test
+starts is killed in a finally. No timing assertions: timeouts are generous."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip("cyclonedds", reason="the ros2 backend needs the cyclonedds package "
+                                         "(pip install 'viscal[ros2]')")
+
+from viscal.capture.backends.ros2 import msgs as m  # noqa: E402
+from viscal.capture.backends.ros2.config import read_robot_config  # noqa: E402
+from viscal.errors import DataError  # noqa: E402
+
+VISCAL = shutil.which("viscal", path=str(Path(sys.executable).parent)) or "viscal"
+LOOPBACK = ('<CycloneDDS><Domain><General><Interfaces><NetworkInterface name="lo" '
+            'multicast="false"/></Interfaces><AllowMulticast>false</AllowMulticast></General>'
+            '<Discovery><ParticipantIndex>auto</ParticipantIndex><Peers><Peer '
+            'Address="127.0.0.1"/></Peers></Discovery></Domain></CycloneDDS>')
+CONFIGS = Path(__file__).resolve().parents[1] / "src/viscal/data/robonaut-a-65.yaml"
+LONG = 900  # s: the most any one DDS command may take on a loaded machine
+
+
+@pytest.fixture
+def dds_env(monkeypatch):
+    """Loopback-only Cyclone DDS and a domain of this test's own (tests and other users
+    of the machine must not see each other)."""
+    monkeypatch.setenv("CYCLONEDDS_URI", LOOPBACK)
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(random.Random(os.getpid() * 7919 + time.time_ns())
+                                            .randint(1, 200)))
+    return dict(os.environ)
+
+
+class Procs:
+    """DDS processes of a test, all killed at the end."""
+
+    def __init__(self):
+        self.procs: list[subprocess.Popen] = []
+
+    def sim(self, tmp: Path, yaml_path: Path, *args) -> subprocess.Popen:
+        if yaml_path.exists():
+            yaml_path.unlink()
+        log = open(tmp / f"sim{len(self.procs)}.log", "w")
+        p = subprocess.Popen([VISCAL, "sim", "ros2", "--config-out", str(yaml_path),
+                              "--max-speed", "6", *map(str, args)],
+                             stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ))
+        self.procs.append(p)
+        end = time.monotonic() + 120
+        while not yaml_path.exists():
+            assert p.poll() is None, (tmp / f"sim{len(self.procs) - 1}.log").read_text()
+            assert time.monotonic() < end, "the simulator wrote no ROBOT.yaml"
+            time.sleep(0.1)
+        return p
+
+    def kill_all(self):
+        for p in self.procs:
+            if p.poll() is None:
+                p.kill()
+            p.wait(timeout=30)
+
+
+@pytest.fixture
+def procs():
+    ps = Procs()
+    try:
+        yield ps
+    finally:
+        ps.kill_all()
+
+
+def viscal(*args, timeout=LONG):
+    return subprocess.run([VISCAL, *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, env=dict(os.environ))
+
+
+def configs(path: Path, k: int, change=None) -> Path:
+    doc = yaml.safe_load(CONFIGS.read_text())
+    doc["configurations"] = doc["configurations"][:k]
+    if change:
+        change(doc["configurations"])
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def rows(csv_path: Path) -> list[dict]:
+    import csv
+    lines = [ln for ln in csv_path.read_text().splitlines() if not ln.startswith("#")]
+    return list(csv.DictReader(lines))
+
+
+class Listener:
+    """A subscriber in the test process on every command topic: what reached the wire."""
+
+    def __init__(self, cfg_path: Path):
+        from viscal.capture.backends.ros2 import dds
+
+        cfg = read_robot_config(cfg_path)
+        self.cfg = cfg
+        self.dp = dds.participant(cfg.domain())
+        self.readers = [(c.topic, dds.reader(self.dp, c.topic, m.JointTrajectory, dds.command_qos()))
+                        for c in cfg.controllers]
+        self.got: list[tuple[str, m.JointTrajectory]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        from viscal.capture.backends.ros2 import dds
+        while not self._stop.is_set():
+            for topic, rd in self.readers:
+                self.got += [(topic, s) for s in dds.take(rd, m.JointTrajectory)]
+            time.sleep(0.005)
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join(timeout=10)
+        from viscal.capture.backends.ros2 import dds
+        for topic, rd in self.readers:  # anything still queued
+            self.got += [(topic, s) for s in dds.take(rd, m.JointTrajectory)]
+
+    def positions_within_limits(self) -> bool:
+        lim = dict(zip(self.cfg.ros_names, self.cfg.limits))
+        return all(lim[n][0] <= v <= lim[n][1] for _, msg in self.got for pt in msg.points
+                   for n, v in zip(msg.joint_names, pt.positions))
+
+
+# ----- no DDS: wire format and the ROBOT.yaml ----------------------------------------------
+def test_messages_have_ros2_cdr_bytes():
+    """Our structs serialise to the bytes rosbags' independent ROS 2 CDR writer gives,
+    including the bulk octet path of Image.data."""
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T, H = ts.types["builtin_interfaces/msg/Time"], ts.types["std_msgs/msg/Header"]
+    d = np.random.default_rng(1).random((48, 64)).astype(np.float32)
+    ours = m.Image(m.Header(m.Time(12, 5), "eye"), 48, 64, "32FC1", 0, 256, d).serialize()
+    theirs = ts.serialize_cdr(ts.types["sensor_msgs/msg/Image"](
+        header=H(stamp=T(sec=12, nanosec=5), frame_id="eye"), height=48, width=64,
+        encoding="32FC1", is_bigendian=0, step=256, data=np.frombuffer(d.tobytes(), np.uint8)),
+        "sensor_msgs/msg/Image")
+    assert m.BULK["Image"] and ours == bytes(theirs)
+    back = m.Image.deserialize(ours)
+    assert np.array_equal(np.frombuffer(back.data, np.float32).reshape(48, 64), d)
+    jt = m.JointTrajectory(m.Header(), ["a", "b"], [m.JointTrajectoryPoint(
+        [0.5, -1.0], [0.0, 0.0], [], [], m.Duration(1, 5))])
+    P = ts.types["trajectory_msgs/msg/JointTrajectoryPoint"]
+    theirs = ts.serialize_cdr(ts.types["trajectory_msgs/msg/JointTrajectory"](
+        header=H(stamp=T(sec=0, nanosec=0), frame_id=""), joint_names=["a", "b"],
+        points=[P(positions=np.array([0.5, -1.0]), velocities=np.zeros(2),
+                  accelerations=np.zeros(0), effort=np.zeros(0),
+                  time_from_start=ts.types["builtin_interfaces/msg/Duration"](sec=1, nanosec=5))]),
+        "trajectory_msgs/msg/JointTrajectory")
+    assert jt.serialize() == bytes(theirs)
+
+
+def _sim_yaml(tmp_path) -> Path:
+    from viscal.capture.backends.ros2.config import write_robot_config
+    from viscal.sim.robot import SimRobot
+    from viscal.sim.ros2node import sim_config
+    p = tmp_path / "R.yaml"
+    write_robot_config(p, sim_config(SimRobot("robonaut-a", surroundings=False), "robonaut-a"))
+    return p
+
+
+def test_robot_yaml_round_trip_and_errors(tmp_path):
+    p = _sim_yaml(tmp_path)
+    cfg = read_robot_config(p)
+    assert cfg.joint_names[0] == "arm.shoulder_roll" and len(cfg.controllers) == 2
+    text = p.read_text()
+
+    def bad(new_text, *words):
+        q = tmp_path / "bad.yaml"
+        q.write_text(new_text)
+        with pytest.raises(DataError) as exc:
+            read_robot_config(q)
+        msg = str(exc.value)
+        assert str(q) in msg and "line" in msg, msg
+        for w in words:
+            assert w in msg, msg
+
+    bad(text.replace("arm.wrist_yaw: {", "arm.wrist_yew: {"), "unknown joint 'arm.wrist_yew'",
+        "joints.arm.wrist_yew")
+    bad(text.replace("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"),
+        "CompressedImage", "camera.depth.type")
+    bad(text.replace("joints: [neck.yaw, neck.pitch]", "joints: [neck.yaw]"),
+        "joints in no controller: neck.pitch")
+    bad(text.replace("max_speed: 6", "max_speed: fast").replace("max_speed: 0.6", "max_speed: fast"),
+        "max_speed")
+
+
+def test_no_robot_times_out_with_a_clear_message(tmp_path, dds_env):
+    p = _sim_yaml(tmp_path)
+    p.write_text(p.read_text().replace("connect: 10.0", "connect: 3.0"))
+    r = viscal("collect", "--robot", f"ros2:{p}", "--configs", configs(tmp_path / "c.yaml", 2),
+               "-o", tmp_path / "s.csv", timeout=300)
+    assert r.returncode == 2, r.stderr
+    assert "no robot answered in DDS domain" in r.stderr and "/joint_states" in r.stderr, r.stderr
+
+
+# ----- two processes over DDS ---------------------------------------------------------------
+def _calibrated_error(tmp_path, csv_path, name):
+    r = viscal("calibrate", csv_path, "--robot", "robonaut-a", "--mode", "full", "--json",
+               "--force")
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)["after"]["train"]["mean"]
+
+
+def test_collect_65_over_dds_matches_the_in_process_simulator(tmp_path, dds_env, procs):
+    yaml_path = tmp_path / "R.yaml"
+    procs.sim(tmp_path, yaml_path)
+    r = viscal("collect", "--robot", f"ros2:{yaml_path}", "--configs", CONFIGS, "-o",
+               tmp_path / "dds.csv", "--quiet")
+    assert r.returncode == 0, r.stderr + r.stdout
+    r2 = viscal("collect", "--robot", "sim:robonaut-a", "--configs", CONFIGS, "-o",
+                tmp_path / "local.csv", "--quiet")
+    assert r2.returncode == 0, r2.stderr
+    a, b = rows(tmp_path / "dds.csv"), rows(tmp_path / "local.csv")
+    assert len(a) == len(b) == 65
+    va = np.array([x["valid"] == "1" for x in a])
+    vb = np.array([x["valid"] == "1" for x in b])
+    assert abs(int(va.sum()) - int(vb.sum())) <= 3
+    both = va & vb
+    xa = np.array([[float(x[k]) for k in "xyz"] for x in a])[both]
+    xb = np.array([[float(x[k]) for k in "xyz"] for x in b])[both]
+    assert np.median(np.linalg.norm(xa - xb, axis=1)) < 0.005  # m: the same robot, other noise
+    ea = _calibrated_error(tmp_path, tmp_path / "dds.csv", "dds")
+    eb = _calibrated_error(tmp_path, tmp_path / "local.csv", "local")
+    assert abs(ea - eb) < 0.25 * eb + 0.002, (ea, eb)
+
+
+def _wait_rows(path: Path, n: int, proc, timeout=LONG):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if path.exists() and len(rows(path)) >= n:
+            return
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.2)
+    raise AssertionError(f"{path} never reached {n} samples")
+
+
+def test_kill_the_simulator_then_resume(tmp_path, dds_env, procs):
+    yaml_path = tmp_path / "R.yaml"
+    sim = procs.sim(tmp_path, yaml_path)
+    out, cfgs = tmp_path / "s.csv", configs(tmp_path / "c.yaml", 8)
+    col = subprocess.Popen([VISCAL, "collect", "--robot", f"ros2:{yaml_path}", "--configs",
+                            str(cfgs), "-o", str(out), "--quiet"], stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    procs.procs.append(col)
+    _wait_rows(out, 3, col)
+    sim.send_signal(signal.SIGKILL)
+    _, err = col.communicate(timeout=LONG)
+    assert col.returncode == 2, err
+    assert "--resume" in err and ("stale" in err or "no depth frame" in err), err
+    kept = rows(out)
+    assert len(kept) >= 3
+    procs.sim(tmp_path, yaml_path)
+    r = viscal("collect", "--robot", f"ros2:{yaml_path}", "--configs", cfgs, "-o", out,
+               "--resume", "--quiet")
+    assert r.returncode == 0, r.stderr
+    done = rows(out)
+    assert len(done) == 8 and done[:len(kept)] == kept
+    assert sorted(int(x["source"].split(";")[0].split()[1]) for x in done) == list(range(8))
+
+
+def test_a_command_outside_limits_never_reaches_the_wire(tmp_path, dds_env, procs):
+    yaml_path = tmp_path / "R.yaml"
+    procs.sim(tmp_path, yaml_path)
+    listener = Listener(yaml_path)
+    try:
+        def beyond(cs):
+            cs[1]["arm.elbow_pitch"] = 0.5  # limit 0.1745 rad
+        r = viscal("collect", "--robot", f"ros2:{yaml_path}", "--configs",
+                   configs(tmp_path / "c.yaml", 3, beyond), "-o", tmp_path / "s.csv", "--quiet")
+        assert r.returncode == 2 and "outside its limits" in r.stderr, r.stderr
+        assert len(rows(tmp_path / "s.csv")) == 1
+        # in this process, straight at the driver: neither the checked entry point nor the
+        # primitive underneath publishes anything out of limits or too fast
+        from viscal.capture.backends.ros2.driver import Ros2Robot
+        from viscal.errors import RobotError
+        drv = Ros2Robot(read_robot_config(yaml_path))
+        try:
+            q = drv.read_joints().positions.copy()
+            bad = q.copy()
+            bad[3] = 0.5
+            with pytest.raises(RobotError):
+                drv.command(bad)
+            with pytest.raises(RobotError, match="refused before publishing"):
+                drv._move(bad, drv.max_speed)
+            far = q.copy()
+            far[0] = -q[0] if abs(q[0]) > 0.5 else q[0] + 1.0
+            with pytest.raises(RobotError, match="speed"):
+                drv.command(far, speed=2 * drv.max_speed)
+            with pytest.raises(RobotError, match="refused before publishing"):
+                drv._move(far, 2 * drv.max_speed)
+            assert drv.published == []
+        finally:
+            drv.close()
+        time.sleep(2.0)  # let anything in flight arrive before looking
+    finally:
+        listener.stop()
+    assert listener.positions_within_limits()
+    assert all(len(msg.points) == 1 for _, msg in listener.got)
+    assert len(listener.got) == 2  # the first configuration, one message per controller
+
+
+def test_stale_joint_states_during_a_move_publish_a_hold(tmp_path, dds_env, procs):
+    yaml_path = tmp_path / "R.yaml"
+    procs.sim(tmp_path, yaml_path, "--freeze-joints-after", 2)  # after the first move's 2
+    listener = Listener(yaml_path)
+    try:
+        r = viscal("collect", "--robot", f"ros2:{yaml_path}", "--configs",
+                   configs(tmp_path / "c.yaml", 3), "-o", tmp_path / "s.csv", "--quiet")
+        time.sleep(2.0)
+    finally:
+        listener.stop()
+    assert r.returncode == 2, r.stderr
+    assert "stale" in r.stderr and "hold" in r.stderr and "--resume" in r.stderr, r.stderr
+    holds = [t for t, msg in listener.got if not msg.points]
+    assert sorted(holds) == sorted(c.topic for c in listener.cfg.controllers), listener.got
