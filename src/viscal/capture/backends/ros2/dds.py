@@ -67,7 +67,10 @@ def matched(wr) -> int:
 def wait_acks(wr, seconds: float) -> bool:
     from cyclonedds.util import duration
 
-    return bool(wr.wait_for_acks(duration(seconds=seconds)))
+    try:
+        return bool(wr.wait_for_acks(duration(seconds=seconds)))
+    except AttributeError:  # cyclonedds 11.0.1 DataWriter.wait_for_acks fails on its timeout path
+        return False
 
 
 def wall_stamp() -> float:
