@@ -190,7 +190,7 @@ class Ros2Robot(RobotDriver):
                         raise RobotError(f"refused before publishing: joint {self.joint_names[k]} "
                                          f"target {v:.4f} rad outside [{lo[k]:.4f}, {hi[k]:.4f}]")
                     peak = PEAK * abs(v - current[k]) / t if t > 0 else np.inf
-                    if abs(v - current[k]) > 0 and peak > self.max_speed * (1 + 1e-9):
+                    if abs(v - current[k]) > 0 and peak > self.max_speed * (1 + 1e-6):
                         raise RobotError(f"refused before publishing: joint {self.joint_names[k]} "
                                          f"would move at {peak:.3g} rad/s (limit {self.max_speed:g})")
 

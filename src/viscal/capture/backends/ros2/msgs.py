@@ -18,6 +18,7 @@ encoder for these fields after the type is built. Values may then be ``bytes``,
 """
 
 
+import math
 from dataclasses import dataclass, field
 
 from cyclonedds.idl import IdlStruct
@@ -59,8 +60,9 @@ class Duration(IdlStruct, typename="builtin_interfaces::msg::dds_::Duration_"):
 
     @classmethod
     def from_seconds(cls, t: float) -> "Duration":
-        sec = int(t // 1)
-        return cls(sec, min(int(round((t - sec) * 1e9)), 999_999_999))
+        """Rounded up to the nanosecond: a move is never given less time than planned."""
+        ns = math.ceil(t * 1e9)
+        return cls(ns // 1_000_000_000, ns % 1_000_000_000)
 
     def seconds(self) -> float:
         return self.sec + self.nanosec * 1e-9
