@@ -216,7 +216,7 @@ def _calibrated_error(tmp_path, csv_path, name):
     r = viscal("calibrate", csv_path, "--robot", "robonaut-a", "--mode", "full", "--json",
                "--force")
     assert r.returncode == 0, r.stderr
-    return json.loads(r.stdout)["after"]["train"]["mean"]
+    return json.loads(r.stdout)["errors"]["after"]["train"]["mean"]
 
 
 def test_collect_65_over_dds_matches_the_in_process_simulator(tmp_path, dds_env, procs):
