@@ -22,7 +22,10 @@ kind                          angles         lengths     what it covers
                                                          under 1 N m; a harmonic drive far less)
 ``vision``                    0.02 (2 %, dimensionless: the camera's measurement strain --
                                                          focal lengths, principal point, board
-                                                         scale a fraction of a percent off)
+                                                         scale a fraction of a percent off;
+                              0.005 rad      the stereo rig's scales likewise, its principal
+                                             points and right-camera rotation: 2.6 px at
+                                             f = 525 px, 0.3 deg)
 ============================  =============  ==========  =================================
 
 Overrides, later ones winning: the model file's ``priors:`` mapping, then a ``--priors``
@@ -50,7 +53,7 @@ DEFAULTS: dict[str, dict[str, float]] = {
     "design": {ANGLE: 10.0 * DEG, LENGTH: 0.05},
     "mount": {ANGLE: 10.0 * DEG, LENGTH: 0.10},
     "compliance": {COMPLIANCE: 0.02},
-    "vision": {RATIO: 0.02},
+    "vision": {RATIO: 0.02, ANGLE: 0.005},
 }
 
 

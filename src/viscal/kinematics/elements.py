@@ -279,6 +279,42 @@ class Strain:
         return [(f, getattr(self, f), RATIO) for f in self.FIELDS]
 
 
+@dataclass
+class StereoRig:
+    """The stereo head's rig errors against its nominal calibration (``fx``, ``fy``,
+    ``cx``, ``cy`` px, ``baseline`` m: constants), the parameters of group ``vision`` when
+    its calibration is in the loop (see :mod:`viscal.kinematics.stereo`): focal scales
+    ``sfx``, ``sfy`` and baseline scale ``sb`` (dimensionless), principal-point offsets
+    ``ocx``, ``ocy`` and the right image's ``dcx`` in units of the focal length (rad), the
+    right camera's residual rotation ``rx``, ``ry``, ``rz`` (rad). Parameters ``rig.sfx`` ..."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    baseline: float
+    name: str = "rig"
+    sfx: float = 0.0
+    sfy: float = 0.0
+    ocx: float = 0.0
+    ocy: float = 0.0
+    sb: float = 0.0
+    dcx: float = 0.0
+    rx: float = 0.0
+    ry: float = 0.0
+    rz: float = 0.0
+
+    FIELDS = ("sfx", "sfy", "ocx", "ocy", "sb", "dcx", "rx", "ry", "rz")
+    RATIOS = ("sfx", "sfy", "sb")
+
+    @property
+    def nominal(self) -> tuple[float, float, float, float, float]:
+        return (self.fx, self.fy, self.cx, self.cy, self.baseline)
+
+    def fields(self) -> list[tuple[str, float, str]]:
+        return [(f, getattr(self, f), RATIO if f in self.RATIOS else ANGLE) for f in self.FIELDS]
+
+
 Element = DHJoint | FixedTransform | URDFJoint
 
 

@@ -35,7 +35,7 @@ import numpy as np
 from viscal.errors import ModelError
 from viscal.kinematics.chain import AXES, Op, forward, point_jacobian
 from viscal.kinematics.elements import (COMPLIANCE, ChainSpec, DHJoint, Fixture, FixedTransform,
-                                       Strain, Tie, URDFJoint)
+                                       StereoRig, Strain, Tie, URDFJoint)
 from viscal.kinematics.gravity import Gravity
 
 
@@ -100,6 +100,7 @@ class RobotModel:
     gravity: Gravity | None = None
     strain: Strain | None = None  # the camera's measurement strain (group vision), if modelled
     more_targets: list[Target] = field(default_factory=list)  # further arms, each with a target
+    rig: StereoRig | None = None  # the stereo head's rig errors in the loop (group vision)
 
     def __post_init__(self):
         self._compile()
@@ -173,6 +174,17 @@ class RobotModel:
                 names.append(pname)
                 values.append(float(val))
                 infos.append(ParamInfo(pname, kind, "vision", None, self.strain.name, fname))
+        self._rig_index = None
+        if self.rig is not None:
+            if self.strain is not None:
+                raise ModelError(f"model {self.name!r}: a measurement strain and a stereo rig "
+                                 "both model the camera's errors; keep one")
+            self._rig_index = len(names)
+            for fname, val, kind in self.rig.fields():
+                pname = f"{self.rig.name}.{fname}"
+                names.append(pname)
+                values.append(float(val))
+                infos.append(ParamInfo(pname, kind, "vision", None, self.rig.name, fname))
         self.names: list[str] = names
         self.values: np.ndarray = np.array(values)
         self.infos: list[ParamInfo] = infos
@@ -276,6 +288,9 @@ class RobotModel:
         holders = {f.name: f for f in new.fixtures}
         if new.strain is not None:
             holders[new.strain.name] = new.strain
+        if self.rig is not None:
+            new.rig = dataclasses.replace(self.rig)
+            holders[new.rig.name] = new.rig
         for info, v in zip(self.infos, values):
             if info.chain is None:
                 setattr(holders[info.element], info.field, float(v))
@@ -415,6 +430,9 @@ class RobotModel:
             y, _, rot_t = self._eye_point(arm, head)
             if self._strain_index is not None:
                 y = y @ (np.eye(3) + self._strain_matrix(p)).T
+            if self._rig_index is not None:
+                from viscal.kinematics.stereo import measure
+                y = measure(y, self.rig.nominal, p[self._rig_index:self._rig_index + 9])
             return Prediction(points=y, rotations=rot_t @ arm.rot if orientation else None)
         cols = np.arange(self.n_params) if wrt is None else np.asarray(wrt, dtype=int)
         col_of = {int(c): k for k, c in enumerate(cols)}
@@ -459,6 +477,8 @@ class RobotModel:
                         jr[:, :, c] += lever * w_ops[:, :, k]
         if self._strain_index is not None:
             y, jp, jq = self._strained(p, y, jp, jq, col_of)
+        if self._rig_index is not None:
+            y, jp, jq = self._rigged(p, y, jp, jq, col_of)
         return Prediction(points=y, d_params=jp, d_joints=jq,
                           rotations=rot_t @ arm.rot if orientation else None, d_rot_params=jr)
 
@@ -482,6 +502,22 @@ class RobotModel:
             if c is not None:
                 jp[:, :, c] = np.stack(basis[f], axis=1)
         return y @ m.T, jp, jq
+
+    def _rigged(self, p, y, jp, jq, col_of):
+        """Points and Jacobians through the stereo head's measurement function
+        (:mod:`viscal.kinematics.stereo`); the rig's own columns are its derivatives.
+        Orientations are not affected."""
+        from viscal.kinematics.stereo import measure_jacobians
+        k0 = self._rig_index
+        y, d_y, d_theta = measure_jacobians(y, self.rig.nominal, p[k0:k0 + len(StereoRig.FIELDS)])
+        jp = d_y @ jp
+        if jq is not None:
+            jq = d_y @ jq
+        for k in range(len(StereoRig.FIELDS)):
+            c = col_of.get(k0 + k)
+            if c is not None:
+                jp[:, :, c] = d_theta[:, :, k]
+        return y, jp, jq
 
     def _eye_point(self, arm, head):
         """(eye-frame point, base-frame point, eye-from-base rotation) of target frames."""

@@ -17,8 +17,8 @@ import yaml
 from viscal.errors import ModelError
 from viscal.fileio import atomic_write_text
 from viscal.yamlfile import YamlDoc, number_hint, parse_yaml, read_yaml
-from viscal.kinematics.elements import (ChainSpec, DHJoint, Fixture, FixedTransform, Strain, Tie,
-                                       URDFJoint)
+from viscal.kinematics.elements import (ChainSpec, DHJoint, Fixture, FixedTransform, StereoRig,
+                                        Strain, Tie, URDFJoint)
 from viscal.kinematics.gravity import STANDARD_GRAVITY, Body, Gravity
 from viscal.kinematics.model import RobotModel, Target
 
@@ -91,6 +91,9 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
         out["camera"] = model.camera
     if model.strain is not None:
         out["vision"] = {k: float(getattr(model.strain, k)) for k in Strain.FIELDS}
+    if model.rig is not None:
+        out["rig"] = {k: float(getattr(model.rig, k))
+                      for k in ("fx", "fy", "cx", "cy", "baseline", *StereoRig.FIELDS)}
     if model.priors:
         out["priors"] = dict(model.priors)
     if model.meta:
@@ -193,7 +196,7 @@ _CORRECTIONS = ("dx", "dy", "dz", "drx", "dry", "drz")
 
 _TOP = {"viscal-model", "name", "description", "units", "arm", "head", "fixture", "more_targets",
         "base_transforms", "camera_transforms", "chains", "ties", "camera", "meta",
-        "priors", "gravity", "vision"}
+        "priors", "gravity", "vision", "rig"}
 _DH = {"dh", "convention", "theta", "d", "a", "alpha", "beta", "joint", "type", "limits"}
 _FIXED = {"fixed", "x", "y", "z", "rx", "ry", "rz"}
 _URDF = {"urdf", "type", "xyz", "rpy", "axis", "joint", "limits", "offset", "group",
@@ -443,13 +446,14 @@ def _model_of(doc: _Located) -> RobotModel:
     priors = _priors(doc)
     gravity = _gravity(doc) if "gravity" in doc.data else None
     strain = _strain(doc) if "vision" in doc.data else None
+    rig = _rig(doc) if "rig" in doc.data else None
     try:
         model = RobotModel(name=name, chains=chains, fixture=fixture,
                            arm=arm, head=head,
                            description=doc.get((), "description", str, ""), ties=ties,
                            base_names=base_names, camera_names=camera_names,
                            camera=camera, meta=doc.get((), "meta", dict, {}), priors=priors,
-                           gravity=gravity, strain=strain, more_targets=more)
+                           gravity=gravity, strain=strain, more_targets=more, rig=rig)
     except ModelError as exc:
         raise ModelError(exc.detail, path=path) from None
     from viscal.calibrate.priors import apply_overrides, default_sigmas
@@ -486,6 +490,25 @@ def _strain(doc: _Located) -> Strain:
             raise doc.error(w + (k,), f"strain {v} is not a small dimensionless correction "
                                       "(|s| < 0.2)")
     return Strain(**vals)
+
+
+def _rig(doc: _Located) -> StereoRig:
+    """The ``rig`` section: the stereo head's nominal calibration (fx, fy, cx, cy px,
+    baseline m) and its errors (small: |scale| < 0.2, |angle| < 0.2 rad)."""
+    w = ("rig",)
+    doc.get((), "rig", dict)
+    doc.only(w, {"fx", "fy", "cx", "cy", "baseline", *StereoRig.FIELDS})
+    nominal = {k: doc.get(w, k, float) for k in ("fx", "fy", "cx", "cy", "baseline")}
+    for k in ("fx", "fy", "baseline"):
+        if not nominal[k] > 0:
+            raise doc.error(w + (k,), f"{k} {nominal[k]} must be positive")
+    if nominal["baseline"] > 2.0:
+        raise doc.error(w + ("baseline",), f"baseline {nominal['baseline']} m: metres, not mm?")
+    errs = {k: doc.get(w, k, float, 0.0) for k in StereoRig.FIELDS}
+    for k, v in errs.items():
+        if not abs(v) < 0.2:
+            raise doc.error(w + (k,), f"rig error {v} is not a small correction (|{k}| < 0.2)")
+    return StereoRig(**nominal, **errs)
 
 
 def _fixture(doc: _Located, fw: tuple = ("fixture",)) -> Fixture:

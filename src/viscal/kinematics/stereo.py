@@ -1,0 +1,99 @@
+"""The stereo head's calibration in the loop: what a stereo camera reports for a target.
+
+A stereo head computes a target's 3-D position from where it appears in its rectified
+images -- the left image centre (u, v) and the disparity d -- with its *nominal* rig
+calibration (focal lengths fx, fy, principal point cx, cy, baseline B):
+``z' = fx B / d, x' = (u - cx) z' / fx, y' = (v - cy) z' / fy``. Where the as-built rig
+differs from that calibration, the pixels come from the true rig and the reported point
+is off by a systematic, configuration-dependent error -- the error a factory calibration
+leaves (FIELD-NOTES, docs/vision.md). :class:`~viscal.kinematics.elements.StereoRig` holds
+that difference as 9 small parameters (group ``vision``):
+
+* ``sfx``, ``sfy``: focal-length scale errors (dimensionless): ``fx_t = fx (1 + sfx)``;
+* ``ocx``, ``ocy``: principal-point offsets in units of the focal length (rad: a pixel
+  offset over f), ``cx_t = cx + fx ocx``;
+* ``sb``: baseline scale error, ``B_t = B (1 + sb)``;
+* ``dcx``: the right image's principal-point offset against the left (rad), a disparity
+  offset -- the dominant rig error of a matcher and a stereo calibration;
+* ``rx``, ``ry``, ``rz``: the right camera's residual rotation after rectification (rad,
+  ``Rz Ry Rx``).
+
+:func:`measure` maps a true target position p (N, 3) in the (left camera's) eye frame to
+the point the head reports; :func:`measure_jacobians` gives its derivatives with respect
+to p and to the 9 parameters, by complex-step differentiation (exact to rounding: every
+operation here is analytic, and a complex step has no subtractive cancellation).
+Measurements kept in image space ``(u, v, d)`` map one-to-one to reported points with the
+nominal rig (:func:`from_image`), so one residual serves both.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+FIELDS = ("sfx", "sfy", "ocx", "ocy", "sb", "dcx", "rx", "ry", "rz")
+_H = 1e-30  # complex step
+
+
+def _rotation(rx, ry, rz):
+    """``Rz Ry Rx`` (works on complex angles)."""
+    cx, sx, cy, sy, cz, sz = np.cos(rx), np.sin(rx), np.cos(ry), np.sin(ry), np.cos(rz), np.sin(rz)
+    one, zero = np.ones_like(cx), np.zeros_like(cx)
+    r_x = np.array([[one, zero, zero], [zero, cx, -sx], [zero, sx, cx]])
+    r_y = np.array([[cy, zero, sy], [zero, one, zero], [-sy, zero, cy]])
+    r_z = np.array([[cz, -sz, zero], [sz, cz, zero], [zero, zero, one]])
+    return r_z @ r_y @ r_x
+
+
+def image(p: np.ndarray, nominal: tuple, theta: np.ndarray) -> np.ndarray:
+    """(u, v, d) (N, 3) px of targets at ``p`` (N, 3) m seen by the true rig: nominal
+    ``(fx, fy, cx, cy, baseline)`` with the errors ``theta`` (9,) (:data:`FIELDS`)."""
+    fx, fy, cx, cy, b = nominal
+    sfx, sfy, ocx, ocy, sb, dcx, rx, ry, rz = theta
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    fxt, fyt = fx * (1 + sfx), fy * (1 + sfy)
+    u = fxt * x / z + cx + fx * ocx
+    v = fyt * y / z + cy + fy * ocy
+    rot = _rotation(rx, ry, rz)
+    w = p - np.stack([b * (1 + sb) * np.ones_like(x), 0 * x, 0 * x], axis=1)
+    pr = w @ rot  # R^T w per row
+    ur = fxt * pr[:, 0] / pr[:, 2] + cx + fx * ocx + fx * dcx
+    return np.stack([u, v, u - ur], axis=1)
+
+
+def from_image(uvd: np.ndarray, nominal: tuple) -> np.ndarray:
+    """Points (N, 3) m the head reports for image measurements ``uvd`` (N, 3) px, by its
+    nominal rig ``(fx, fy, cx, cy, baseline)``."""
+    fx, fy, cx, cy, b = nominal
+    z = fx * b / uvd[:, 2]
+    return np.stack([(uvd[:, 0] - cx) * z / fx, (uvd[:, 1] - cy) * z / fy, z], axis=1)
+
+
+def to_image(points: np.ndarray, nominal: tuple) -> np.ndarray:
+    """The inverse of :func:`from_image`: (u, v, d) px of reported points (N, 3) m."""
+    fx, fy, cx, cy, b = nominal
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    return np.stack([fx * x / z + cx, fy * y / z + cy, fx * b / z], axis=1)
+
+
+def measure(p: np.ndarray, nominal: tuple, theta: np.ndarray) -> np.ndarray:
+    """The points (N, 3) m the head reports for true target positions ``p`` (N, 3) m."""
+    return from_image(image(p, nominal, theta), nominal)
+
+
+def measure_jacobians(p: np.ndarray, nominal: tuple, theta: np.ndarray):
+    """(reported points (N, 3), d reported / d p (N, 3, 3), d reported / d theta (N, 3, 9)),
+    by complex steps (one evaluation per input, vectorised over the N targets)."""
+    p = np.asarray(p, dtype=float)
+    theta = np.asarray(theta, dtype=float)
+    y = measure(p, nominal, theta)
+    dp = np.empty((len(p), 3, 3))
+    for k in range(3):
+        pc = p.astype(complex)
+        pc[:, k] += 1j * _H
+        dp[:, :, k] = measure(pc, nominal, theta.astype(complex)).imag / _H
+    dt = np.empty((len(p), 3, len(FIELDS)))
+    for k in range(len(FIELDS)):
+        tc = theta.astype(complex)
+        tc[k] += 1j * _H
+        dt[:, :, k] = measure(p.astype(complex), nominal, tc).imag / _H
+    return y, dp, dt
