@@ -11,6 +11,11 @@ real Robonaut Unit A (or B, or any model file).
   kinematics: the fixture sphere on its handle, the hand and arm links, a floor, a table
   with clutter and distractor spheres of other sizes; depth with realistic stereo noise,
   or a textured stereo pair.
+* Its stereo head is, by default, *as built* (:mod:`viscal.sim.head`): the true rig differs
+  from the nominal one viscal is given (``camera``, ``rig``) by a factory calibration's
+  errors drawn from ``seed``, and depth comes from an SGBM-like matcher
+  (:meth:`StereoNoise.sgbm_like`). ``ideal_head=True`` gives the first simulator's head: the
+  nominal rig exact and 0.1 px of white disparity noise.
 * It can be put under external control (a scripted "teleoperation" trajectory) for
   passive collection, and can be told to stop answering after some frames (tests).
 
@@ -29,9 +34,11 @@ from viscal.errors import RobotError
 from viscal.kinematics.elements import DHJoint
 from viscal.kinematics.model import RobotModel
 from viscal.robots import load_robot
+from viscal.sim.head import AsBuiltHead, RigError, draw_rig_error
 from viscal.sim.scene import Box, Capsule, Plane, Scene, Sphere, StereoNoise, render_depth, \
     render_stereo_pair
 from viscal.sim.truth import as_built, drift_offsets
+from viscal.vision.ballfinder import DepthNoiseModel
 from viscal.vision.camera import PinholeCamera, StereoRig
 
 DEFAULT_CAMERA = PinholeCamera(640, 480, 525.0, 525.0, 319.5, 239.5, name="sim-left")
@@ -125,7 +132,8 @@ class SimRobot(RobotDriver):
                  camera: PinholeCamera = DEFAULT_CAMERA, baseline: float = DEFAULT_BASELINE,
                  noise: StereoNoise | None = None, stereo: bool = False,
                  surroundings: bool = True, time_scale: float = 0.0,
-                 fail_after_frames: int | None = None):
+                 fail_after_frames: int | None = None, ideal_head: bool = False,
+                 rig_error: RigError | None = None):
         self.nominal = load_robot(robot) if isinstance(robot, str) else robot
         self.seed = seed
         self.as_built = as_built(self.nominal, seed)
@@ -136,9 +144,16 @@ class SimRobot(RobotDriver):
         self.max_speed = float(max_speed)
         self.settle_time = float(settle_time)
         self.encoder_noise = float(encoder_noise)
-        self.camera = camera
+        self.camera = camera                  # the nominal camera: what viscal is given
         self.rig = StereoRig(camera, baseline)
-        self.noise = noise if noise is not None else StereoNoise(baseline=baseline)
+        self.ideal_head = bool(ideal_head)
+        if rig_error is None:
+            rig_error = RigError() if ideal_head else draw_rig_error(seed)
+        self.head = AsBuiltHead(self.rig, rig_error)
+        if noise is None:
+            noise = (StereoNoise(baseline=baseline) if ideal_head
+                     else StereoNoise.sgbm_like(baseline))
+        self.noise = noise
         self.stereo = stereo
         self.time_scale = float(time_scale)
         self.fail_after_frames = fail_after_frames
@@ -152,6 +167,12 @@ class SimRobot(RobotDriver):
         q_home = self.limits.mean(axis=1)
         self._motion = Motion(q_home, q_home, 0.0, 0.0)
         self._teleop: list[Motion] | None = None
+
+    @property
+    def depth_noise(self) -> DepthNoiseModel:
+        """The BallFinder's noise model for this head's depth (the matcher's per-pixel
+        disparity noise, its correlation, and the common-mode term; see docs/vision.md)."""
+        return DepthNoiseModel.from_stereo_noise(self.camera.fx, self.noise)
 
     # ----- power and clock -------------------------------------------------------------
     def power_cycle(self, day: int) -> None:
@@ -229,10 +250,11 @@ class SimRobot(RobotDriver):
         t0 = time.perf_counter()
         scene = self.scene()
         if self.stereo:
-            left, right, truth = render_stereo_pair(scene, self.rig, self._rng)
+            left, right, truth = render_stereo_pair(scene, self.rig, self._rng, head=self.head)
             frame = Frame(self._t, None, left, right, source=f"sim frame {self.frames}")
         else:
-            depth, truth = render_depth(scene, self.camera, self._rng, self.noise)
+            depth, truth = render_depth(scene, self.camera, self._rng, self.noise,
+                                        head=self.head)
             frame = Frame(self._t, depth, source=f"sim frame {self.frames}")
         frame.truth = {"fixture_center": scene.fixture_center.copy(),
                        "fixture_pixels": truth.fixture_pixels}

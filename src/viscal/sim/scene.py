@@ -431,7 +431,16 @@ class StereoNoise:
     * ``holes`` (Poisson mean) random round holes of radius ``hole_radius_px`` (px) and an
       isolated-pixel dropout rate ``speckle``;
     * depth outside ``[min_depth, max_depth]`` is lost; ``quantum_px`` quantises disparity
-      (SGBM's 1/16 px; 0 = off).
+      (SGBM's 1/16 px; 0 = off);
+    * what an area matcher (SGBM, block matching) does besides noise: it estimates a
+      window-averaged disparity (``window_px``: box of that size, within surfaces, which
+      biases curved surfaces such as the fixture), fattens foreground surfaces into the
+      background by ``fattening_px`` at depth edges, pulls sub-pixel estimates towards
+      integers by up to ``pixel_lock_px`` (``d - a sin(2 pi d)``), and its error grows with
+      the rows' vertical misalignment (an extra ``misalignment_gain`` px of noise per px).
+
+    ``StereoNoise()`` is the white-noise head of the first simulator; :meth:`sgbm_like` the
+    realistic one (measured against OpenCV's SGBM in ``bench/vision/head.py``).
     """
 
     baseline: float = 0.07
@@ -449,6 +458,10 @@ class StereoNoise:
     min_depth: float = 0.2
     max_depth: float = 8.0
     quantum_px: float = 0.0
+    window_px: int = 0
+    fattening_px: int = 0
+    pixel_lock_px: float = 0.0
+    misalignment_gain: float = 0.0
 
     def sigma_z(self, z, fx: float):
         """First-order depth noise (m) at depth ``z`` for focal length ``fx`` (px)."""
@@ -459,6 +472,16 @@ class StereoNoise:
         """Only white disparity noise: no dropouts, holes, mixed pixels or occlusion shadows."""
         return cls(baseline=baseline, disparity_sigma=disparity_sigma, stereo_occlusion=False,
                    edge_dropout=0.0, flying_pixels=0.0, holes=0.0, speckle=0.0)
+
+    @classmethod
+    def sgbm_like(cls, baseline: float = 0.07) -> "StereoNoise":
+        """A semi-global / area matcher as OpenCV's SGBM behaves on textured surfaces (block
+        5, 1/16 px): 0.2 px of disparity noise, half of its variance correlated over 2 px
+        (the matching window), a 5 px window average, 2 px of edge fattening, 0.1 px of
+        pixel-locking, 1/16 px steps; ``bench/vision/head.py`` compares it with SGBM."""
+        return cls(baseline=baseline, disparity_sigma=0.2, correlated_fraction=0.5,
+                   correlation_px=2.0, quantum_px=1.0 / 16, window_px=5, fattening_px=2,
+                   pixel_lock_px=0.1, misalignment_gain=0.3)
 
 
 @dataclass
@@ -479,15 +502,48 @@ class RenderTruth:
         return self.fixture_pixels / n if n else 0.0
 
 
+def _matcher(d: np.ndarray, hit: np.ndarray, noise: StereoNoise) -> tuple[np.ndarray, np.ndarray]:
+    """The noise-free part of an area matcher: window average within surfaces, then
+    foreground fattening at depth edges. ``d``: disparity (px, 0 where ``~hit``)."""
+    import cv2
+
+    if noise.window_px > 1:
+        k = int(noise.window_px)
+        ker = np.ones((k, k), np.uint8)
+        d32 = d.astype(np.float32)
+        hi = cv2.dilate(d32, ker)
+        lo = cv2.erode(np.where(hit, d32, np.float32(1e6)), ker)
+        flat = hit & (hi - lo <= noise.jump_px)      # the window sees one surface
+        avg = cv2.boxFilter(d32, -1, (k, k), normalize=True, borderType=cv2.BORDER_REPLICATE)
+        d = np.where(flat, avg.astype(np.float64), d)
+    if noise.fattening_px > 0:
+        k = 2 * int(noise.fattening_px) + 1
+        fg = cv2.dilate(d.astype(np.float32), np.ones((k, k), np.uint8)).astype(np.float64)
+        fat = fg - np.where(hit, d, 0.0) > noise.jump_px
+        d = np.where(fat, fg, d)
+        hit = hit | fat
+    return d, hit
+
+
 def _apply_noise(z: np.ndarray, camera: PinholeCamera, noise: StereoNoise,
-                 rng: np.random.Generator) -> np.ndarray:
+                 rng: np.random.Generator, disparity: np.ndarray | None = None,
+                 fB_out: float | None = None,
+                 misalignment: np.ndarray | None = None) -> np.ndarray:
+    """Depth as the stereo pipeline measures it. By default the rig is ideal: disparity
+    ``fB / z`` with ``fB = fx * baseline``; an as-built head passes the disparity its true
+    cameras produce (``disparity``, px), the nominal ``fB_out`` that turns it back into depth
+    and the rows' vertical ``misalignment`` (px)."""
     import cv2
 
     H, W = z.shape
     fB = camera.fx * noise.baseline
     hit = np.isfinite(z)
-    with np.errstate(divide="ignore"):
-        d = np.where(hit, fB / z, 0.0)
+    if disparity is None:
+        with np.errstate(divide="ignore"):
+            d = np.where(hit, fB / z, 0.0)
+    else:
+        d = np.where(hit, disparity, 0.0)
+        fB = float(fB_out)
     out = np.full((H, W), np.nan)
     lost = ~hit
     if noise.stereo_occlusion:
@@ -508,6 +564,11 @@ def _apply_noise(z: np.ndarray, camera: PinholeCamera, noise: StereoNoise,
     if noise.edge_px > 1:
         k = 2 * noise.edge_px - 1
         jump = cv2.dilate(jump.astype(np.uint8), np.ones((k, k), np.uint8)).astype(bool)
+    # what the matcher makes of the true disparity (after the edges are found on it)
+    d, hit_m = _matcher(d, hit, noise)
+    if hit_m is not hit:
+        lost = lost & ~(hit_m & ~hit)                  # fattened pixels have (wrong) data
+        hit = hit_m
     # disparity noise
     n = rng.standard_normal((H, W))
     rho = float(np.clip(noise.correlated_fraction, 0.0, 1.0))
@@ -516,7 +577,12 @@ def _apply_noise(z: np.ndarray, camera: PinholeCamera, noise: StereoNoise,
         c = cv2.GaussianBlur(c, (0, 0), noise.correlation_px, borderType=cv2.BORDER_REFLECT)
         c = c / max(float(c.std()), 1e-12)
         n = math.sqrt(1 - rho) * n + math.sqrt(rho) * c
-    dn = d + noise.disparity_sigma * n
+    sig = noise.disparity_sigma
+    if misalignment is not None and noise.misalignment_gain > 0:
+        sig = np.sqrt(sig ** 2 + (noise.misalignment_gain * np.nan_to_num(misalignment)) ** 2)
+    dn = d + sig * n
+    if noise.pixel_lock_px > 0:
+        dn = dn - noise.pixel_lock_px * np.sin(2 * math.pi * dn)
     if noise.quantum_px > 0:
         dn = np.round(dn / noise.quantum_px) * noise.quantum_px
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -560,22 +626,46 @@ def _check_rng(rng) -> np.random.Generator:
 
 
 def render_depth(scene: Scene, camera: PinholeCamera, rng: np.random.Generator,
-                 noise: StereoNoise | None = StereoNoise()) -> tuple[np.ndarray, RenderTruth]:
+                 noise: StereoNoise | None = StereoNoise(), *,
+                 head=None) -> tuple[np.ndarray, RenderTruth]:
     """Render the depth map (m, float32, NaN = no data) the camera sees, with ground truth.
 
     ``noise=None`` gives the exact depth. The same ``rng`` state gives the same frame.
+    ``head`` (a :class:`viscal.sim.head.AsBuiltHead` whose nominal camera is ``camera``):
+    the rays are those of the head's *true* left camera, the disparity that of its true
+    right camera, and depth is computed with the nominal rig, as a real head measures (the
+    truth's ``depth`` stays the exact depth along the true rays).
     """
     _check_rng(rng)
     solids = scene.solids()
     origin = np.zeros(3)
-    z, label, _index, _ = _cast(solids, camera, origin)
+    cast_cam = camera
+    if head is not None:
+        if head.nominal.left != camera:
+            raise VisionError("render_depth: the head's nominal camera is not the camera given")
+        cast_cam = head.left
+    z, label, _index, _ = _cast(solids, cast_cam, origin)
     exact = np.where(np.isfinite(z), z, np.nan)
-    alone, _, _, _ = _cast([(FIXTURE, scene.fixture)], camera, origin)
+    alone, _, _, _ = _cast([(FIXTURE, scene.fixture)], cast_cam, origin)
     unocc = int(np.isfinite(alone).sum())
+    disparity = misalign = fB_out = None
+    if head is not None and not head.ideal:
+        rays = cast_cam.pixel_rays()
+        pts = np.concatenate([rays * np.nan_to_num(exact)[..., None],
+                              np.nan_to_num(exact)[..., None]], axis=-1)
+        v, u = np.mgrid[0:camera.height, 0:camera.width]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            disparity, misalign = head.true_disparity(pts, u, v)
+        disparity = np.where(np.isfinite(exact), disparity, 0.0)
+        fB_out = head.nominal.fB
     if noise is None:
-        depth = exact.copy()
+        if disparity is None:
+            depth = exact.copy()
+        else:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                depth = np.where(np.isfinite(exact) & (disparity > 0), fB_out / disparity, np.nan)
     else:
-        depth = _apply_noise(exact, camera, noise, rng)
+        depth = _apply_noise(exact, camera, noise, rng, disparity, fB_out, misalign)
     depth = depth.astype(np.float32)
     truth = RenderTruth(exact.astype(np.float32), label, scene.fixture_center.copy(),
                         scene.fixture_radius,
@@ -630,7 +720,9 @@ def solid_texture(points: np.ndarray, salt: int = 0,
 _ALBEDO = {NONE: 0.0, FIXTURE: 0.85, HAND: 0.6, FLOOR: 0.5, CLUTTER: 0.7, DISTRACTOR: 0.8}
 
 
-def _shade(camera, solids, origin, texture_salt, ambient):
+def _shade(camera, solids, origin, texture_salt, ambient, to_eye=None):
+    """Shaded image of ``solids`` from ``camera`` at ``origin``; ``to_eye`` ``(R, t)`` maps
+    the solids' frame to the eye frame, where the texture lives (both views see one albedo)."""
     z, label, index, normals = _cast(solids, camera, origin, want_normals=True)
     H, W = z.shape
     rays = camera.pixel_rays()
@@ -640,7 +732,8 @@ def _shade(camera, solids, origin, texture_salt, ambient):
     pts = D * np.where(hit, z, 0.0)[..., None] + origin
     lam = np.clip(-(normals * Dn).sum(-1), 0.0, 1.0)  # a light at the camera
     tex = np.zeros((H, W))
-    tex[hit] = solid_texture(pts[hit], texture_salt)
+    p_tex = pts[hit] if to_eye is None else pts[hit] @ to_eye[0].T + to_eye[1]
+    tex[hit] = solid_texture(p_tex, texture_salt)
     albedo = np.vectorize(_ALBEDO.get, otypes=[float])(np.arange(6))[label]
     tex = np.clip(0.5 + 2.5 * (tex - 0.5), 0.0, 1.0)       # octave averaging lowers contrast
     img = albedo * (0.2 + 0.8 * tex) * (ambient + (1 - ambient) * lam)
@@ -649,18 +742,33 @@ def _shade(camera, solids, origin, texture_salt, ambient):
 
 def render_stereo_pair(scene: Scene, rig: StereoRig, rng: np.random.Generator, *,
                        image_noise: float = 2.0, ambient: float = 0.3,
-                       texture_salt: int = 0) -> tuple[np.ndarray, np.ndarray, RenderTruth]:
+                       texture_salt: int = 0,
+                       head=None) -> tuple[np.ndarray, np.ndarray, RenderTruth]:
     """A textured, rectified stereo pair ``(left, right)`` (``uint8``, H×W) and the truth of
     the left view (its exact depth; ``fixture_pixels`` counts exact fixture pixels).
 
     Surfaces carry a solid texture, Lambert shading with a light at the cameras, and Gaussian
     sensor noise of ``image_noise`` grey levels drawn from ``rng`` independently per image.
+    ``head`` (a :class:`viscal.sim.head.AsBuiltHead` whose nominal rig is ``rig``): the
+    images are those of its true cameras (true intrinsics, baseline and right-camera
+    rotation), so a pair rectified with the nominal rig is slightly off, as on a real head.
     """
     _check_rng(rng)
     cam = rig.left
     solids = scene.solids()
-    left, zl = _shade(cam, solids, np.zeros(3), texture_salt, ambient)
-    right, _ = _shade(cam, solids, np.array([rig.baseline, 0.0, 0.0]), texture_salt, ambient)
+    if head is None or head.ideal:
+        left, zl = _shade(cam, solids, np.zeros(3), texture_salt, ambient)
+        right, _ = _shade(cam, solids, np.array([rig.baseline, 0.0, 0.0]), texture_salt, ambient)
+    else:
+        if head.nominal.left != cam:
+            raise VisionError("render_stereo_pair: the head's nominal rig is not the rig given")
+        cam = head.left
+        left, zl = _shade(cam, solids, np.zeros(3), texture_salt, ambient)
+        Rr, C = head.right_rotation, np.array([head.baseline, 0.0, 0.0])
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = Rr.T, -Rr.T @ C           # eye frame -> right camera frame
+        right, _ = _shade(head.right, scene.transformed(T).solids(), np.zeros(3),
+                          texture_salt, ambient, to_eye=(Rr, C))
     out = []
     for img in (left, right):
         g = 255.0 * img + image_noise * rng.standard_normal(img.shape)

@@ -53,19 +53,55 @@ REASONS = {
 
 @dataclass(frozen=True)
 class DepthNoiseModel:
-    """Expected depth noise: ``sigma_z(z) = max(sigma_min, sigma_1m * z^2)`` (m)."""
+    """Expected depth noise: ``sigma_z(z) = max(sigma_min, sigma_1m * z^2)`` (m) per pixel.
+
+    For the centre's covariance (:attr:`BallResult.center_cov`): ``correlation_gain`` is the
+    factor by which spatially correlated noise inflates the variance of a fit that treats
+    pixels as independent (1 = white noise; for a share ``rho`` of the variance correlated by
+    a Gaussian blur of ``s`` px it is ``1 - rho + rho 4 pi s^2``, the area of the noise's
+    correlation function in pixels), and ``common_1m`` (m at 1 m, also ``* z^2``) the standard
+    deviation of a depth error common to the whole fixture, along its viewing ray (a
+    matcher's disparity error that does not average out over the fixture: pixel-locking,
+    window bias; ``sigma_dc / (fx B)`` for ``sigma_dc`` px of it).
+    """
 
     sigma_1m: float = 0.0027
     sigma_min: float = 0.0005
+    correlation_gain: float = 1.0
+    common_1m: float = 0.0
 
     def sigma(self, z):
         return np.maximum(self.sigma_min, self.sigma_1m * np.square(z))
 
+    def common_sigma(self, z):
+        """Standard deviation (m) of the common-mode depth error at depth ``z`` (m)."""
+        return self.common_1m * np.square(z)
+
     @classmethod
     def from_stereo(cls, fx: float, baseline: float, disparity_sigma: float = 0.1,
-                    sigma_min: float = 0.0005) -> "DepthNoiseModel":
-        """``sigma_1m = sigma_d / (fx B)``: disparity noise ``sigma_d`` px, baseline ``B`` m."""
-        return cls(disparity_sigma / (fx * baseline), sigma_min)
+                    sigma_min: float = 0.0005, *, correlated_fraction: float = 0.0,
+                    correlation_px: float = 0.0,
+                    common_px: float = 0.0) -> "DepthNoiseModel":
+        """``sigma_1m = sigma_d / (fx B)``: disparity noise ``sigma_d`` px, baseline ``B`` m;
+        a share ``correlated_fraction`` of its variance correlated over ``correlation_px``
+        (Gaussian), and ``common_px`` px of disparity error common to the fixture."""
+        rho = float(np.clip(correlated_fraction, 0.0, 1.0))
+        gain = 1.0 - rho + rho * max(4.0 * math.pi * correlation_px ** 2, 1.0)
+        fB = fx * baseline
+        return cls(disparity_sigma / fB, sigma_min, gain, common_px / fB)
+
+    @classmethod
+    def from_stereo_noise(cls, fx: float, noise: Any) -> "DepthNoiseModel":
+        """The model that matches a simulated head's :class:`viscal.sim.scene.StereoNoise`
+        (its pixel-locking counts as common-mode error: ``COMMON_PER_LOCK`` of its
+        amplitude, measured in ``bench/vision/head.py``)."""
+        return cls.from_stereo(fx, noise.baseline, noise.disparity_sigma,
+                               correlated_fraction=noise.correlated_fraction,
+                               correlation_px=noise.correlation_px,
+                               common_px=COMMON_PER_LOCK * noise.pixel_lock_px)
+
+
+COMMON_PER_LOCK = 0.5   # common-mode disparity sigma per px of pixel-locking amplitude
 
 
 @dataclass(frozen=True)
@@ -679,10 +715,7 @@ class BallFinder:
         Wi = w[inl]
         A = J.T @ (J * Wi[:, None])
         s2 = float(np.mean(u[inl] ** 2))
-        try:
-            cov = np.linalg.inv(A) * s2
-        except np.linalg.LinAlgError:
-            cov = np.full((3, 3), np.nan)
+        cov = self._center_cov(A, s2, c)
         rms = float(np.sqrt(np.mean(e[inl] ** 2)))
         if np.sqrt(s2) <= P.max_noise_ratio:
             pin, win_ = cand[inl], Wi
@@ -696,6 +729,23 @@ class BallFinder:
         return {"center": c, "n": nin, "rms": rms, "scale": float(np.sqrt(s2)), "cov": cov,
                 "iterations": it, "converged": converged, "radius_fit": rf, "radius_sigma": rs,
                 "shift": float(np.linalg.norm(c - c0)), "inliers": cand[inl]}
+
+    def _center_cov(self, A: np.ndarray, s2: float, c: np.ndarray) -> np.ndarray:
+        """Covariance (3x3, m^2, eye frame) of the fitted centre ``c``: the known-radius
+        fit's ``s2 (J' W J)^-1`` (normal equations scaled by the residuals) times the noise
+        model's ``correlation_gain``, plus the common-mode depth error along the viewing ray,
+        ``sigma_c(z)^2 r r'`` with ``r = c / |c|`` (the fit cannot see it: it moves all points
+        together)."""
+        noise = self.params.noise
+        try:
+            cov = np.linalg.inv(A) * s2 * noise.correlation_gain
+        except np.linalg.LinAlgError:
+            return np.full((3, 3), np.nan)
+        if noise.common_1m > 0:
+            ray = c / np.linalg.norm(c)
+            sz = float(noise.common_sigma(c[2])) * float(np.linalg.norm(c)) / float(c[2])
+            cov = cov + sz * sz * np.outer(ray, ray)
+        return cov
 
     def _free_radius(self, pts: np.ndarray, c0: np.ndarray,
                      w: np.ndarray) -> tuple[float, float]:
