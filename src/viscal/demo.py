@@ -73,15 +73,18 @@ class _Kinematic:
 class _Visual:
     """Sets from active collection on the simulated robot (rendered depth + BallFinder)."""
 
-    def __init__(self, seed: int, quiet: bool):
+    def __init__(self, seed: int, quiet: bool, ideal_head: bool = False):
         from viscal.sim.robot import SimRobot
         from viscal.vision.ballfinder import BallFinder
-        self.robot = SimRobot("robonaut-a", seed=seed, day=0)
+        self.robot = SimRobot("robonaut-a", seed=seed, day=0, ideal_head=ideal_head)
         self.finder = BallFinder(self.robot.camera, self.robot.nominal.fixture.radius,
-                                 seed_error=0.25)
+                                 seed_error=0.25, noise=self.robot.depth_noise)
         self.seed, self.quiet = seed, quiet
         self.seconds: dict[str, float] = {}
-        self.note = "rendered depth (stereo noise model) + BallFinder"
+        self.note = ("rendered depth + BallFinder; ideal stereo head (exact rig, 0.1 px white "
+                     "disparity noise)" if ideal_head else
+                     "rendered depth + BallFinder; as-built stereo head (rig errors of a "
+                     "factory calibration, SGBM-like matcher)")
         self.floor = None
 
     def set(self, day: int, n: int | None, sample_seed: int, path: Path, model, label: str):
@@ -111,6 +114,25 @@ class _Visual:
 
     def breakdown(self) -> str:
         return "; ".join(f"{k} {v:.1f} s" for k, v in self.seconds.items())
+
+    def head_note(self) -> str:
+        """What the simulated head adds to every measurement (docs/vision.md)."""
+        r = self.robot
+        if r.ideal_head:
+            return ("  The head is ideal (--ideal-head): its rig is exactly the nominal one and its\n"
+                    "  disparity noise 0.1 px, white: the visual errors are sub-millimetre.")
+        e = r.head.error
+        rot = math.degrees(float(np.linalg.norm(e.right_rotation)))
+        return ("  The stereo head is as built: its true rig differs from the nominal calibration\n"
+                f"  viscal uses (focal {100 * e.focal:+.2f} %, principal point "
+                f"({e.principal[0]:+.1f}, {e.principal[1]:+.1f}) px, baseline "
+                f"{100 * e.baseline:+.2f} %, right camera\n"
+                f"  ({e.right_principal[0]:+.2f}, {e.right_principal[1]:+.2f}) px and rotated "
+                f"{rot:.3f} deg), so every depth carries a systematic error growing\n"
+                "  as z^2 that no kinematic parameter fully absorbs; its matcher adds 0.2 px of "
+                "partly\n  correlated disparity noise, window bias and pixel-locking. These, "
+                "not the fit, make the\n  floor and the after-calibration errors; --ideal-head "
+                "removes them.")
 
 
 def _err(model, cs) -> dict:
@@ -146,7 +168,8 @@ def run_demo(args) -> int:
     t0 = time.perf_counter()
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    src = _Kinematic(args.seed, args.noise) if args.kinematic else _Visual(args.seed, args.quiet)
+    src = (_Kinematic(args.seed, args.noise) if args.kinematic
+           else _Visual(args.seed, args.quiet, getattr(args, "ideal_head", False)))
     nominal = load_robot("robonaut-a")
     print(f"viscal demo: simulated Robonaut Unit A (as-built seed {args.seed}); measurements: "
           f"{src.note}." + (f" Noise floor of the mean distance √(8/π)·σ = {src.floor * 100:.2f} cm."
@@ -219,6 +242,8 @@ def run_demo(args) -> int:
         f"  held-out / floor: full {ratio(full.model, src.truth(0), test0):.3f}, complete "
         f"{ratio(complete.model, src.truth(0), test0):.3f}, daily (IV-C) "
         f"{ratio(split.model, src.truth(1), second):.3f}")
+    if hasattr(src, "head_note"):
+        lines.append(src.head_note())
     seconds = time.perf_counter() - t0
     if src.breakdown():
         lines.append(f"\nCollection time: {src.breakdown()}")
@@ -227,6 +252,8 @@ def run_demo(args) -> int:
     atomic_write_text(out / "summary.txt", "\n".join(lines) + "\n")
     atomic_write_text(out / "results.json", json.dumps(
         {"measurements": src.note, "seed": args.seed, "experiments": results,
+         "head": (None if not hasattr(src, "robot") else
+                  {"ideal": src.robot.ideal_head, "rig_error": src.robot.head.error.as_dict()}),
          "summary": [{"experiment": l, "viscal_m": v, "paper_cm": p} for l, v, p in rows],
          "seconds": seconds}, indent=2))
     return 0

@@ -19,5 +19,8 @@ def register(sub) -> None:
                    help="measure with the kinematic simulator (Gaussian noise) instead of vision")
     p.add_argument("--noise", type=float, default=0.01,
                    help="--kinematic: measurement noise, m per axis")
+    p.add_argument("--ideal-head", action="store_true",
+                   help="an ideal stereo head (exact nominal rig, 0.1 px white disparity noise) "
+                        "instead of the as-built one")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run_demo)

@@ -41,9 +41,10 @@ def _seed_model(args, driver):
 
 
 def _finder(driver, model, args):
-    from viscal.vision.ballfinder import BallFinder
+    from viscal.vision.ballfinder import BallFinder, driver_noise
 
-    return BallFinder(driver.camera, model.fixture.radius, seed_error=args.seed_error)
+    return BallFinder(driver.camera, model.fixture.radius, seed_error=args.seed_error,
+                      noise=driver_noise(driver))
 
 
 def _interrupted(path: str, n: int, why: str) -> int:
@@ -56,7 +57,8 @@ def run_collect(args) -> int:
     from viscal.capture.active import collect, terminal_progress
     from viscal.capture.configs import read_configs
 
-    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after)
+    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after,
+                        ideal_head=args.ideal_head)
     model = _seed_model(args, driver)
     q_model, meta = read_configs(args.configs, driver.joint_names)
     done = {"n": 0}
@@ -88,7 +90,8 @@ def run_observe(args) -> int:
 
     from viscal.capture.passive import observe
 
-    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after)
+    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after,
+                        ideal_head=args.ideal_head)
     model = _seed_model(args, driver)
     if hasattr(driver, "start_teleop"):
         # the simulator's stand-in for a teleoperator: random visible poses with pauses
@@ -130,7 +133,7 @@ def run_observe(args) -> int:
 def run_remeasure(args) -> int:
     from viscal.capture.active import remeasure
 
-    driver = open_robot(args.robot, args.sim_seed, args.day)
+    driver = open_robot(args.robot, args.sim_seed, args.day, ideal_head=args.ideal_head)
     model = _seed_model(args, driver)
     res = remeasure(driver, model, args.data, args.index, _finder(driver, model, args))
     state = "valid" if res.valid else f"invalid ({res.reason})"
@@ -201,6 +204,9 @@ def _robot_args(p):
     p.add_argument("--initial", help="model file that seeds the BallFinder (e.g. a calibration)")
     p.add_argument("--sim-seed", type=int, default=0, help="simulator: the as-built robot")
     p.add_argument("--day", type=int, default=0, help="simulator: the power cycle")
+    p.add_argument("--ideal-head", action="store_true",
+                   help="simulator: the ideal stereo head (its rig exactly the nominal one, "
+                        "0.1 px white disparity noise) instead of the as-built one")
     p.add_argument("--seed-error", type=float, default=0.25,
                    help="largest expected error of the model's prediction, m (BallFinder search)")
 

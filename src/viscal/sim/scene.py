@@ -476,11 +476,12 @@ class StereoNoise:
     @classmethod
     def sgbm_like(cls, baseline: float = 0.07) -> "StereoNoise":
         """A semi-global / area matcher as OpenCV's SGBM behaves on textured surfaces (block
-        5, 1/16 px): 0.2 px of disparity noise, half of its variance correlated over 2 px
-        (the matching window), a 5 px window average, 2 px of edge fattening, 0.1 px of
-        pixel-locking, 1/16 px steps; ``bench/vision/head.py`` compares it with SGBM."""
-        return cls(baseline=baseline, disparity_sigma=0.2, correlated_fraction=0.5,
-                   correlation_px=2.0, quantum_px=1.0 / 16, window_px=5, fattening_px=2,
+        5, 1/16 px): 0.17 px of disparity noise, 70 % of its variance correlated over 4.5 px
+        (the matching window and the semi-global smoothing), a 5 px window average, 2 px of
+        edge fattening, 0.1 px of pixel-locking, 1/16 px steps. ``bench/vision/head.py``
+        compares it with SGBM on rendered pairs (disparity sigma and centre errors)."""
+        return cls(baseline=baseline, disparity_sigma=0.17, correlated_fraction=0.7,
+                   correlation_px=4.5, quantum_px=1.0 / 16, window_px=5, fattening_px=2,
                    pixel_lock_px=0.1, misalignment_gain=0.3)
 
 
@@ -593,11 +594,12 @@ def _apply_noise(z: np.ndarray, camera: PinholeCamera, noise: StereoNoise,
         drop = jump & (r < noise.edge_dropout)
         lost |= drop
         if noise.flying_pixels > 0:
-            fly = jump & ~drop & (rng.random((H, W)) < noise.flying_pixels) & hit
+            surf = np.isfinite(z)                       # pixels on a surface (not fattened)
+            fly = jump & ~drop & (rng.random((H, W)) < noise.flying_pixels) & surf
             if fly.any():
-                zf = np.where(hit, z, 1e3).astype(np.float32)
+                zf = np.where(surf, z, 1e3).astype(np.float32)
                 lo = cv2.erode(zf, np.ones((3, 3), np.uint8))
-                hi = cv2.dilate(np.where(hit, z, 0).astype(np.float32), np.ones((3, 3), np.uint8))
+                hi = cv2.dilate(np.where(surf, z, 0).astype(np.float32), np.ones((3, 3), np.uint8))
                 a = rng.random((H, W))
                 mixed = lo + a * (hi - lo)
                 zn = np.where(fly, mixed, zn)

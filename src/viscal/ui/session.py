@@ -30,7 +30,7 @@ from viscal.dataset import SetWriter, read_set, utc_session_label, write_set
 from viscal.errors import DataError, RobotError, ViscalError
 from viscal.kinematics.model import RobotModel
 from viscal.ui.render import Overlay, depth_to_bgr, encode_jpeg, preview_camera, split_view
-from viscal.vision.ballfinder import BallFinder, BallResult
+from viscal.vision.ballfinder import BallFinder, BallResult, driver_noise
 
 MOVED = 2e-3  # rad: a joint change beyond this makes an older measurement stale
 RNG_SEED = 12345  # the live renders' noise: one generator per use, from (seed, counter)
@@ -118,7 +118,7 @@ class Session:
         self.updated_note = "no calibration in this session yet: the updated calibration is the previous one"
         self.robot = _Locked(self.driver, self.lock)
         self.finder = BallFinder(self.driver.camera, self.previous.fixture.radius,
-                                 seed_error=self.seed_error)
+                                 seed_error=self.seed_error, noise=driver_noise(self.driver))
         self.preview = preview_camera(self.driver.camera, self.live_scale)
         self.simulated = hasattr(self.driver, "scene") and hasattr(self.driver, "noise")
         self.detection: Detection | None = None

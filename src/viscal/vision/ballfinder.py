@@ -36,7 +36,7 @@ import numpy as np
 from viscal.errors import VisionError
 from viscal.vision.camera import PinholeCamera
 
-__all__ = ["DepthNoiseModel", "BallFinderParams", "BallResult", "HoughDebug", "BallFinder",
+__all__ = ["DepthNoiseModel", "driver_noise", "BallFinderParams", "BallResult", "HoughDebug", "BallFinder",
            "find_ball", "REASONS"]
 
 REASONS = {
@@ -102,6 +102,13 @@ class DepthNoiseModel:
 
 
 COMMON_PER_LOCK = 0.5   # common-mode disparity sigma per px of pixel-locking amplitude
+
+
+def driver_noise(driver: Any) -> DepthNoiseModel:
+    """The depth noise model a robot driver declares for its camera (``depth_noise``, e.g.
+    the simulated head's), else the default."""
+    noise = getattr(driver, "depth_noise", None)
+    return noise if isinstance(noise, DepthNoiseModel) else DepthNoiseModel()
 
 
 @dataclass(frozen=True)
