@@ -66,10 +66,24 @@ def test_frames_are_reproducible_and_show_the_true_fixture(configs):
         r.wait_settled()
     fa, fb = a.grab_frame(), b.grab_frame()
     np.testing.assert_array_equal(fa.depth, fb.depth)
-    res = BallFinder(a.camera, a.nominal.fixture.radius, seed_error=0.25).find(
-        fa.depth, a.nominal.predict(configs[1]).points[0])
+    res = BallFinder(a.camera, a.nominal.fixture.radius, seed_error=0.25,
+                     noise=a.depth_noise).find(fa.depth, a.nominal.predict(configs[1]).points[0])
     assert res.valid, res.detail
-    assert np.linalg.norm(res.center - fa.truth["fixture_center"]) < 0.003
+    true_c = fa.truth["fixture_center"]
+    # the as-built head measures the fixture where its rig error puts it, not at the truth
+    rig = a.head.depth_error(true_c[None])[0]
+    assert np.linalg.norm(rig) > 0.002
+    assert np.linalg.norm(res.center - (true_c + rig)) < 0.002
+    assert np.linalg.norm(res.center - true_c) > np.linalg.norm(res.center - (true_c + rig))
+    # the ideal head measures the truth itself
+    c = SimRobot(seed=2, ideal_head=True)
+    c.command(configs[1])
+    c.wait_settled()
+    fc = c.grab_frame()
+    res = BallFinder(c.camera, c.nominal.fixture.radius, seed_error=0.25).find(
+        fc.depth, c.nominal.predict(configs[1]).points[0])
+    assert res.valid, res.detail
+    assert np.linalg.norm(res.center - fc.truth["fixture_center"]) < 0.001
 
 
 def test_generated_configs_keep_the_fixture_visible(configs):
@@ -90,7 +104,7 @@ def test_collection_survives_a_fault_and_resumes_without_loss(tmp_path, configs)
     path = tmp_path / "set.csv"
     model = load_robot("robonaut-a")
     r = SimRobot(fail_after_frames=3)
-    finder = BallFinder(r.camera, model.fixture.radius, seed_error=0.25)
+    finder = BallFinder(r.camera, model.fixture.radius, seed_error=0.25, noise=r.depth_noise)
     with pytest.raises(RobotError, match="stopped answering"):
         collect(r, model, configs, str(path), finder)
     assert len(read_set(path)) == 3
@@ -115,7 +129,8 @@ def test_passive_observation_logs_still_poses_once(tmp_path, configs):
     r = SimRobot()
     duration = r.start_teleop(np.vstack([configs[:4], configs[1:2]]), speed=0.5, dwell=3.0)
     st = observe(r, model, str(tmp_path / "p.csv"),
-                 BallFinder(r.camera, model.fixture.radius, seed_error=0.25), duration + 1.0)
+                 BallFinder(r.camera, model.fixture.radius, seed_error=0.25,
+                            noise=r.depth_noise), duration + 1.0)
     cs = read_set(tmp_path / "p.csv", model.joint_names)
     assert len(cs) == 4 and st.skipped_near == 1          # the revisited pose is skipped
     np.testing.assert_allclose(cs.joints, configs[:4], atol=2e-3)
@@ -171,7 +186,8 @@ def test_resume_refuses_another_configuration_list(tmp_path, configs):
     from viscal.errors import DataError
     path = tmp_path / "set.csv"
     model = load_robot("robonaut-a")
-    finder = BallFinder(SimRobot().camera, model.fixture.radius, seed_error=0.25)
+    finder = BallFinder(SimRobot().camera, model.fixture.radius, seed_error=0.25,
+                        noise=SimRobot().depth_noise)
     with pytest.raises(RobotError):
         collect(SimRobot(fail_after_frames=2), model, configs, str(path), finder)
     with pytest.raises(DataError, match="other configurations"):

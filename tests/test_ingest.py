@@ -30,7 +30,9 @@ def recorded(tmp_path_factory):
     d = tmp_path_factory.mktemp("bags")
     out = {}
     for name, ros1, cloud in (("ros2-depth", False, False), ("ros1-cloud.bag", True, True)):
-        robot = SimRobot(seed=4)
+        # the ideal head: ingestion's finder assumes the default depth noise, and the test
+        # checks each measurement against the truth at 5 mm (the as-built rig is off by more)
+        robot = SimRobot(seed=4, ideal_head=True)
         record_bag(robot, configs, d / name, ros1=ros1, cloud=cloud, frame_rate=1.0, dwell=2.5)
         out[name] = (d / name, robot)
     return model, configs, out

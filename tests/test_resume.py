@@ -34,7 +34,8 @@ def configs(model):
 
 
 def _finder(model):
-    return BallFinder(SimRobot().camera, model.fixture.radius, seed_error=0.25)
+    return BallFinder(SimRobot().camera, model.fixture.radius, seed_error=0.25,
+                      noise=SimRobot().depth_noise)
 
 
 def _interrupted_set(tmp_path, model, configs, n=3):

@@ -287,7 +287,8 @@ def test_collect_tags_its_run_and_resume_keeps_the_label(tmp_path):
     model = load_robot("robonaut-a")
     configs = generate_configs(model, 4, np.random.default_rng(5))
     path = tmp_path / "c.csv"
-    finder = BallFinder(SimRobot().camera, model.fixture.radius, seed_error=0.25)
+    finder = BallFinder(SimRobot().camera, model.fixture.radius, seed_error=0.25,
+                        noise=SimRobot().depth_noise)
     t0 = time.time()
     with pytest.raises(RobotError, match="stopped answering"):
         collect(SimRobot(fail_after_frames=2), model, configs, str(path), finder)
@@ -338,7 +339,8 @@ def test_observe_tags_its_run(tmp_path):
     duration = r.start_teleop(generate_configs(model, 1, np.random.default_rng(5)),
                               speed=0.5, dwell=3.0)
     st = observe(r, model, str(tmp_path / "p.csv"),
-                 BallFinder(r.camera, model.fixture.radius, seed_error=0.25), duration + 1.0,
+                 BallFinder(r.camera, model.fixture.radius, seed_error=0.25,
+                            noise=r.depth_noise), duration + 1.0,
                  session="teleop:1")
     cs = read_set(tmp_path / "p.csv")
     assert st.session == "teleop:1" and len(cs) == 1 and cs.sessions.tolist() == ["teleop:1"]

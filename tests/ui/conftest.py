@@ -26,7 +26,7 @@ def visual_set(tmp_path_factory) -> Path:
     r = SimRobot("robonaut-a", seed=0)
     q, _ = read_configs(shipped_configs_path(), r.joint_names)
     collect(r, r.nominal, q[:6], str(path), BallFinder(r.camera, r.nominal.fixture.radius,
-                                                        seed_error=0.25))
+                                                        seed_error=0.25, noise=r.depth_noise))
     return path
 
 
