@@ -60,28 +60,28 @@ def test_motion_takes_time_in_proportion_and_power_cycles_move_offsets(configs):
 
 
 def test_frames_are_reproducible_and_show_the_true_fixture(configs):
-    a, b = SimRobot(seed=2), SimRobot(seed=2)
+    a, b = SimRobot(seed=0), SimRobot(seed=0)
     for r in (a, b):
-        r.command(configs[1])
+        r.command(configs[0])
         r.wait_settled()
     fa, fb = a.grab_frame(), b.grab_frame()
     np.testing.assert_array_equal(fa.depth, fb.depth)
     res = BallFinder(a.camera, a.nominal.fixture.radius, seed_error=0.25,
-                     noise=a.depth_noise).find(fa.depth, a.nominal.predict(configs[1]).points[0])
+                     noise=a.depth_noise).find(fa.depth, a.nominal.predict(configs[0]).points[0])
     assert res.valid, res.detail
     true_c = fa.truth["fixture_center"]
-    # the as-built head measures the fixture where its rig error puts it, not at the truth
-    rig = a.head.depth_error(true_c[None])[0]
-    assert np.linalg.norm(rig) > 0.002
-    assert np.linalg.norm(res.center - (true_c + rig)) < 0.002
-    assert np.linalg.norm(res.center - true_c) > np.linalg.norm(res.center - (true_c + rig))
+    # the as-built head measures the fixture where its rig error puts the visible surface
+    front = true_c - a.nominal.fixture.radius * true_c / np.linalg.norm(true_c)
+    rig = a.head.depth_error(front[None])[0]
+    assert np.linalg.norm(rig) > 0.003
+    assert np.linalg.norm(res.center - (true_c + rig)) < 0.0015
     # the ideal head measures the truth itself
-    c = SimRobot(seed=2, ideal_head=True)
-    c.command(configs[1])
+    c = SimRobot(seed=0, ideal_head=True)
+    c.command(configs[0])
     c.wait_settled()
     fc = c.grab_frame()
     res = BallFinder(c.camera, c.nominal.fixture.radius, seed_error=0.25).find(
-        fc.depth, c.nominal.predict(configs[1]).points[0])
+        fc.depth, c.nominal.predict(configs[0]).points[0])
     assert res.valid, res.detail
     assert np.linalg.norm(res.center - fc.truth["fixture_center"]) < 0.001
 
@@ -180,6 +180,35 @@ def test_visual_demo_end_to_end(tmp_path):
     assert s["IV-A full, held-out"] < 0.01                     # calibrated to below 1 cm
     assert s["IV-B before daily, training"] > 3 * s["IV-B daily, training"]
     assert s["IV-C daily, held-out"] < 1.5 * s["IV-C daily, training"] + 0.002
+    # the default head is the as-built one: its rig error makes a floor of millimetres
+    # (the first simulator's ideal head gave 0.3 mm) and the demo says so
+    assert res["head"]["ideal"] is False and res["head"]["rig_error"]["baseline"] != 0.0
+    assert s["IV-A true model, held-out (floor)"] > 0.001
+    assert "as built" in r.stdout
+
+
+def test_cli_ideal_head_measures_the_truth_and_the_default_head_does_not(tmp_path):
+    cfg = tmp_path / "c.yaml"
+    model = load_robot("robonaut-a")
+    q, _ = read_configs(shipped_configs_path(), model.joint_names)
+    write_configs(cfg, model.joint_names, q[1:4], {"robot": "robonaut-a"})
+    sets = {}
+    for name, extra in (("ideal", ["--ideal-head"]), ("as-built", [])):
+        out = tmp_path / f"{name}.csv"
+        r = subprocess.run([VISCAL, "collect", "--robot", "sim:robonaut-a", "--configs", cfg,
+                            "-o", out, "--quiet", *extra], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        sets[name] = read_set(out, model.joint_names)
+    truth = SimRobot().truth
+    for name, cs in sets.items():
+        assert cs.valid.sum() >= 2, cs.reason
+        # the measured centre against the true fixture centre in the eye frame
+        pred = truth.predict(cs.joint_matrix(model.joint_names)[cs.valid]).points
+        err = np.linalg.norm(cs.measured[cs.valid] - pred, axis=1)
+        sets[name] = err
+    assert sets["ideal"].max() < 0.002         # encoder noise and 0.1 px white noise only
+    # the rig error of robot seed 0 (2-6 mm on these configurations) on top
+    assert sets["as-built"].mean() > max(0.003, 3 * sets["ideal"].mean())
 
 
 def test_resume_refuses_another_configuration_list(tmp_path, configs):

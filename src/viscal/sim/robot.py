@@ -34,7 +34,7 @@ from viscal.errors import RobotError
 from viscal.kinematics.elements import DHJoint
 from viscal.kinematics.model import RobotModel
 from viscal.robots import load_robot
-from viscal.sim.head import AsBuiltHead, RigError, draw_rig_error
+from viscal.sim.head import TYPICAL_RIG_ERROR, AsBuiltHead, RigError, draw_rig_error
 from viscal.sim.scene import Box, Capsule, Plane, Scene, Sphere, StereoNoise, render_depth, \
     render_stereo_pair
 from viscal.sim.truth import as_built, drift_offsets
@@ -172,7 +172,8 @@ class SimRobot(RobotDriver):
     def depth_noise(self) -> DepthNoiseModel:
         """The BallFinder's noise model for this head's depth (the matcher's per-pixel
         disparity noise, its correlation, and the common-mode term; see docs/vision.md)."""
-        return DepthNoiseModel.from_stereo_noise(self.camera.fx, self.noise)
+        typical = 0.0 if self.ideal_head else TYPICAL_RIG_ERROR.right_principal[1]
+        return DepthNoiseModel.from_stereo_noise(self.camera.fx, self.noise, typical)
 
     # ----- power and clock -------------------------------------------------------------
     def power_cycle(self, day: int) -> None:

@@ -91,11 +91,15 @@ class DepthNoiseModel:
         return cls(disparity_sigma / fB, sigma_min, gain, common_px / fB)
 
     @classmethod
-    def from_stereo_noise(cls, fx: float, noise: Any) -> "DepthNoiseModel":
-        """The model that matches a simulated head's :class:`viscal.sim.scene.StereoNoise`
-        (its pixel-locking counts as common-mode error: ``COMMON_PER_LOCK`` of its
-        amplitude, measured in ``bench/vision/head.py``)."""
-        return cls.from_stereo(fx, noise.baseline, noise.disparity_sigma,
+    def from_stereo_noise(cls, fx: float, noise: Any,
+                          misalignment_px: float = 0.0) -> "DepthNoiseModel":
+        """The model that matches a simulated head's :class:`viscal.sim.scene.StereoNoise`:
+        per pixel its disparity noise, the scatter of its pixel-locking (``a / sqrt 2``) and
+        of a typical row misalignment ``misalignment_px`` (px); its pixel-locking also
+        counts as common-mode error (``COMMON_PER_LOCK`` of its amplitude)."""
+        sd = math.sqrt(noise.disparity_sigma ** 2 + noise.pixel_lock_px ** 2 / 2
+                       + (noise.misalignment_gain * misalignment_px) ** 2)
+        return cls.from_stereo(fx, noise.baseline, sd,
                                correlated_fraction=noise.correlated_fraction,
                                correlation_px=noise.correlation_px,
                                common_px=COMMON_PER_LOCK * noise.pixel_lock_px)
