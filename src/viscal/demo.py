@@ -128,11 +128,13 @@ class _Visual:
                 f"({e.principal[0]:+.1f}, {e.principal[1]:+.1f}) px, baseline "
                 f"{100 * e.baseline:+.2f} %, right camera\n"
                 f"  ({e.right_principal[0]:+.2f}, {e.right_principal[1]:+.2f}) px and rotated "
-                f"{rot:.3f} deg), so every depth carries a systematic error growing\n"
-                "  as z^2 that no kinematic parameter fully absorbs; its matcher adds 0.2 px of "
-                "partly\n  correlated disparity noise, window bias and pixel-locking. These, "
-                "not the fit, make the\n  floor and the after-calibration errors; --ideal-head "
-                "removes them.")
+                f"{rot:.3f} deg), so every point carries a systematic error, mostly in\n"
+                "  depth and growing as z^2 (millimetres at 0.3-0.9 m); its matcher adds 0.17 px "
+                "of\n  correlated disparity noise, window bias and pixel-locking (~1 mm per "
+                "axis). The first\n  sets the error against the truth after calibration, the "
+                "second the residuals;\n  --ideal-head removes both. What else makes the "
+                "paper's 1.85 cm (grasp, compliance,\n  the era's matcher) is not simulated "
+                "here: docs/vision.md.")
 
 
 def _err(model, cs) -> dict:
@@ -224,6 +226,8 @@ def run_demo(args) -> int:
             ("IV-A full, held-out", _err(full.model, test0)["mean"], None),
             ("IV-A complete, held-out", _err(complete.model, test0)["mean"], None),
             ("IV-A true model, held-out (floor)", _err(src.truth(0), test0)["mean"], None),
+            ("IV-A full vs simulated truth, held-out",
+             _truth_err(full.model, src.truth(0), test0)["mean"], None),
             ("IV-B before daily, training", daily.before["mean"], PAPER["IV-B before"]),
             ("IV-B daily, training", daily.after["mean"], PAPER["IV-B after"]),
             ("IV-C daily, training", split.after["mean"], PAPER["IV-C train"]),
@@ -235,7 +239,10 @@ def run_demo(args) -> int:
     ratio = lambda m, ref, cs: _err(m, cs)["mean"] / _err(ref, cs)["mean"]  # noqa: E731
     lines.append(
         "  floor: the simulated truth's own error on the same measurements (the measurement\n"
-        "  noise). The simulated robot also has as-built errors (1 mm, 0.1 deg in the DH alphas,\n"
+        "  error; with the as-built head it holds the rig's systematic error, which a\n"
+        "  calibration partly absorbs: then the calibrated model agrees with the eyes better\n"
+        "  than the true robot does, and is off the truth by the 'vs simulated truth' row).\n"
+        "  The simulated robot also has as-built errors (1 mm, 0.1 deg in the DH alphas,\n"
         "  base transforms and camera mounting) that a full or daily calibration, as the paper\n"
         "  defines them, cannot absorb; a complete calibration can, at the price of more\n"
         "  parameters (39 for 67 samples: with noisy samples it pays in variance instead).\n"
