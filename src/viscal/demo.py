@@ -119,7 +119,8 @@ class _Visual:
         """What the simulated head adds to every measurement (docs/vision.md)."""
         r = self.robot
         if r.ideal_head:
-            return ("  The head is ideal (--ideal-head): its rig is exactly the nominal one and its\n"
+            return ("  The head is ideal (--ideal-head): its rig is exactly the nominal one and "
+                    "its\n"
                     "  disparity noise 0.1 px, white: the visual errors are sub-millimetre.")
         e = r.head.error
         rot = math.degrees(float(np.linalg.norm(e.right_rotation)))

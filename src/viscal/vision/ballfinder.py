@@ -36,8 +36,8 @@ import numpy as np
 from viscal.errors import VisionError
 from viscal.vision.camera import PinholeCamera
 
-__all__ = ["DepthNoiseModel", "driver_noise", "BallFinderParams", "BallResult", "HoughDebug", "BallFinder",
-           "find_ball", "REASONS"]
+__all__ = ["DepthNoiseModel", "driver_noise", "BallFinderParams", "BallResult", "HoughDebug",
+           "BallFinder", "find_ball", "REASONS"]
 
 REASONS = {
     "no_points": "no depth points near the seed",
