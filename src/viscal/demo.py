@@ -227,7 +227,7 @@ def run_demo(args) -> int:
             ("IV-A full, held-out", _err(full.model, test0)["mean"], None),
             ("IV-A complete, held-out", _err(complete.model, test0)["mean"], None),
             ("IV-A true model, held-out (floor)", _err(src.truth(0), test0)["mean"], None),
-            ("IV-A full vs simulated truth, held-out",
+            ("IV-A full vs truth, held-out",
              _truth_err(full.model, src.truth(0), test0)["mean"], None),
             ("IV-B before daily, training", daily.before["mean"], PAPER["IV-B before"]),
             ("IV-B daily, training", daily.after["mean"], PAPER["IV-B after"]),
@@ -242,7 +242,7 @@ def run_demo(args) -> int:
         "  floor: the simulated truth's own error on the same measurements (the measurement\n"
         "  error; with the as-built head it holds the rig's systematic error, which a\n"
         "  calibration partly absorbs: then the calibrated model agrees with the eyes better\n"
-        "  than the true robot does, and is off the truth by the 'vs simulated truth' row).\n"
+        "  than the true robot does, and is off the truth by the 'vs truth' row).\n"
         "  The simulated robot also has as-built errors (1 mm, 0.1 deg in the DH alphas,\n"
         "  base transforms and camera mounting) that a full or daily calibration, as the paper\n"
         "  defines them, cannot absorb; a complete calibration can, at the price of more\n"
