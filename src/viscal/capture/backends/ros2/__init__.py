@@ -23,11 +23,13 @@ def require_cyclonedds() -> None:
                          f"pip install 'viscal[ros2]' ({exc})") from None
 
 
-def open_robot(path: str, seed: int = 0, day: int = 0, fail_after_frames=None, **options):
+def open_robot(path: str, seed: int = 0, day: int = 0, fail_after_frames=None,
+               ideal_head: bool = False, **options):
     """A :class:`~.driver.Ros2Robot` for the ROBOT.yaml at ``path``; the simulator's
     options (``seed``, ``day``, ``fail_after_frames``) belong to ``viscal sim ros2``."""
-    if seed or day or fail_after_frames is not None:
-        raise RobotError("--sim-seed, --day and --sim-fail-after are options of the simulator; "
+    if seed or day or fail_after_frames is not None or ideal_head:
+        raise RobotError("--sim-seed, --day, --ideal-head and --sim-fail-after are options of "
+                         "the simulator; "
                          "give them to `viscal sim ros2`, not to a ros2: robot")
     from viscal.capture.backends.ros2.config import read_robot_config
 
