@@ -34,6 +34,16 @@ def to_quality(cov: np.ndarray) -> dict[str, np.ndarray]:
     return dict(zip(columns(w), cov[:, iu[0], iu[1]].T))
 
 
+def fill_missing(cov: np.ndarray) -> np.ndarray:
+    """Covariances (N, w, w) with every all-NaN one replaced by the median of the others
+    (element-wise): a sample whose detector stated no covariance counts like a typical one."""
+    cov = np.array(cov, dtype=float)
+    missing = np.isnan(cov).all(axis=(1, 2))
+    if missing.any() and not missing.all():
+        cov[missing] = np.median(cov[~missing], axis=0)
+    return cov
+
+
 def width_of(quality) -> int:
     """3 or 6: the size of the covariance a set's columns hold (0: none)."""
     if all(n in quality for n in columns(6)):
@@ -45,7 +55,8 @@ def from_quality(quality: dict[str, np.ndarray], width: int, valid: np.ndarray,
                  path: str | None = None, lines=None) -> np.ndarray | None:
     """Covariances (N, width, width) from a set's quality columns, or None when it has
     none. Position-only columns cannot serve a pose (width 6) measurement; the covariance
-    of every valid sample must be finite, symmetric positive definite. ``lines`` (N,) are
+    of every valid sample must be finite, symmetric positive definite -- or all NaN: a
+    sample that states none (its detector could not tell), left NaN here. ``lines`` (N,) are
     the samples' file lines, for messages."""
     names = columns(6)
     present = [n for n in names if n in quality]
@@ -67,6 +78,7 @@ def from_quality(quality: dict[str, np.ndarray], width: int, valid: np.ndarray,
         i, j = AXES.index(a), AXES.index(b)
         cov[:, i, j] = cov[:, j, i] = quality[name]
     rows = np.flatnonzero(valid)
+    rows = rows[~np.isnan(cov[rows]).all(axis=(1, 2))]  # a sample stating no covariance at all
     c = cov[rows]
     finite = np.isfinite(c).all(axis=(1, 2))
     ok = finite.copy()

@@ -10,6 +10,9 @@
    full calibration, then a daily calibration started from it (Table III's counterpart).
 4. IV-C: as in the paper, IV-B's 150 configurations in halves: a daily calibration on the
    first half (Table IV's counterpart), errors on both halves.
+5. IV-D, the paper's future work (:mod:`viscal.demo_both`): both arms and the stereo
+   head's rig calibrated together, against each arm alone with the rig at its factory
+   calibration.
 
 With ``--kinematic`` the measurements come from the kinematic simulator instead (true
 fixture centre plus Gaussian noise of ``--noise`` m per axis): seconds instead of a
@@ -221,6 +224,10 @@ def run_demo(args) -> int:
                    ("report-IV-B-daily", daily, day1, None),
                    ("report-IV-C-daily", split, first, (_err(full.model, second),
                                                           _err(split.model, second)))])
+    from viscal import demo_both
+    iv_d_rows, iv_d = demo_both.run(out, args.seed, args.kinematic, args.noise, args.quiet,
+                                    getattr(args, "ideal_head", False))
+    results.update(iv_d)
     complete = calibrate_set(nominal, train, "complete")
     rows = [("IV-A nominal, training", full.before["mean"], PAPER["IV-A before"]),
             ("IV-A full, training", full.after["mean"], PAPER["IV-A after"]),
@@ -233,10 +240,11 @@ def run_demo(args) -> int:
             ("IV-B daily, training", daily.after["mean"], PAPER["IV-B after"]),
             ("IV-C daily, training", split.after["mean"], PAPER["IV-C train"]),
             ("IV-C daily, held-out", _err(split.model, second)["mean"], PAPER["IV-C test"]),
-            ("IV-C true model, held-out (floor)", _err(src.truth(1), second)["mean"], None)]
+            ("IV-C true model, held-out (floor)", _err(src.truth(1), second)["mean"], None),
+            *iv_d_rows]
     lines = [f"=== Summary (mean distance error, cm; {src.note}) ===",
-             f"  {'experiment':<36}{'viscal':>8}{'paper':>8}"]
-    lines += [f"  {label:<36}{v * 100:8.2f}{'' if p is None else f'{p:8.2f}'}" for label, v, p in rows]
+             f"  {'experiment':<48}{'viscal':>8}{'paper':>8}"]
+    lines += [f"  {label:<48}{v * 100:8.2f}{'' if p is None else f'{p:8.2f}'}" for label, v, p in rows]
     ratio = lambda m, ref, cs: _err(m, cs)["mean"] / _err(ref, cs)["mean"]  # noqa: E731
     lines.append(
         "  floor: the simulated truth's own error on the same measurements (the measurement\n"

@@ -633,9 +633,12 @@ def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selectio
         raise CalibrationError("--per-session needs a calibration set with a 'session' column"
                                + (f" ({cs.path})" if cs.path else ""))
     cov = cs.covariances(6 if rot is not None else 3)
+    if cov is not None:
+        from viscal.covariance import fill_missing
+        cov = None if np.isnan(cov[idx]).all() else fill_missing(cov[idx])
     tl = getattr(cs, "targets", None)
     return calibrate(model, q, cs.measured[idx], mode, selection, options, sample_ids=idx,
                      rotations=None if rot is None else rot[idx],
                      sessions=None if labels is None else np.asarray(labels)[idx],
-                     per_session=per_session, covariances=None if cov is None else cov[idx],
+                     per_session=per_session, covariances=cov,
                      targets=None if tl is None else np.asarray(tl, dtype=object)[idx])

@@ -29,7 +29,8 @@ from viscal.errors import DataError, ModelError, RobotError
 from viscal.kinematics.model import RobotModel
 from viscal.vision.ballfinder import BallFinder, BallResult
 
-QUALITY = ("n_points", "rms", "inlier_ratio", "margin")
+QUALITY = ("n_points", "rms", "inlier_ratio", "margin",
+           "cov_x_x", "cov_x_y", "cov_x_z", "cov_y_y", "cov_y_z", "cov_z_z")  # covariance: m^2
 CONFIG_ID = re.compile(r"config (\d+);")
 MATCH_TOL = 0.01  # rad: a row without a configuration id is that configuration within this
 

@@ -154,3 +154,17 @@ class AsBuiltHead:
         z = self.nominal.fB / d
         meas = self.nominal.left.backproject(uv[:, 0], uv[:, 1], z)
         return meas - p
+
+
+def rig_parameters(head: AsBuiltHead) -> dict[str, float]:
+    """The as-built head as the 9 rig errors of :class:`viscal.kinematics.elements.StereoRig`
+    (the calibration's vision group): exact but for the right camera's own focal error,
+    which that model folds into the left's (0.05 % here; see :mod:`viscal.kinematics.stereo`)."""
+    from scipy.spatial.transform import Rotation
+
+    c, e = head.nominal.left, head.error
+    rz, ry, rx = Rotation.from_matrix(head.right_rotation).as_euler("ZYX")
+    return {"sfx": head.left.fx / c.fx - 1.0, "sfy": head.left.fy / c.fy - 1.0,
+            "ocx": (head.left.cx - c.cx) / c.fx, "ocy": (head.left.cy - c.cy) / c.fy,
+            "sb": head.baseline / head.nominal.baseline - 1.0,
+            "dcx": e.right_principal[0] / c.fx, "rx": float(rx), "ry": float(ry), "rz": float(rz)}

@@ -206,9 +206,19 @@ class BallResult:
     debug: HoughDebug | None = field(default=None, repr=False)
 
     def quality(self) -> dict[str, float]:
-        """The calibration set's quality columns: ``n_points, rms, inlier_ratio, margin``."""
-        return {"n_points": int(self.n_points), "rms": _num(self.rms),
-                "inlier_ratio": _num(self.inlier_ratio), "margin": _num(self.margin)}
+        """The calibration set's quality columns: ``n_points, rms, inlier_ratio, margin``
+        and, for a valid result, the centre's covariance ``cov_x_x ... cov_z_z`` (m^2, see
+        :mod:`viscal.covariance`; NaN where the result is invalid or its covariance not
+        positive definite -- such a sample carries no covariance columns' weight)."""
+        from viscal.covariance import columns
+        out = {"n_points": int(self.n_points), "rms": _num(self.rms),
+               "inlier_ratio": _num(self.inlier_ratio), "margin": _num(self.margin)}
+        cov = np.asarray(self.center_cov, dtype=float)
+        ok = bool(self.valid) and np.isfinite(cov).all() and np.linalg.eigvalsh(
+            (cov + cov.T) / 2 if np.isfinite(cov).all() else np.eye(3))[0] > 0
+        iu = np.triu_indices(3)
+        out.update(zip(columns(3), (cov[iu] if ok else np.full(6, np.nan)).tolist()))
+        return out
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready dict (NaN -> None; arrays -> lists); no debug data."""
