@@ -1,0 +1,62 @@
+"""Chessboard member of the board family: OpenCV's ``findChessboardCornersSB``.
+
+The detector returns the ``(rows-1) x (cols-1)`` inner corners row by row, but from any of
+the four corners of the grid. The order is made canonical here (the board frame of
+:mod:`.geometry` fixed to the printed board): a mirrored order (the grid's columns and
+rows forming a left-handed pair in the image) is flipped top to bottom, then the grey
+level at the centres of the inner squares decides between the order and its half turn --
+the top-left square is black, and one of ``rows``, ``cols`` even and the other odd makes
+the half-turned board's colours differ.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from viscal.vision.targets.base import BoardTarget
+
+
+def _sample(gray: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Grey levels at (M, 2) sub-pixel points (nearest pixel, clipped to the image)."""
+    u = np.clip(np.rint(points[:, 0]).astype(int), 0, gray.shape[1] - 1)
+    v = np.clip(np.rint(points[:, 1]).astype(int), 0, gray.shape[0] - 1)
+    return gray[v, u].astype(float)
+
+
+def canonical_order(grid: np.ndarray, gray: np.ndarray) -> np.ndarray:
+    """The (R, C, 2) corner grid reordered so that [0, 0] is the corner next to the black
+    top-left square, rows run down the board and columns to the right (see module doc)."""
+    a, b = grid[0, 1] - grid[0, 0], grid[1, 0] - grid[0, 0]
+    if a[0] * b[1] - a[1] * b[0] < 0:  # mirrored: rows upwards
+        grid = grid[::-1]
+    centres = (grid[:-1, :-1] + grid[1:, 1:] + grid[:-1, 1:] + grid[1:, :-1]) / 4
+    i, j = np.mgrid[:centres.shape[0], :centres.shape[1]]
+    level = _sample(gray, centres.reshape(-1, 2))
+    black = ((i + j) % 2 == 0).ravel()
+    if level[~black].mean() < level[black].mean():
+        grid = grid[::-1, ::-1]
+    return grid
+
+
+class Chessboard(BoardTarget):
+    """Chessboard corners by ``cv2.findChessboardCornersSB`` (``flags``: OpenCV's
+    ``CALIB_CB_*``; default normalise + exhaustive + accuracy)."""
+
+    def __init__(self, board, camera, flags: int | None = None, **kw):
+        import cv2
+
+        super().__init__(board, camera, **kw)
+        self.flags = (cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE
+                      | cv2.CALIB_CB_ACCURACY) if flags is None else int(flags)
+        self.pattern = (board.cols - 1, board.rows - 1)
+        self.object_points = board.chessboard_corners()
+
+    def _corners(self, gray):
+        import cv2
+
+        found, corners = cv2.findChessboardCornersSB(gray, self.pattern, flags=self.flags)
+        if not found or corners is None:
+            return f"no_board: no {self.pattern[0]} x {self.pattern[1]} chessboard corner grid found"
+        grid = corners.reshape(self.pattern[1], self.pattern[0], 2).astype(float)
+        grid = canonical_order(grid, gray)
+        return grid.reshape(-1, 2), self.object_points, np.arange(len(self.object_points))

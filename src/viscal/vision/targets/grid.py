@@ -1,0 +1,51 @@
+"""Marker-grid member of the board family: ArUco or AprilTag markers on a grid
+(``cv2.aruco.GridBoard``, any of OpenCV's ArUco or AprilTag dictionaries).
+
+Every detected marker of the board gives its four corners; markers of other ids are
+ignored. AprilTag dictionaries use the AprilTag corner refinement, ArUco ones sub-pixel
+refinement.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from viscal.vision.targets.base import BoardTarget
+
+
+def opencv_board(board):
+    """The ``cv2.aruco.GridBoard`` of a grid :class:`BoardGeometry`."""
+    import cv2
+
+    ids = np.arange(board.first_id, board.first_id + board.n_markers, dtype=np.int32)
+    return cv2.aruco.GridBoard((board.cols, board.rows), board.marker, board.separation,
+                               board.opencv_dictionary(), ids)
+
+
+class MarkerGrid(BoardTarget):
+    """Marker corners by ``cv2.aruco.ArucoDetector``, matched to the board by id."""
+
+    def __init__(self, board, camera, **kw):
+        import cv2
+
+        super().__init__(board, camera, **kw)
+        self.cv_board = opencv_board(board)
+        params = cv2.aruco.DetectorParameters()
+        params.cornerRefinementMethod = (cv2.aruco.CORNER_REFINE_APRILTAG
+                                         if board.dictionary.startswith("APRILTAG")
+                                         else cv2.aruco.CORNER_REFINE_SUBPIX)
+        self.detector = cv2.aruco.ArucoDetector(board.opencv_dictionary(), params)
+        # (markers, 4, 3) corners in the board frame, indexed by id - first_id
+        self.marker_points = board.from_opencv(np.asarray(self.cv_board.getObjPoints()))
+
+    def _corners(self, gray):
+        corners, ids, _ = self.detector.detectMarkers(gray)
+        if ids is None or len(ids) == 0:
+            return "no_board: no marker of the board's dictionary found"
+        k = ids.ravel().astype(int) - self.board.first_id
+        mine = (k >= 0) & (k < self.board.n_markers)
+        if not mine.any():
+            return "no_board: markers found, none of them on this board"
+        img = np.asarray(corners, float).reshape(-1, 4, 2)[mine].reshape(-1, 2)
+        obj = self.marker_points[k[mine]].reshape(-1, 3)
+        return img, obj, np.repeat(k[mine] + self.board.first_id, 4)

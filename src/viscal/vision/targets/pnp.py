@@ -1,0 +1,96 @@
+"""Board pose from corners: PnP, Levenberg-Marquardt refinement and the pose covariance.
+
+The pose is ``x_camera = R x_board + t`` (camera optical frame: x right, y down, z forward;
+board frame: :mod:`viscal.vision.targets.geometry`). It is parameterised as the 6-vector
+``(t_x, t_y, t_z, r_x, r_y, r_z)``: position of the board origin in m, then the rotation
+vector of ``R`` (axis times angle, rad) -- the set file's ``x, y, z`` and ``rx, ry, rz``.
+
+Covariance: with Gaussian corner noise of ``sigma`` px per image coordinate, the
+least-squares pose has ``Cov = sigma^2 (J^T J)^-1``, ``J`` the (2N, 6) Jacobian of the
+projected corners with respect to that 6-vector (OpenCV's ``projectPoints`` Jacobian,
+which is already with respect to the rotation vector itself, so no conversion of the
+rotation parameterisation is needed). At the true pose and the true corner noise this is
+the Cramer-Rao bound of the pose given the corners (:func:`cramer_rao`).
+``sigma`` is given (the board file's ``corner_sigma``) or estimated from the residuals,
+``sqrt(sum r^2 / (2N - 6))``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from viscal.vision.camera import PinholeCamera
+
+
+def _cv_camera(camera: PinholeCamera):
+    return camera.K, (camera._dist5() if camera.has_distortion else np.zeros(5))
+
+
+def projection_jacobian(object_points: np.ndarray, position: np.ndarray, rotvec: np.ndarray,
+                        camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
+    """(projected corners (N, 2) px, Jacobian (2N, 6) px per (m, rad)) of board points
+    ``object_points`` (N, 3) at the pose ``(position, rotvec)``; Jacobian columns in the
+    order position xyz, rotation vector xyz; rows u0, v0, u1, v1, ..."""
+    import cv2
+
+    K, dist = _cv_camera(camera)
+    img, jac = cv2.projectPoints(np.asarray(object_points, float).reshape(-1, 1, 3),
+                                 np.asarray(rotvec, float), np.asarray(position, float), K, dist)
+    return img.reshape(-1, 2), np.hstack([jac[:, 3:6], jac[:, 0:3]])
+
+
+def covariance(jacobian: np.ndarray, sigma: float) -> np.ndarray:
+    """``sigma^2 (J^T J)^-1`` (6, 6); NaN where J^T J is singular."""
+    jtj = jacobian.T @ jacobian
+    scale = np.sqrt(np.diag(jtj))
+    if not np.all(scale > 0):
+        return np.full((6, 6), np.nan)
+    n = jtj / np.outer(scale, scale)  # equilibrated: conditioning independent of units
+    if np.linalg.cond(n) > 1e12:
+        return np.full((6, 6), np.nan)
+    return sigma ** 2 * np.linalg.inv(n) / np.outer(scale, scale)
+
+
+def cramer_rao(object_points: np.ndarray, position: np.ndarray, rotvec: np.ndarray,
+               camera: PinholeCamera, sigma: float) -> np.ndarray:
+    """The Cramer-Rao bound (6, 6) of the pose from these corners with independent
+    Gaussian noise ``sigma`` px per coordinate, at the given (true) pose."""
+    return covariance(projection_jacobian(object_points, position, rotvec, camera)[1], sigma)
+
+
+def solve_pose(object_points: np.ndarray, image_points: np.ndarray, camera: PinholeCamera,
+               sigma: float | None = None) -> dict:
+    """The board pose from N >= 4 corners: ``object_points`` (N, 3) m in the board frame
+    (z = 0), ``image_points`` (N, 2) px (distorted, as detected).
+
+    IPPE (the planar solver; both of its solutions are tried) then Levenberg-Marquardt
+    (``solvePnPRefineLM``). Returns a dict with ``position`` (3,) m, ``rotvec`` (3,) rad,
+    ``rotation`` (3, 3), ``cov`` (6, 6) in (m, rad) as the module doc says, ``residuals``
+    (N, 2) px, ``rms`` px (per coordinate), ``sigma`` px (used), ``ok`` (bool: a finite
+    pose with the board's face towards the camera and a regular covariance)."""
+    import cv2
+
+    obj = np.ascontiguousarray(np.asarray(object_points, float).reshape(-1, 1, 3))
+    img = np.ascontiguousarray(np.asarray(image_points, float).reshape(-1, 1, 2))
+    K, dist = _cv_camera(camera)
+    n, rv, tv, err = cv2.solvePnPGeneric(obj, img, K, dist, flags=cv2.SOLVEPNP_IPPE)
+    best = None
+    for r0, t0 in zip(rv, tv):
+        r, t = cv2.solvePnPRefineLM(obj, img, K, dist, r0.copy(), t0.copy(),
+                                    (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-12))
+        proj, jac = projection_jacobian(obj[:, 0], t.ravel(), r.ravel(), camera)
+        res = img[:, 0] - proj
+        cost = float(np.sum(res ** 2))
+        if best is None or cost < best[0]:
+            best = (cost, r.ravel(), t.ravel(), res, jac)
+    cost, r, t, res, jac = best
+    dof = max(2 * len(obj) - 6, 1)
+    rms = float(np.sqrt(cost / (2 * len(obj))))
+    used = float(sigma) if sigma is not None else float(np.sqrt(cost / dof))
+    R = cv2.Rodrigues(r)[0]
+    cov = covariance(jac, used)
+    facing = float((R.T @ -t)[2]) > 0  # the camera on the board's +z (printed) side
+    ok = bool(np.isfinite(r).all() and np.isfinite(t).all() and t[2] > 0 and facing
+              and np.isfinite(cov).all())
+    return {"position": t, "rotvec": r, "rotation": R, "cov": cov, "residuals": res,
+            "rms": rms, "sigma": used, "ok": ok, "facing": facing}
