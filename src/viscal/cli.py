@@ -39,6 +39,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
               "Monte-Carlo study: error against the number of configurations"),
     "find-ball": ("viscal.vision.cli",
                   "locate the spherical fixture in a depth image (BallFinder)"),
+    "find-board": ("viscal.vision.cli",
+                   "the pose of a calibration board in an image (chessboard, ChArUco, "
+                   "ArUco/AprilTag grid)"),
     "serve": ("viscal.ui.cli", "the live, summary and review pages (local web server)"),
     "report": ("viscal.report.cli", "calibrate a set and write an HTML report with figures"),
 }

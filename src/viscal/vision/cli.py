@@ -1,7 +1,9 @@
-"""``viscal find-ball``: run the BallFinder on one depth image.
+"""``viscal find-ball``: run the BallFinder on one depth image; ``viscal find-board``: the
+pose of a calibration board in one grey or colour image.
 
-Exit codes: 0 = a valid centre was found, 1 = the finder ran but reports no valid centre
-(the reason is printed), 2 = bad input (a one-line message on stderr).
+find-ball exit codes: 0 = a valid centre was found, 1 = the finder ran but reports no valid
+centre (the reason is printed), 2 = bad input (a one-line message on stderr).
+find-board: 0 = a valid pose, 2 = bad input or no board in the image (one line on stderr).
 """
 
 from __future__ import annotations
@@ -110,3 +112,74 @@ def register(subparsers) -> None:
     p.add_argument("--rectified", action="store_true",
                    help="with a ROS camera_info: use the rectified camera (projection_matrix)")
     p.set_defaults(func=_find_ball)
+    _register_find_board(subparsers)
+
+
+def _intrinsics(text: str, shape) -> "object":
+    """A distortion-free camera of the image's size from ``fx,fy,cx,cy`` (px)."""
+    from viscal.vision.camera import PinholeCamera
+
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        vals = []
+    if len(vals) != 4 or not all(math.isfinite(v) for v in vals) or vals[0] <= 0 or vals[1] <= 0:
+        raise VisionError(f"--intrinsics must be fx,fy,cx,cy in px (fx, fy > 0), got {text!r}")
+    return PinholeCamera(int(shape[1]), int(shape[0]), *vals)
+
+
+def _find_board(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from viscal.vision.camera import load_camera
+    from viscal.vision.depth import read_image
+    from viscal.vision.targets import load_board, make_target
+
+    if (args.camera is None) == (args.intrinsics is None):
+        raise VisionError("give the camera: --camera CAMERA.yaml or --intrinsics fx,fy,cx,cy")
+    board = load_board(args.board)
+    image = read_image(args.image)
+    camera = (load_camera(args.camera, rectified=args.rectified or None) if args.camera
+              else _intrinsics(args.intrinsics, image.shape))
+    options = {} if args.max_rms is None else {"max_rms_px": args.max_rms}
+    result = make_target(board, camera, **options).detect(image, path=args.image)
+    if not result.valid:
+        raise VisionError(f"no board found ({result.reason}: {result.detail})", path=args.image)
+    if args.json:
+        print(json.dumps(result.as_dict()))
+        return 0
+    x, y, z = result.position
+    rx, ry, rz = result.rotvec
+    s = result.sigma
+    print(f"board pose in the camera frame: position {x:+.4f} {y:+.4f} {z:.4f} m, rotation "
+          f"vector {rx:+.4f} {ry:+.4f} {rz:+.4f} rad")
+    print(f"sigma: position {s[0] * 1e3:.2f} {s[1] * 1e3:.2f} {s[2] * 1e3:.2f} mm, rotation "
+          f"{np.degrees(s[3]):.3f} {np.degrees(s[4]):.3f} {np.degrees(s[5]):.3f} deg; "
+          f"{result.n_corners} corners, reprojection rms {result.rms_px:.3f} px")
+    return 0
+
+
+def _register_find_board(subparsers) -> None:
+    p = subparsers.add_parser(
+        "find-board", help="the pose of a calibration board in an image (chessboard, ChArUco, "
+                           "ArUco/AprilTag grid)",
+        description="Detect the board described by BOARD.yaml in a grey or colour image and "
+                    "print its pose in the camera optical frame (x right, y down, z forward; "
+                    "m, rad) with standard deviations from the corner residuals. Exit code 0 "
+                    "= a valid pose, 2 = bad input or no board in the image.")
+    p.add_argument("image", metavar="IMAGE", help="8-bit (or 16-bit) grey or colour image")
+    p.add_argument("--board", required=True, metavar="BOARD.yaml",
+                   help="board geometry (kind, rows, cols, sizes in m, dictionary; "
+                        "docs/vision.md, Board targets)")
+    p.add_argument("--camera", metavar="CAMERA.yaml",
+                   help="our camera YAML or a ROS camera_info YAML")
+    p.add_argument("--intrinsics", metavar="FX,FY,CX,CY",
+                   help="a distortion-free camera instead of --camera (px)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object "
+                   "(position, rotvec, cov: 6x6 of position and rotation errors, camera frame)")
+    p.add_argument("--max-rms", type=float, metavar="PX",
+                   help="largest reprojection RMS of a valid pose (default 2 px)")
+    p.add_argument("--rectified", action="store_true",
+                   help="with a ROS camera_info: use the rectified camera (projection_matrix)")
+    p.set_defaults(func=_find_board)

@@ -39,8 +39,9 @@ REASONS = ("no_board", "too_few_corners", "pnp_failed", "poor_fit")
 class BoardPose:
     """A board detection. ``position`` (3,) m and ``rotvec`` (3,) rad: the board frame in
     the camera optical frame (``x_cam = R x_board + position``, ``R = exp(rotvec)``);
-    ``cov`` (6, 6): covariance of ``(position, rotvec)`` in (m, rad), camera frame.
-    NaN where not valid."""
+    ``cov`` (6, 6): covariance of the position error and of the rotation error
+    ``log(R R_true^T)`` in (m, rad), both in the camera frame; ``cov_rotvec``: of the six
+    numbers ``(position, rotvec)`` themselves (:mod:`.pnp`). NaN where not valid."""
 
     valid: bool
     reason: str | None = None
@@ -48,6 +49,7 @@ class BoardPose:
     position: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     rotvec: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     cov: np.ndarray = field(default_factory=lambda: np.full((6, 6), np.nan))
+    cov_rotvec: np.ndarray = field(default_factory=lambda: np.full((6, 6), np.nan))
     n_corners: int = 0
     rms_px: float = math.nan        # reprojection RMS per image coordinate
     sigma_px: float = math.nan      # corner noise the covariance assumes
@@ -66,7 +68,8 @@ class BoardPose:
 
     @property
     def sigma(self) -> np.ndarray:
-        """Standard deviations (6,) of (position m, rotation vector rad)."""
+        """Standard deviations (6,) of the position (m) and rotation (rad) errors, camera
+        frame (from ``cov``)."""
         return np.sqrt(np.diag(self.cov))
 
     def quality(self) -> dict[str, float]:
@@ -155,9 +158,9 @@ class BoardTarget(abc.ABC):
                               n_corners=len(img), timings=timings)
         sol = solve_pose(obj, img, self.camera, self.board.corner_sigma)
         timings["pose"] = (time.perf_counter() - t1) * 1e3
-        out = BoardPose(True, None, "", sol["position"], sol["rotvec"], sol["cov"], len(img),
-                        sol["rms"], sol["sigma"], img, obj, np.asarray(ids), self.board.kind,
-                        timings)
+        out = BoardPose(True, None, "", sol["position"], sol["rotvec"], sol["cov"],
+                        sol["cov_rotvec"], len(img), sol["rms"], sol["sigma"], img, obj,
+                        np.asarray(ids), self.board.kind, timings)
         if not sol["ok"]:
             out.valid, out.reason = False, "pnp_failed"
             out.detail = ("the board is seen from behind" if not sol["facing"]

@@ -2,8 +2,8 @@
 (``cv2.aruco.GridBoard``, any of OpenCV's ArUco or AprilTag dictionaries).
 
 Every detected marker of the board gives its four corners; markers of other ids are
-ignored. AprilTag dictionaries use the AprilTag corner refinement, ArUco ones sub-pixel
-refinement.
+ignored. OpenCV's marker corners (sub-pixel refinement) are refined again from the
+markers' edges (:mod:`.edges`: OpenCV's are biased inwards by a quarter to half a pixel).
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from viscal.vision.targets.base import BoardTarget
+from viscal.vision.targets.edges import refine_marker_corners
 
 
 def opencv_board(board):
@@ -31,9 +32,8 @@ class MarkerGrid(BoardTarget):
         super().__init__(board, camera, **kw)
         self.cv_board = opencv_board(board)
         params = cv2.aruco.DetectorParameters()
-        params.cornerRefinementMethod = (cv2.aruco.CORNER_REFINE_APRILTAG
-                                         if board.dictionary.startswith("APRILTAG")
-                                         else cv2.aruco.CORNER_REFINE_SUBPIX)
+        params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX  # then edges.py
+        self.bits = board.opencv_dictionary().markerSize
         self.detector = cv2.aruco.ArucoDetector(board.opencv_dictionary(), params)
         # (markers, 4, 3) corners in the board frame, indexed by id - first_id
         self.marker_points = board.from_opencv(np.asarray(self.cv_board.getObjPoints()))
@@ -46,6 +46,7 @@ class MarkerGrid(BoardTarget):
         mine = (k >= 0) & (k < self.board.n_markers)
         if not mine.any():
             return "no_board: markers found, none of them on this board"
-        img = np.asarray(corners, float).reshape(-1, 4, 2)[mine].reshape(-1, 2)
+        img = np.asarray(corners, float).reshape(-1, 4, 2)[mine]
+        img = refine_marker_corners(gray, img, self.bits).reshape(-1, 2)
         obj = self.marker_points[k[mine]].reshape(-1, 3)
         return img, obj, np.repeat(k[mine] + self.board.first_id, 4)

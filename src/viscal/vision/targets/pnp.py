@@ -7,10 +7,19 @@ vector of ``R`` (axis times angle, rad) -- the set file's ``x, y, z`` and ``rx, 
 
 Covariance: with Gaussian corner noise of ``sigma`` px per image coordinate, the
 least-squares pose has ``Cov = sigma^2 (J^T J)^-1``, ``J`` the (2N, 6) Jacobian of the
-projected corners with respect to that 6-vector (OpenCV's ``projectPoints`` Jacobian,
-which is already with respect to the rotation vector itself, so no conversion of the
-rotation parameterisation is needed). At the true pose and the true corner noise this is
-the Cramer-Rao bound of the pose given the corners (:func:`cramer_rao`).
+projected corners. Two forms are given, both 6x6 in (m, rad), position first:
+
+* ``cov`` -- of ``(dt, dtheta)`` in the **camera frame**: ``dt`` the position error and
+  ``dtheta = log(R_measured R_true^T)`` the small rotation that takes the true orientation
+  to the measured one, as a rotation vector in the camera frame. Free of the rotation
+  vector's branch at pi (a board facing the camera is about half a turn from the camera
+  frame) -- the form a calibration's rotation residual should be weighted with.
+* ``cov_rotvec`` -- of the six numbers ``(t, r)`` themselves (OpenCV's ``projectPoints``
+  Jacobian is with respect to ``r``); ``cov = A cov_rotvec A^T`` with
+  ``A = diag(I, J_l(r))``, ``J_l`` the left Jacobian of SO(3) (:func:`left_jacobian`).
+
+At the true pose and the true corner noise ``cov`` is the Cramer-Rao bound of the pose
+given the corners (:func:`cramer_rao`).
 ``sigma`` is given (the board file's ``corner_sigma``) or estimated from the residuals,
 ``sqrt(sum r^2 / (2N - 6))``.
 """
@@ -39,6 +48,31 @@ def projection_jacobian(object_points: np.ndarray, position: np.ndarray, rotvec:
     return img.reshape(-1, 2), np.hstack([jac[:, 3:6], jac[:, 0:3]])
 
 
+def left_jacobian(rotvec: np.ndarray) -> np.ndarray:
+    """The left Jacobian (3, 3) of SO(3) at ``rotvec``: ``exp(r + dr) = exp(J_l dr) exp(r)``
+    to first order."""
+    r = np.asarray(rotvec, float)
+    th = float(np.linalg.norm(r))
+    k = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+    if th < 1e-6:
+        return np.eye(3) + k / 2 + k @ k / 6
+    return np.eye(3) + (1 - np.cos(th)) / th ** 2 * k + (th - np.sin(th)) / th ** 3 * k @ k
+
+
+def to_camera_frame(cov_rotvec: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
+    """``cov`` (see the module doc) from ``cov_rotvec`` at the rotation vector ``rotvec``."""
+    a = np.eye(6)
+    a[3:, 3:] = left_jacobian(rotvec)
+    return a @ cov_rotvec @ a.T
+
+
+def rotation_error(rotvec: np.ndarray, rotvec_true: np.ndarray) -> np.ndarray:
+    """``log(R R_true^T)`` (3,) rad, camera frame: the error ``cov`` describes."""
+    from scipy.spatial.transform import Rotation
+
+    return (Rotation.from_rotvec(rotvec) * Rotation.from_rotvec(rotvec_true).inv()).as_rotvec()
+
+
 def covariance(jacobian: np.ndarray, sigma: float) -> np.ndarray:
     """``sigma^2 (J^T J)^-1`` (6, 6); NaN where J^T J is singular."""
     jtj = jacobian.T @ jacobian
@@ -53,9 +87,11 @@ def covariance(jacobian: np.ndarray, sigma: float) -> np.ndarray:
 
 def cramer_rao(object_points: np.ndarray, position: np.ndarray, rotvec: np.ndarray,
                camera: PinholeCamera, sigma: float) -> np.ndarray:
-    """The Cramer-Rao bound (6, 6) of the pose from these corners with independent
-    Gaussian noise ``sigma`` px per coordinate, at the given (true) pose."""
-    return covariance(projection_jacobian(object_points, position, rotvec, camera)[1], sigma)
+    """The Cramer-Rao bound (6, 6) of ``(dt, dtheta)`` (camera frame, module doc) from
+    these corners with independent Gaussian noise ``sigma`` px per coordinate, at the
+    given (true) pose."""
+    c = covariance(projection_jacobian(object_points, position, rotvec, camera)[1], sigma)
+    return to_camera_frame(c, rotvec)
 
 
 def solve_pose(object_points: np.ndarray, image_points: np.ndarray, camera: PinholeCamera,
@@ -65,7 +101,7 @@ def solve_pose(object_points: np.ndarray, image_points: np.ndarray, camera: Pinh
 
     IPPE (the planar solver; both of its solutions are tried) then Levenberg-Marquardt
     (``solvePnPRefineLM``). Returns a dict with ``position`` (3,) m, ``rotvec`` (3,) rad,
-    ``rotation`` (3, 3), ``cov`` (6, 6) in (m, rad) as the module doc says, ``residuals``
+    ``rotation`` (3, 3), ``cov`` and ``cov_rotvec`` (6, 6) as the module doc says, ``residuals``
     (N, 2) px, ``rms`` px (per coordinate), ``sigma`` px (used), ``ok`` (bool: a finite
     pose with the board's face towards the camera and a regular covariance)."""
     import cv2
@@ -88,9 +124,10 @@ def solve_pose(object_points: np.ndarray, image_points: np.ndarray, camera: Pinh
     rms = float(np.sqrt(cost / (2 * len(obj))))
     used = float(sigma) if sigma is not None else float(np.sqrt(cost / dof))
     R = cv2.Rodrigues(r)[0]
-    cov = covariance(jac, used)
+    cov_rotvec = covariance(jac, used)
+    cov = to_camera_frame(cov_rotvec, r)
     facing = float((R.T @ -t)[2]) > 0  # the camera on the board's +z (printed) side
     ok = bool(np.isfinite(r).all() and np.isfinite(t).all() and t[2] > 0 and facing
               and np.isfinite(cov).all())
-    return {"position": t, "rotvec": r, "rotation": R, "cov": cov, "residuals": res,
+    return {"position": t, "rotvec": r, "rotation": R, "cov": cov, "cov_rotvec": cov_rotvec, "residuals": res,
             "rms": rms, "sigma": used, "ok": ok, "facing": facing}
