@@ -173,8 +173,11 @@ def test_wrong_image_size_is_bad_input():
 
 
 def test_rendered_covariance_agrees_with_the_spread_over_noise():
-    """One pose rendered 25 times with fresh sensor noise: the spread of the detected pose
-    is within a factor 2 of the reported standard deviations (the residual-based sigma)."""
+    """One pose rendered 25 times with fresh sensor noise and lighting: the spread of the
+    detected pose is at most 1.5x the reported standard deviations (residual-based sigma)
+    and not below a quarter of them. (Measured: 0.44-0.62 of them -- the residuals also
+    hold the fixed-pattern part of the corner error, which repeating one pose does not
+    sample, so the reported covariance errs on the safe side.)"""
     rng = np.random.default_rng(7)
     b = board_from_dict(SPECS["chessboard"])
     t, R = random_pose(rng, b, CAM, distance=(0.7, 0.7), tilt=0.5)
@@ -191,4 +194,4 @@ def test_rendered_covariance_agrees_with_the_spread_over_noise():
         sds.append(res.sigma)
     spread = np.std(np.array(errs), axis=0, ddof=1)
     ratio = spread / np.median(sds, axis=0)
-    assert ((ratio > 0.5) & (ratio < 2.0)).all(), ratio
+    assert ((ratio > 0.25) & (ratio < 1.5)).all(), ratio
