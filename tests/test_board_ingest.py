@@ -136,7 +136,7 @@ def test_joints_table_errors_name_line_and_column(tmp_path):
         detect_images(tmp_path / "j.csv", _Model(), board, CAM)
 
 
-def _write_bag(path, views, camera, encoding="rgb8"):
+def _write_bag(path, views, camera, encoding="rgb8", names=("j1", "j2")):
     from rosbags.rosbag2 import Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -161,9 +161,9 @@ def _write_bag(path, views, camera, encoding="rgb8"):
         w.write(ck, int(1e9), ts.serialize_cdr(info, ck.msgtype))
         t = 1.0
         for k, (_, _, img) in enumerate(views):
-            q = np.array([0.3 * k, -0.1 * k])
+            q = np.array([0.3 * k, -0.1 * k, *[0.05] * (len(names) - 2)])
             for step in range(40):  # 2 s still at 20 Hz, then a move
-                js = T["sensor_msgs/msg/JointState"](header=header(t), name=["j1", "j2"],
+                js = T["sensor_msgs/msg/JointState"](header=header(t), name=list(names),
                                                      position=q + 1e-5 * step, velocity=np.zeros(0),
                                                      effort=np.zeros(0))
                 w.write(cj, int(t * 1e9), ts.serialize_cdr(js, cj.msgtype))
@@ -177,7 +177,7 @@ def _write_bag(path, views, camera, encoding="rgb8"):
                 t += 0.05
             for step in range(10):  # moving
                 t += 0.05
-                js = T["sensor_msgs/msg/JointState"](header=header(t), name=["j1", "j2"],
+                js = T["sensor_msgs/msg/JointState"](header=header(t), name=list(names),
                                                      position=q + 0.03 * (step + 1),
                                                      velocity=np.zeros(0), effort=np.zeros(0))
                 w.write(cj, int(t * 1e9), ts.serialize_cdr(js, cj.msgtype))
@@ -195,6 +195,38 @@ def test_bag_with_a_colour_image_topic_to_board_samples(tmp_path):
         assert (np.abs(cs.measured[k] - t) < 5 * poses[k].sigma[:3]).all()
         np.testing.assert_allclose(cs.joints[k], [0.3 * k, -0.1 * k], atol=1e-3)
     assert all(p.valid for p in poses)
+
+
+def test_ingest_images_and_ingest_board_bag_commands(tmp_path):
+    pytest.importorskip("rosbags")
+    from handeye_sim import panda
+    from viscal.robots import save_model
+
+    board = _files(tmp_path)
+    model = panda("eye-in-hand")
+    save_model(model, tmp_path / "m.yaml")
+    views = _views(board, 2, seed=4)
+    rows = ["image," + ",".join(model.joint_names)]
+    for k, (_, _, img) in enumerate(views):
+        _png(tmp_path / f"v{k}.png", img)
+        rows.append(f"v{k}.png," + ",".join(["0.1"] * len(model.joint_names)))
+    (tmp_path / "j.csv").write_text("\n".join(rows) + "\n")
+    r = run("ingest-images", tmp_path / "j.csv", "--robot", tmp_path / "m.yaml", "--board",
+            tmp_path / "board.yaml", "--camera", tmp_path / "cam.yaml", "-o", tmp_path / "a.csv")
+    assert r.returncode == 0, r.stderr
+    assert "2 board samples (2 valid)" in r.stdout
+    assert read_set(tmp_path / "a.csv").rotations().shape == (2, 3)
+    _write_bag(tmp_path / "bag", views, CAM, names=model.joint_names)
+    r = run("ingest", tmp_path / "bag", "--robot", tmp_path / "m.yaml", "--board",
+            tmp_path / "board.yaml", "-o", tmp_path / "b.csv")
+    assert r.returncode == 0, r.stderr
+    assert "2 board samples (2 valid)" in r.stdout
+    cs = read_set(tmp_path / "b.csv")
+    for k, (t, _, _) in enumerate(views):
+        np.testing.assert_allclose(cs.measured[k], t, atol=5e-3)
+    r = run("ingest-images", tmp_path / "j.csv", "--robot", tmp_path / "m.yaml", "--board",
+            tmp_path / "nope.yaml", "--camera", tmp_path / "cam.yaml", "-o", tmp_path / "c.csv")
+    assert r.returncode == 2 and "nope.yaml" in r.stderr and r.stderr.count("\n") == 1
 
 
 def test_image_messages_decode_every_encoding():

@@ -29,6 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
                   "drive to one sample's configuration and measure it again"),
     "import-csv": ("viscal.capture.cli", "a foreign CSV table as a calibration set"),
     "ingest": ("viscal.capture.cli", "a ROS 1 / ROS 2 bag as a calibration set"),
+    "ingest-images": ("viscal.capture.cli", "board images and a joints table as a calibration set"),
     "configs": ("viscal.capture.cli", "prerecorded configuration sets"),
     "calibrate": ("viscal.calibrate.cli",
                   "estimate kinematic parameters from a calibration set"),

@@ -175,6 +175,9 @@ def run_import_csv(args) -> int:
 
 
 def run_ingest(args) -> int:
+    if args.board:
+        from viscal.capture.boardcli import run_board_bag
+        return run_board_bag(args)
     from viscal.capture.ingest import ingest_bag
     from viscal.robots import load_model, load_robot
     from viscal.vision.camera import load_camera
@@ -266,7 +269,10 @@ def register(sub) -> None:
     b.add_argument("--resume", action="store_true")
     _session_arg(b)
     b.add_argument("-o", "--output", required=True, help="calibration set (CSV)")
+    from viscal.capture.boardcli import add_board_ingest_args, register_ingest_images
+    add_board_ingest_args(b)
     b.set_defaults(func=run_ingest)
+    register_ingest_images(sub)
 
     g = sub.add_parser("configs", help="prerecorded configuration sets")
     gs = g.add_subparsers(dest="configs_command", metavar="ACTION", required=True)
