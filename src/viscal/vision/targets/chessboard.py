@@ -58,8 +58,11 @@ def refine_saddles(gray: np.ndarray, grid: np.ndarray) -> np.ndarray:
 
 class Chessboard(BoardTarget):
     """Chessboard corners by ``cv2.findChessboardCornersSB`` (``flags``: OpenCV's
-    ``CALIB_CB_*``; default normalise + exhaustive + accuracy), then refined as saddle
-    points (``subpix``, :func:`refine_saddles`)."""
+    ``CALIB_CB_*``; default normalise + exhaustive), then refined as saddle points
+    (``subpix``, :func:`refine_saddles`). OpenCV's ``CALIB_CB_ACCURACY`` is left out: after
+    the saddle refinement it changed no corner (median 0.029 px, max 0.056 px on 8
+    rendered 1024 x 768 views either way) and took 3x as long (1.6 s vs 0.57 s per view
+    on a loaded 2-core machine)."""
 
     def __init__(self, board, camera, flags: int | None = None, subpix: bool = True, **kw):
         import cv2
@@ -67,7 +70,7 @@ class Chessboard(BoardTarget):
         super().__init__(board, camera, **kw)
         self.subpix = bool(subpix)
         self.flags = (cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE
-                      | cv2.CALIB_CB_ACCURACY) if flags is None else int(flags)
+                      if flags is None else int(flags))
         self.pattern = (board.cols - 1, board.rows - 1)
         self.object_points = board.chessboard_corners()
 
