@@ -35,7 +35,6 @@ def _bilinear(gray: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def _pass(gray: np.ndarray, corners: np.ndarray, cells: int) -> np.ndarray:
-    m = len(corners)
     a, b = corners, np.roll(corners, -1, axis=1)          # side i runs from corner i to i+1
     centre = corners.mean(axis=1, keepdims=True)
     along = b - a
