@@ -195,3 +195,31 @@ def test_rendered_covariance_agrees_with_the_spread_over_noise():
     spread = np.std(np.array(errs), axis=0, ddof=1)
     ratio = spread / np.median(sds, axis=0)
     assert ((ratio > 0.25) & (ratio < 1.5)).all(), ratio
+
+
+def test_edge_refinement_removes_the_inward_bias_of_opencv_marker_corners():
+    """A frontal ArUco grid at 0.6 m: OpenCV's sub-pixel marker corners lie inside the true
+    ones (measured 0.26 px); the edge refinement's are within 0.05 px of the truth on
+    average and not biased inwards."""
+    from viscal.vision.targets.base import to_gray
+    from viscal.vision.targets.edges import refine_marker_corners
+
+    rng = np.random.default_rng(5)
+    b = board_from_dict(SPECS["aruco"])
+    t, R = random_pose(rng, b, CAM, distance=(0.6, 0.6), tilt=0.01)
+    gray = to_gray(BoardRenderer(b, CAM, supersample=3).render(t, R, rng))
+    target = make_target(b, CAM)
+    corners, ids, _ = target.detector.detectMarkers(gray)
+    raw = np.asarray(corners, float).reshape(-1, 4, 2)
+    obj = target.marker_points[ids.ravel() - b.first_id]
+    true = CAM.project(obj.reshape(-1, 3) @ R.T + t).reshape(-1, 4, 2)
+
+    def inward(c):
+        out = (true - true.mean(axis=1, keepdims=True))
+        out /= np.linalg.norm(out, axis=2, keepdims=True)
+        return float(-np.mean(np.sum((c - true) * out, axis=2)))
+
+    fine = refine_marker_corners(gray, raw, b.opencv_dictionary().markerSize)
+    assert inward(raw) > 0.15
+    assert abs(inward(fine)) < 0.05
+    assert np.sqrt(np.mean((fine - true) ** 2)) < 0.05
