@@ -249,49 +249,54 @@ def test_image_messages_decode_every_encoding():
 
 # ----- rendered images -> calibration of the Panda eye-in-hand ------------------------------
 
-def test_rendered_board_images_calibrate_the_panda_camera_mount(tmp_path):
-    """Eye-in-hand Panda, the camera mount wrong by 8 mm / 1.5 deg: 30 configurations,
-    the board (a ChArUco on the table, its centre at board_link) rendered as the true
-    camera sees it, detected, written as a set of 6-D samples, calibrated with ``viscal
-    calibrate --free camera``: the mount's error shrinks below 1 mm and 0.1 deg."""
-    from handeye_sim import panda
+E2E = {  # setup: (camera, distances of the board in view, m)
+    "eye-in-hand": (CAM, (0.35, 0.9)),
+    "eye-to-hand": (PinholeCamera(800, 600, 700.0, 700.0, 399.5, 299.5), (0.5, 1.2)),
+}
+
+
+@pytest.mark.parametrize("setup", list(E2E))
+def test_rendered_board_images_calibrate_the_panda_camera_mount(tmp_path, setup):
+    """Panda eye-in-hand (the board on the table) and eye-to-hand (the board on the hand),
+    the camera mount wrong by 8 mm / 1.5 deg: 30 configurations, the board (a ChArUco, its
+    centre at board_link) rendered as the true camera sees it, detected, written as a set
+    of 6-D samples by the image ingester, calibrated with ``viscal calibrate --free
+    camera``: the optical frame within 1 mm and 0.1 deg of the truth."""
+    from handeye_sim import exported_vs_truth, panda
     from viscal.robots import load_model, save_model
     from viscal.sim.handeye import DEG, scenario
     from viscal.sim.truth import View
 
+    camera, (near, far) = E2E[setup]
     board = _files(tmp_path)
-    nominal = panda("eye-in-hand")
-    view = View(z_min=0.35, z_max=0.9, half_fov_x=20 * DEG, half_fov_y=15 * DEG,
+    save_camera(tmp_path / "cam.yaml", camera)
+    nominal = panda(setup)
+    view = View(z_min=near, z_max=far, half_fov_x=20 * DEG, half_fov_y=15 * DEG,
                 front_min=-math.inf)
     truth, errors, sim = scenario(nominal, "camera", "camera_joint", "board_joint", n=30,
                                   seed=2, view=view)
     pred = truth.predict(sim.joints, orientation=True)
     rng = np.random.default_rng(9)
-    renderer = BoardRenderer(board, CAM, supersample=2)
+    renderer = BoardRenderer(board, camera, supersample=2)
     rows = ["image," + ",".join(nominal.joint_names)]
     for k, q in enumerate(sim.joints):
         _png(tmp_path / f"f{k:02d}.png", renderer.render(pred.points[k], pred.rotations[k], rng))
         rows.append(f"f{k:02d}.png," + ",".join(f"{v:.12g}" for v in q))
     (tmp_path / "joints.csv").write_text("\n".join(rows) + "\n")
     save_model(nominal, tmp_path / "m.yaml")
-
-    class Named:
-        joint_names = nominal.joint_names
-        name = str(tmp_path / "m.yaml")
-
-    poses = detect_images(tmp_path / "joints.csv", Named(), board, CAM, out=tmp_path / "s.csv")
-    assert sum(p.valid for p in poses) >= 25
+    r = run("ingest-images", tmp_path / "joints.csv", "--robot", tmp_path / "m.yaml", "--board",
+            tmp_path / "board.yaml", "--camera", tmp_path / "cam.yaml", "-o", tmp_path / "s.csv")
+    assert r.returncode == 0, r.stderr
+    assert read_set(tmp_path / "s.csv").valid.sum() >= 25, r.stdout
     r = run("calibrate", tmp_path / "s.csv", "--robot", tmp_path / "m.yaml", "--mode", "custom",
             "--free", "camera", "-o", tmp_path / "cal.yaml")
     assert r.returncode == 0, r.stderr
-    from handeye_sim import exported_vs_truth
-
     cal = load_model(tmp_path / "cal.yaml")
     # wherever the correction landed (camera_joint or camera_optical_joint), the optical
     # frame must be where the truth has it, at random configurations
-    after, _ = exported_vs_truth(cal, truth, "eye-in-hand", links=["camera_optical_frame"],
+    after, _ = exported_vs_truth(cal, truth, setup, links=["camera_optical_frame"],
                                  workdir=str(tmp_path))
-    before, _ = exported_vs_truth(nominal, truth, "eye-in-hand", links=["camera_optical_frame"],
+    before, _ = exported_vs_truth(nominal, truth, setup, links=["camera_optical_frame"],
                                   workdir=str(tmp_path))
     assert before["camera_optical_frame"][0] > 7e-3              # the error to find: 8 mm
     assert after["camera_optical_frame"][0] < 1e-3               # found within 1 mm
