@@ -23,11 +23,13 @@ from viscal.errors import ViscalError
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("viscal.demo_cli", "the paper's workflow on a simulated Robonaut"),
     "simulate": ("viscal.sim.cli", "simulate a calibration set (kinematic simulator)"),
+    "sim": ("viscal.sim.cli", "the simulated robot as a live robot (ROS 2)"),
     "collect": ("viscal.capture.cli", "drive the robot through prerecorded configurations"),
     "observe": ("viscal.capture.cli", "log samples while something else moves the robot"),
     "remeasure": ("viscal.capture.cli",
                   "drive to one sample's configuration and measure it again"),
     "import-csv": ("viscal.capture.cli", "a foreign CSV table as a calibration set"),
+    "export-csv": ("viscal.capture.cli", "a calibration set as a plain CSV table for other tools"),
     "ingest": ("viscal.capture.cli", "a ROS 1 / ROS 2 bag as a calibration set"),
     "ingest-images": ("viscal.capture.cli", "board images and a joints table as a calibration set"),
     "configs": ("viscal.capture.cli", "prerecorded configuration sets"),

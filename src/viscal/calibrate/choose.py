@@ -76,7 +76,7 @@ def _climbs(rich, simple, base, rule: str, row: dict) -> bool:
     return up and not gain_r < -se_r
 
 
-def complete(model, data, sel: Selection, opts, plan, fit):
+def complete(model, data, sel: Selection, opts, plan, fit, start=None):
     """The complete-mode result: the rung of :data:`LADDER` chosen by predicted held-out
     error, with the table of every rung in ``levels``."""
     groups = {i.name: i.group for i in model.infos}
@@ -91,7 +91,7 @@ def complete(model, data, sel: Selection, opts, plan, fit):
     from viscal.calibrate.engine import _sigmas, generic_jacobians
     widest = plan.layout(model, sel, model.values, _sigmas(model, opts))
     generic = (widest.names, generic_jacobians(model, data, widest, widest.prior, opts.seed))
-    results, start, noise = [], None, None
+    results, noise = [], None  # the first rung starts from ``start`` (None: the prior)
     for k, (name, s) in enumerate(rungs):
         try:
             res = fit(model, data, s, opts, plan, "complete", start=start, generic=generic,

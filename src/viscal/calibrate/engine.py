@@ -41,10 +41,10 @@ from scipy.spatial.transform import Rotation
 
 from viscal.calibrate import identify
 from viscal.calibrate.evaluate import stats
-from viscal.calibrate.problem import (Data, Layout, Problem, all_residuals, posterior,
+from viscal.calibrate.problem import (Data, Layout, Problem, all_residuals, posterior, whitening,
                                       robust_sigma, solve)
 from viscal.calibrate.selection import Selection, select
-from viscal.errors import CalibrationError
+from viscal.errors import CalibrationError, ModelError
 from viscal.kinematics.elements import ANGLE, COMPLIANCE, DISPLAY
 from viscal.kinematics.model import RobotModel
 
@@ -159,6 +159,8 @@ class CalibrationResult:
     predicted: dict | None = None  # cross-validated held-out error (see crossval)
     levels: list[dict] = field(default_factory=list)  # complete mode: the sets it chose among
     sessions: dict | None = None  # per-session mounts: label -> {name: value}
+    # (names, matrix): the posterior correlation of the free (estimated) parameters
+    correlation: tuple[list[str], np.ndarray] | None = None
 
     @property
     def n_free(self) -> int:
@@ -196,6 +198,26 @@ def _check_inputs(model, q, measured, rotations):
     return q, measured, rot
 
 
+def _whitening(cov, n: int, width: int):
+    """Checked whitening matrices of the measurement covariances (see ``calibrate``)."""
+    cov = np.asarray(cov, dtype=float)
+    if cov.ndim != 3 or cov.shape[0] != n or cov.shape[1:] not in ((3, 3), (6, 6)):
+        raise CalibrationError(f"measurement covariances must have shape ({n}, {width}, {width}), "
+                               f"got {cov.shape}")
+    if cov.shape[1] < width:
+        raise CalibrationError("pose measurements need their 6 x 6 covariance (position and "
+                               "rotation); only the position block was given")
+    cov = cov[:, :width, :width]
+    bad = ~np.isfinite(cov).all(axis=(1, 2)) | (np.abs(cov - np.swapaxes(cov, 1, 2)).max(
+        axis=(1, 2), initial=0.0) > 1e-9 * np.abs(cov).max(axis=(1, 2), initial=0.0))
+    if not bad.any():
+        bad = np.linalg.eigvalsh(cov)[:, 0] <= 0
+    if bad.any():
+        raise CalibrationError(f"sample {int(np.flatnonzero(bad)[0])}: its measurement covariance "
+                               "is not a finite, symmetric, positive definite matrix")
+    return whitening(cov)
+
+
 def _orient_target(model: RobotModel, sel: Selection, q, rot):
     """With the target's orientation free and measured: start from the mean of what the
     measurements say (its correction parameters are then small, far from the
@@ -214,11 +236,22 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
               selection: Selection | None = None, options: Options | None = None,
               sample_ids: np.ndarray | None = None, rotations: np.ndarray | None = None,
               sessions: np.ndarray | None = None,
-              per_session: tuple[str, ...] = ()) -> CalibrationResult:
+              per_session: tuple[str, ...] = (),
+              covariances: np.ndarray | None = None,
+              targets: np.ndarray | None = None) -> CalibrationResult:
     """Calibrate ``model`` (its values are the priors' means and the starting point) on
     configurations ``q`` (N, J) rad and measured target positions ``measured`` (N, 3) m --
     and, for a target whose full pose is measured (a model with an oriented fixture), its
     measured orientation ``rotations`` (N, 3) rotation vectors, rad, eye frame.
+
+    ``covariances`` (N, w, w): each measurement's own covariance in the eye frame (w = 3,
+    m^2, for points; w = 6 for poses, position then rotation vector, rad^2; a 6 x 6 one of
+    a point measurement is cut to its position block). Each sample is then weighted by it
+    (see :mod:`viscal.calibrate.problem`) instead of by one isotropic weight.
+
+    ``targets`` (N,): which target (fixture name, or index into ``model.fixtures``) each
+    sample measures, for a model with several arms (default: all the primary); the
+    parameters the arms share (head, camera) are then determined by every sample.
 
     ``sessions`` (N,) labels each sample's session; the groups in ``per_session``
     (``target``, ``camera``) then get one set of mount parameters per session label,
@@ -229,30 +262,59 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
         # the matrices here are small (F <= ~100): one BLAS thread is 5-10x faster than
         # several on a shared 2-core machine (FIELD-NOTES), and leaves the other core free
         return _calibrate(model, q, measured, mode, selection, options, sample_ids,
-                          rotations, sessions, per_session)
+                          rotations, sessions, per_session, covariances, targets)
+
+
+def _target_indices(model: RobotModel, targets, n: int) -> np.ndarray | None:
+    if targets is None:
+        return None
+    t = np.asarray(targets)
+    if t.shape != (n,):
+        raise CalibrationError(f"targets must name one target per sample ({n}), got shape {t.shape}")
+    if t.dtype.kind in "iu":
+        if t.size and (t.min() < 0 or t.max() >= len(model.fixtures)):
+            raise CalibrationError(f"target index outside 0..{len(model.fixtures) - 1}")
+        idx = t.astype(int)
+    else:
+        try:
+            idx = model.target_index([None if v is None else str(v) for v in t.tolist()])
+        except ModelError as exc:
+            raise CalibrationError(exc.detail, column="target") from None
+    return None if not idx.any() else idx
 
 
 def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotations, sessions,
-               per_session) -> CalibrationResult:
+               per_session, covariances=None, targets=None) -> CalibrationResult:
     from viscal.calibrate import choose, sessions as sess
 
     t0 = time.perf_counter()
     opts = options or Options()
     q, measured, rot = _check_inputs(model, q, measured, rotations)
+    target = _target_indices(model, targets, len(q))
     sel = selection or select(model, mode)
-    model, sel = _orient_target(model, sel, q, rot)
+    primary = slice(None) if target is None else target == 0
+    if rot is not None and np.any(primary):
+        model, sel = _orient_target(model, sel, q[primary], rot[primary])
     plan = sess.plan(model, sel, sessions, per_session, len(q))
-    data = Data(q, measured, rot, opts.rotation_weight or 0.1, plan.index)
+    data = Data(q, measured, rot, opts.rotation_weight or 0.1, plan.index, target=target)
+    if covariances is not None:
+        data.white, data.s0 = _whitening(covariances, len(q), data.width)
     ids = np.arange(len(q)) if sample_ids is None else np.asarray(sample_ids)
     sess.check_counts(plan, ids)
     n_eq = data.width * len(q)
     if n_eq < len(sel) and mode != "complete":
         raise CalibrationError(f"{len(q)} samples give {n_eq} equations, fewer than the "
                                f"{len(sel)} parameters of a {mode} calibration")
+    start = None
+    if rot is not None and target is None and not plan.active:
+        # pose measurements: the mounts start from the closed-form AX = XB answer when it
+        # explains the data better than the model's own values (closedform.start_values)
+        from viscal.calibrate.closedform import start_values
+        start = start_values(model, q, measured, rot, list(sel.free))[0]
     if mode == "complete" and opts.choose and opts.folds:
-        res = choose.complete(model, data, sel, opts, plan, fit)
+        res = choose.complete(model, data, sel, opts, plan, fit, start)
     else:
-        res = fit(model, data, sel, opts, plan, mode)
+        res = fit(model, data, sel, opts, plan, mode, start=start)
     res.sample_ids = ids
     res.rejected = [(int(ids[i]), r) for i, r in res.rejected]
     res.seconds = time.perf_counter() - t0
@@ -350,7 +412,7 @@ def fit(model: RobotModel, data: Data, sel: Selection, opts: Options, plan, mode
     state = {"rejected": {}, "message": "", "nfev": 0,
              "noise": (noise if noise and math.isfinite(noise) else opts.noise_guess)
              if opts.priors else None}
-    weighted = data.rot is None or opts.rotation_weight is not None
+    weighted = data.rot is None or opts.rotation_weight is not None or data.white is not None
     for _ in range(3):
         x, mask, weighted = _fit_and_reject(model, data, cur, x, mask, opts, state, weighted)
         if not opts.priors:
@@ -407,7 +469,7 @@ def _fit_and_reject(model, data, cur: Layout, x, mask, opts: Options, state, wei
                 again = True
             state["noise"] = s
         if opts.reject:
-            new_mask, why = _inliers(*prob.all_residuals(x), mask, opts.reject_k)
+            new_mask, why = _inliers(*prob.all_residuals(x), mask, opts.reject_k, data)
             if new_mask.sum() < (1 - opts.max_reject_fraction) * len(data.q):
                 state["message"] = (f"outlier rejection stopped: more than "
                                     f"{opts.max_reject_fraction:.0%} of the samples would be rejected")
@@ -442,9 +504,19 @@ def _hold_weak(model, data, cur: Layout, x, mask, opts, state, held):
 
 
 def _inliers(r_pos: np.ndarray, r_rot: np.ndarray | None, mask: np.ndarray,
-             k: float) -> tuple[np.ndarray, dict[int, str]]:
+             k: float, data: Data | None = None) -> tuple[np.ndarray, dict[int, str]]:
     """Samples whose residual distance (and rotation angle) stay within ``k`` robust
-    per-axis standard deviations of the current inliers', and why each other one fails."""
+    per-axis standard deviations of the current inliers', and why each other one fails.
+    With measurement covariances: samples whose Mahalanobis distance stays within ``k``
+    robust standard deviations of the inliers' (so a far, noisy sample is not rejected
+    for an error its own covariance predicts)."""
+    if data is not None and data.white is not None:
+        z = data.whitened(r_pos, r_rot)
+        sig = robust_sigma(z[mask])
+        m = np.linalg.norm(z, axis=1)
+        keep = m <= k * sig
+        return keep, {int(i): f"residual {m[i]:.1f} of its own measurement sigma > {k:g} x "
+                              f"robust {sig:.2f} per axis" for i in np.flatnonzero(~keep)}
     sig = robust_sigma(r_pos[mask])
     dist = np.linalg.norm(r_pos, axis=1)
     keep = dist <= k * sig
@@ -471,6 +543,7 @@ def _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
     f_share = np.zeros(len(full))
     correlated: list[tuple[str, str, float]] = []
     obs = {"condition": float("nan")}
+    corr_full = None
     if len(cur):
         r, j = prob.data_part(x)
         cov, share, _ = posterior(j, r, cur.sigma, state["noise"])
@@ -479,6 +552,7 @@ def _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
         f_sig[pos], f_share[pos] = sd, share
         with np.errstate(invalid="ignore", divide="ignore"):
             corr = cov / np.outer(sd, sd)
+        corr_full = (list(cur.names), np.where(np.isfinite(corr), corr, 0.0))
         iu = np.argwhere(np.triu(np.abs(corr) > 0.95, k=1))
         correlated = sorted(((cur.names[a], cur.names[b], float(corr[a, b])) for a, b in iu),
                             key=lambda t: -abs(t[2]))
@@ -525,7 +599,8 @@ def _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
     if data.rot is not None:
         a_b, a_a = np.linalg.norm(rot_b, axis=1), np.linalg.norm(rot_a, axis=1)
         rotation = {"before": _stats(a_b), "after": _stats(a_a), "after_inliers": _stats(a_a[mask]),
-                    "weight_m_per_rad": data.w_rot, "angles_before": a_b, "angles_after": a_a}
+                    "weight_m_per_rad": data.w_rot if data.white is None else None,
+                    "angles_before": a_b, "angles_after": a_a}
     order = {n: k for k, n in enumerate(full.names)}
     unident = sorted(held.items(), key=lambda kv: order.get(kv[0], len(order)))
     return CalibrationResult(
@@ -537,7 +612,7 @@ def _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
         solver=opts.solver, loss=opts.loss, nfev=state["nfev"], seconds=0.0,
         message=state["message"], rotation=rotation,
         noise=state["noise"] if state["noise"] is not None else _noise(prob, x) if len(cur) else math.nan,
-        priors=opts.priors, sessions=sessions or None)
+        priors=opts.priors, sessions=sessions or None, correlation=corr_full)
 
 
 def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selection | None = None,
@@ -557,7 +632,10 @@ def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selectio
     if per_session and labels is None:
         raise CalibrationError("--per-session needs a calibration set with a 'session' column"
                                + (f" ({cs.path})" if cs.path else ""))
+    cov = cs.covariances(6 if rot is not None else 3)
+    tl = getattr(cs, "targets", None)
     return calibrate(model, q, cs.measured[idx], mode, selection, options, sample_ids=idx,
                      rotations=None if rot is None else rot[idx],
                      sessions=None if labels is None else np.asarray(labels)[idx],
-                     per_session=per_session)
+                     per_session=per_session, covariances=None if cov is None else cov[idx],
+                     targets=None if tl is None else np.asarray(tl, dtype=object)[idx])

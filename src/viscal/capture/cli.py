@@ -13,19 +13,19 @@ from viscal.errors import RobotError
 # numpy, the capture stages, the robots and the BallFinder are imported inside the run
 # functions: `viscal --help` and every other command start without them.
 
-BACKENDS = "sim:<robot> (the simulator, e.g. sim:robonaut-a)"
+BACKENDS = ("sim:<robot> (the simulator, e.g. sim:robonaut-a), "
+            "ros2:<ROBOT.yaml> (a robot over ROS 2; viscal sim ros2 writes one)")
 SESSION_HELP = (f"1 to {SESSION_MAX} characters of {SESSION_CHARS}, e.g. the mount or the day; "
                 "samples of one session share one target and camera mount")
 
 
 def open_robot(spec: str, seed: int = 0, day: int = 0, **kw):
-    """A robot driver (:class:`~viscal.capture.driver.RobotDriver`) from a backend spec;
-    today ``sim:<built-in name or model file>``."""
-    kind, _, rest = spec.partition(":")
-    if kind == "sim" and rest:
-        from viscal.sim.robot import SimRobot
-        return SimRobot(rest, seed=seed, day=day, **kw)
-    raise RobotError(f"unknown robot backend {spec!r}; available: {BACKENDS}")
+    """A robot driver (:class:`~viscal.capture.driver.RobotDriver`) from a backend spec:
+    ``sim:<built-in name or model file>`` or ``ros2:<ROBOT.yaml>``
+    (:func:`viscal.capture.backends.open_robot`)."""
+    from viscal.capture.backends import open_robot as _open
+
+    return _open(spec, seed=seed, day=day, **kw)
 
 
 def _seed_model(args, driver):
@@ -33,7 +33,8 @@ def _seed_model(args, driver):
 
     if args.initial:
         return load_model(args.initial)
-    name = args.model or args.robot.partition(":")[2]
+    # a live backend names its model (ros2: the YAML's robot); the simulator's spec is one
+    name = args.model or getattr(driver, "model_name", None) or args.robot.partition(":")[2]
     model = load_robot(name)
     if model.joint_names != [n for n in model.joint_names if n in driver.joint_names]:
         raise RobotError(f"model {name!r} has joints the robot does not report")
@@ -41,9 +42,10 @@ def _seed_model(args, driver):
 
 
 def _finder(driver, model, args):
-    from viscal.vision.ballfinder import BallFinder
+    from viscal.vision.ballfinder import BallFinder, driver_noise
 
-    return BallFinder(driver.camera, model.fixture.radius, seed_error=args.seed_error)
+    return BallFinder(driver.camera, model.fixture.radius, seed_error=args.seed_error,
+                      noise=driver_noise(driver))
 
 
 def _interrupted(path: str, n: int, why: str) -> int:
@@ -56,7 +58,15 @@ def run_collect(args) -> int:
     from viscal.capture.active import collect, terminal_progress
     from viscal.capture.configs import read_configs
 
-    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after)
+    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after,
+                        ideal_head=args.ideal_head)
+    try:
+        return _collect(args, driver, collect, terminal_progress, read_configs)
+    finally:
+        driver.close()  # a live robot: hold if moving, leave the network
+
+
+def _collect(args, driver, collect, terminal_progress, read_configs) -> int:
     model = _seed_model(args, driver)
     q_model, meta = read_configs(args.configs, driver.joint_names)
     done = {"n": 0}
@@ -68,7 +78,7 @@ def run_collect(args) -> int:
     try:
         prog = collect(driver, model, q_model, args.output, _finder(driver, model, args),
                        resume=args.resume, meta={"configs": args.configs, "backend": args.robot},
-                       on_sample=show, session=args.session)
+                       on_sample=show, session=args.session, target=args.target)
     except KeyboardInterrupt:
         return _interrupted(args.output, done["n"], "interrupted")
     except RobotError as exc:
@@ -88,7 +98,15 @@ def run_observe(args) -> int:
 
     from viscal.capture.passive import observe
 
-    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after)
+    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after,
+                        ideal_head=args.ideal_head)
+    try:
+        return _observe(args, driver, np, observe)
+    finally:
+        driver.close()
+
+
+def _observe(args, driver, np, observe) -> int:
     model = _seed_model(args, driver)
     if hasattr(driver, "start_teleop"):
         # the simulator's stand-in for a teleoperator: random visible poses with pauses
@@ -116,7 +134,7 @@ def run_observe(args) -> int:
     try:
         st = observe(driver, model, args.output, _finder(driver, model, args), args.duration,
                      resume=args.resume, meta={"backend": args.robot}, on_poll=show,
-                     session=args.session)
+                     session=args.session, target=args.target)
     except KeyboardInterrupt:
         return _interrupted(args.output, done["n"], "interrupted")
     except RobotError as exc:
@@ -130,9 +148,12 @@ def run_observe(args) -> int:
 def run_remeasure(args) -> int:
     from viscal.capture.active import remeasure
 
-    driver = open_robot(args.robot, args.sim_seed, args.day)
-    model = _seed_model(args, driver)
-    res = remeasure(driver, model, args.data, args.index, _finder(driver, model, args))
+    driver = open_robot(args.robot, args.sim_seed, args.day, ideal_head=args.ideal_head)
+    try:
+        model = _seed_model(args, driver)
+        res = remeasure(driver, model, args.data, args.index, _finder(driver, model, args))
+    finally:
+        driver.close()
     state = "valid" if res.valid else f"invalid ({res.reason})"
     print(f"sample {args.index} re-measured: {state}")
     return 0
@@ -146,7 +167,8 @@ def run_generate(args) -> int:
     from viscal.robots import load_robot
 
     model = load_robot(args.robot.partition(":")[2] if args.robot.startswith("sim:") else args.robot)
-    q = generate_configs(model, args.n, np.random.default_rng(args.seed))
+    target = 0 if args.target is None else int(model.target_index([args.target])[0])
+    q = generate_configs(model, args.n, np.random.default_rng(args.seed), target=target)
     write_configs(args.output, model.joint_names, q,
                   {"robot": model.name, "generator": f"viscal configs generate -n {args.n} "
                                                      f"--seed {args.seed}"})
@@ -168,9 +190,20 @@ def run_import_csv(args) -> int:
     cs = import_csv(args.foreign, model, parse_mapping(args.map), robot=args.robot,
                     orientation=args.orientation, session=args.session)
     write_set(args.output, cs)
-    pose = " with target orientations" if cs.rotations() is not None else ""
+    pose = (f" with target orientations (read as {cs.meta['imported-orientation']})"
+            if cs.rotations() is not None else "")
     labels = "" if cs.sessions is None else f", {_sessions_text(cs.sessions)}"
     print(f"{len(cs)} samples{pose}{labels} -> {args.output}")
+    return 0
+
+
+def run_export_csv(args) -> int:
+    from viscal.capture.exportcsv import export_csv
+    from viscal.capture.importcsv import parse_mapping
+    from viscal.dataset import read_set
+    cs = read_set(args.data)
+    n = export_csv(cs, args.output, args.orientation, parse_mapping(args.map), args.all)
+    print(f"{n} samples of {args.data} -> {args.output}")
     return 0
 
 
@@ -204,8 +237,17 @@ def _robot_args(p):
     p.add_argument("--initial", help="model file that seeds the BallFinder (e.g. a calibration)")
     p.add_argument("--sim-seed", type=int, default=0, help="simulator: the as-built robot")
     p.add_argument("--day", type=int, default=0, help="simulator: the power cycle")
+    p.add_argument("--ideal-head", action="store_true",
+                   help="simulator: the ideal stereo head (its rig exactly the nominal one, "
+                        "0.1 px white disparity noise) instead of the as-built one")
     p.add_argument("--seed-error", type=float, default=0.25,
                    help="largest expected error of the model's prediction, m (BallFinder search)")
+    _target_arg(p)
+
+
+def _target_arg(p) -> None:
+    p.add_argument("--target", help="the fixture measured, for a model with several arms (e.g. "
+                                    "left_fixture of robonaut-a+both; default: the primary)")
 
 
 def _session_arg(p) -> None:
@@ -244,13 +286,29 @@ def register(sub) -> None:
     i = sub.add_parser("import-csv", help="a foreign CSV table as a calibration set")
     i.add_argument("foreign", help="foreign CSV (a header row; trailing commas are fine)")
     i.add_argument("--robot", required=True, help="built-in robot name or model file")
-    i.add_argument("--map", help="set column=foreign column, comma-separated (e.g. x=x1,y=y1,z=z1; "
+    i.add_argument("--map", help="set column=foreign column, comma-separated (e.g. x=x1,y=y1,z=z1, "
+                                 "qw=w; "
                                  "session=COLUMN takes each row's session label from COLUMN)")
     i.add_argument("--session", help=f"session label for every row ({SESSION_HELP})")
-    i.add_argument("--orientation", choices=("rotvec", "rpy"), default="rotvec",
-                   help="what the foreign rx, ry, rz columns hold (default: rotation vector)")
+    i.add_argument("--orientation", choices=("rotvec", "rpy", "quaternion", "none"),
+                   help="what the foreign orientation holds: rx, ry, rz as a rotation vector or "
+                        "roll-pitch-yaw (rad), qx, qy, qz, qw (a quaternion), or none (position "
+                        "only); default: from the columns (qx..qw: quaternion, rx..rz: rotation "
+                        "vector, neither: none; both: refused)")
     i.add_argument("-o", "--output", required=True, help="calibration set (CSV)")
     i.set_defaults(func=run_import_csv)
+
+    x = sub.add_parser("export-csv", help="a calibration set as a plain CSV table for other tools")
+    x.add_argument("data", help="calibration set (CSV)")
+    x.add_argument("--orientation", choices=("quaternion", "rotvec", "rpy", "none"),
+                   help="target orientation columns: qx, qy, qz, qw (unit, qw >= 0), rx, ry, rz "
+                        "as a rotation vector or roll-pitch-yaw (rad), or none; default: "
+                        "quaternion if the set has orientations, else none")
+    x.add_argument("--map", help="set column=output column, comma-separated (e.g. qw=w,x=tx)")
+    x.add_argument("--all", action="store_true",
+                   help="every sample, with valid and reason columns (default: valid ones only)")
+    x.add_argument("-o", "--output", required=True, help="CSV table")
+    x.set_defaults(func=run_export_csv)
 
     b = sub.add_parser("ingest", help="a ROS 1 / ROS 2 bag as a calibration set")
     b.add_argument("bag", help="ROS 1 .bag file or ROS 2 bag folder")
@@ -280,6 +338,7 @@ def register(sub) -> None:
     gen.add_argument("--robot", required=True, help="built-in robot name or model file")
     gen.add_argument("-n", type=int, default=65)
     gen.add_argument("--seed", type=int, default=0)
+    _target_arg(gen)
     gen.add_argument("-o", "--output", required=True)
     gen.set_defaults(func=run_generate)
 

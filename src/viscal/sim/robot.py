@@ -11,6 +11,11 @@ real Robonaut Unit A (or B, or any model file).
   kinematics: the fixture sphere on its handle, the hand and arm links, a floor, a table
   with clutter and distractor spheres of other sizes; depth with realistic stereo noise,
   or a textured stereo pair.
+* Its stereo head is, by default, *as built* (:mod:`viscal.sim.head`): the true rig differs
+  from the nominal one viscal is given (``camera``, ``rig``) by a factory calibration's
+  errors drawn from ``seed``, and depth comes from an SGBM-like matcher
+  (:meth:`StereoNoise.sgbm_like`). ``ideal_head=True`` gives the first simulator's head: the
+  nominal rig exact and 0.1 px of white disparity noise.
 * It can be put under external control (a scripted "teleoperation" trajectory) for
   passive collection, and can be told to stop answering after some frames (tests).
 
@@ -26,12 +31,15 @@ import numpy as np
 
 from viscal.capture.driver import Frame, JointReading, RobotDriver
 from viscal.errors import RobotError
+from viscal.kinematics.chain import forward
 from viscal.kinematics.elements import DHJoint
 from viscal.kinematics.model import RobotModel
 from viscal.robots import load_robot
+from viscal.sim.head import TYPICAL_RIG_ERROR, AsBuiltHead, RigError, draw_rig_error
 from viscal.sim.scene import Box, Capsule, Plane, Scene, Sphere, StereoNoise, render_depth, \
     render_stereo_pair
 from viscal.sim.truth import as_built, drift_offsets
+from viscal.vision.ballfinder import DepthNoiseModel
 from viscal.vision.camera import PinholeCamera, StereoRig
 
 DEFAULT_CAMERA = PinholeCamera(640, 480, 525.0, 525.0, 319.5, 239.5, name="sim-left")
@@ -83,22 +91,16 @@ def static_scene(rng: np.random.Generator, fixture_radius: float) -> list[tuple[
     return items
 
 
-def robot_scene(model: RobotModel, q: np.ndarray, surroundings=()) -> Scene:
-    """What the head camera of ``model`` sees at joint angles ``q`` (J,) rad, in the eye
-    frame: the fixture sphere and its handle, the hand (a box at the hand frame) and the
-    arm links (capsules between consecutive DH frame origins, 6.5 to 4.5 cm radius), plus
-    ``surroundings`` ((kind, solid) in the base frame: floor, clutter, distractor)."""
-    arm, head = model.chain_frames(np.asarray(q, dtype=float)[None, :])
-    r_ce, p_ce = head.rot[0], head.pos[0]
-    to_eye = np.eye(4)
-    to_eye[:3, :3] = r_ce.T
-    to_eye[:3, 3] = -r_ce.T @ p_ce
-    ends = _element_ends(model, model.arm)
-    joints = [arm.origin[0, ends[e.name]] for e in model.chains[model.arm].elements
+def _arm_solids(model: RobotModel, q: np.ndarray, target: int):
+    """(fixture centre, links incl. the fixture's handle, hand box) of one arm, base frame."""
+    chain, fx = model.arms[target], model.fixtures[target]
+    qd, _ = model._deflected(model.check_joints(q), model.values)  # compliance, if modelled
+    arm = forward(model.ops(chain), model.values, qd, keep=True)
+    ends = _element_ends(model, chain)
+    joints = [arm.origin[0, ends[e.name]] for e in model.chains[chain].elements
               if isinstance(e, DHJoint)]
     hand_o, hand_r = arm.pos[0], arm.rot[0]
-    fixture = hand_o + hand_r @ np.array([model.fixture.x, model.fixture.y, model.fixture.z])
-    r = model.fixture.radius
+    fixture = hand_o + hand_r @ np.array([fx.x, fx.y, fx.z])
     links = []
     radii = np.linspace(0.065, 0.045, max(len(joints) - 1, 1))
     for k, (a, b) in enumerate(zip(joints[:-1], joints[1:])):
@@ -106,13 +108,38 @@ def robot_scene(model: RobotModel, q: np.ndarray, surroundings=()) -> Scene:
             links.append(Capsule(a, b, float(radii[k])))
     direction = fixture - hand_o
     dist = float(np.linalg.norm(direction))
-    if dist > r:
-        links.append(Capsule(hand_o, fixture - direction / dist * (0.8 * r), 0.012))  # handle
+    if dist > fx.radius:
+        links.append(Capsule(hand_o, fixture - direction / dist * (0.8 * fx.radius), 0.012))
     hand = Box(hand_o - hand_r @ np.array([0.0, 0.0, 0.02]), np.array([0.045, 0.04, 0.03]), hand_r)
+    return fixture, links, hand
+
+
+def robot_scene(model: RobotModel, q: np.ndarray, surroundings=(), target: int = 0) -> Scene:
+    """What the head camera of ``model`` sees at joint angles ``q`` (J,) rad, in the eye
+    frame: the fixture sphere and its handle, the hand (a box at the hand frame) and the
+    arm links (capsules between consecutive DH frame origins, 6.5 to 4.5 cm radius), plus
+    ``surroundings`` ((kind, solid) in the base frame: floor, clutter, distractor).
+
+    With several arms, ``target`` is the one measured (the scene's fixture); every other
+    arm is there too, its links and hand as occluders and its fixture -- a sphere of the
+    same size -- as a distractor."""
+    q = np.asarray(q, dtype=float)[None, :]
+    _, head = model.chain_frames(q)
+    r_ce, p_ce = head.rot[0], head.pos[0]
+    to_eye = np.eye(4)
+    to_eye[:3, :3] = r_ce.T
+    to_eye[:3, 3] = -r_ce.T @ p_ce
+    fixture, links, hand = _arm_solids(model, q, target)
+    others, spheres = [], []
+    for k in range(len(model.fixtures)):
+        if k != target:
+            c, ls, h = _arm_solids(model, q, k)
+            others += [*ls, h]
+            spheres.append(Sphere(c, model.fixtures[k].radius))
     floor = next((s for k, s in surroundings if k == "floor"), None)
-    scene = Scene(fixture, r, tuple(links), hand, floor,
+    scene = Scene(fixture, model.fixtures[target].radius, tuple(links), hand, floor,
                   tuple(s for k, s in surroundings if k == "clutter"),
-                  tuple(s for k, s in surroundings if k == "distractor"))
+                  (*spheres, *(s for k, s in surroundings if k == "distractor")), tuple(others))
     return scene.transformed(to_eye)
 
 
@@ -125,7 +152,8 @@ class SimRobot(RobotDriver):
                  camera: PinholeCamera = DEFAULT_CAMERA, baseline: float = DEFAULT_BASELINE,
                  noise: StereoNoise | None = None, stereo: bool = False,
                  surroundings: bool = True, time_scale: float = 0.0,
-                 fail_after_frames: int | None = None):
+                 fail_after_frames: int | None = None, ideal_head: bool = False,
+                 rig_error: RigError | None = None):
         self.nominal = load_robot(robot) if isinstance(robot, str) else robot
         self.seed = seed
         self.as_built = as_built(self.nominal, seed)
@@ -136,9 +164,16 @@ class SimRobot(RobotDriver):
         self.max_speed = float(max_speed)
         self.settle_time = float(settle_time)
         self.encoder_noise = float(encoder_noise)
-        self.camera = camera
+        self.camera = camera                  # the nominal camera: what viscal is given
         self.rig = StereoRig(camera, baseline)
-        self.noise = noise if noise is not None else StereoNoise(baseline=baseline)
+        self.ideal_head = bool(ideal_head)
+        if rig_error is None:
+            rig_error = RigError() if ideal_head else draw_rig_error(seed)
+        self.head = AsBuiltHead(self.rig, rig_error)
+        if noise is None:
+            noise = (StereoNoise(baseline=baseline) if ideal_head
+                     else StereoNoise.sgbm_like(baseline))
+        self.noise = noise
         self.stereo = stereo
         self.time_scale = float(time_scale)
         self.fail_after_frames = fail_after_frames
@@ -152,6 +187,14 @@ class SimRobot(RobotDriver):
         q_home = self.limits.mean(axis=1)
         self._motion = Motion(q_home, q_home, 0.0, 0.0)
         self._teleop: list[Motion] | None = None
+        self.target = 0  # which arm's fixture a frame's truth is (several arms)
+
+    @property
+    def depth_noise(self) -> DepthNoiseModel:
+        """The BallFinder's noise model for this head's depth (the matcher's per-pixel
+        disparity noise, its correlation, and the common-mode term; see docs/vision.md)."""
+        typical = 0.0 if self.ideal_head else TYPICAL_RIG_ERROR.right_principal[1]
+        return DepthNoiseModel.from_stereo_noise(self.camera.fx, self.noise, typical)
 
     # ----- power and clock -------------------------------------------------------------
     def power_cycle(self, day: int) -> None:
@@ -197,6 +240,23 @@ class SimRobot(RobotDriver):
             raise RobotError(f"the robot did not settle within {timeout:g} s")
         self._advance(wait)
 
+    def stop(self) -> None:
+        """Stop where the robot is now and hold that position (a controller's hold; ends a
+        teleoperation script)."""
+        q = self.actual()
+        self._teleop = None
+        self._motion = Motion(q, q, self._t, self._t)
+
+    def moving(self, dt: float = 0.05) -> bool:
+        """Whether the true joints change over the next ``dt`` s."""
+        t = self._t
+        try:
+            self._t = t + dt
+            later = self.actual()
+        finally:
+            self._t = t
+        return bool(np.max(np.abs(later - self.actual())) > 1e-9)
+
     def start_teleop(self, waypoints: np.ndarray, speed: float = 0.4, dwell: float = 2.0) -> float:
         """Put the robot under external control: it moves through ``waypoints`` (K, J) rad
         at ``speed`` rad/s, pausing ``dwell`` s at each. Returns the script's duration (s)."""
@@ -221,7 +281,7 @@ class SimRobot(RobotDriver):
     def scene(self, q: np.ndarray | None = None) -> Scene:
         """The true scene in the eye frame at joint angles ``q`` (default: now)."""
         q = self.actual() if q is None else np.asarray(q, dtype=float)
-        return robot_scene(self.truth, q, self._surroundings)
+        return robot_scene(self.truth, q, self._surroundings, self.target)
 
     def grab_frame(self) -> Frame:
         self._check_alive()
@@ -229,10 +289,11 @@ class SimRobot(RobotDriver):
         t0 = time.perf_counter()
         scene = self.scene()
         if self.stereo:
-            left, right, truth = render_stereo_pair(scene, self.rig, self._rng)
+            left, right, truth = render_stereo_pair(scene, self.rig, self._rng, head=self.head)
             frame = Frame(self._t, None, left, right, source=f"sim frame {self.frames}")
         else:
-            depth, truth = render_depth(scene, self.camera, self._rng, self.noise)
+            depth, truth = render_depth(scene, self.camera, self._rng, self.noise,
+                                        head=self.head)
             frame = Frame(self._t, depth, source=f"sim frame {self.frames}")
         frame.truth = {"fixture_center": scene.fixture_center.copy(),
                        "fixture_pixels": truth.fixture_pixels}
