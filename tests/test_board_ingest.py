@@ -124,6 +124,8 @@ def test_image_folder_and_joints_table_to_a_set(tmp_path):
         assert (np.abs(rel.as_rotvec()) < 5 * poses[k].sigma[3:]).all()
     np.testing.assert_allclose(cs.joints[2], [0.2, -0.4])
     assert (cs.quality["sigma_pos"][:3] > 0).all() and poses[0].cov.shape == (6, 6)
+    cov = cs.covariances(6)                        # the set's covariance columns
+    np.testing.assert_allclose(cov[:3], np.stack([p.cov for p in poses[:3]]), rtol=1e-9)
 
 
 def test_joints_table_errors_name_line_and_column(tmp_path):

@@ -8,9 +8,12 @@ columns -- with the quality columns ``n_points`` (corners), ``rms`` (px), ``sigm
 (m) and ``sigma_rot`` (rad) (root-mean-square standard deviations from the pose
 covariance). An image without a board is an invalid sample with the reason.
 
-The full 6x6 covariance of each sample (position and rotation errors in the camera frame,
-:class:`viscal.vision.targets.BoardPose`) is returned by :func:`detect_images` and
-:func:`board_poses_from_bag`; the set file does not hold it yet.
+Each sample's full 6x6 covariance is written too, as the set's covariance columns
+``cov_x_x ... cov_rz_rz`` (:mod:`viscal.covariance`): ``BoardPose.cov``, the position
+error and the rotation error ``log(R_meas R_true^T)`` in the camera frame -- the form of
+the calibration's rotation residual ``log(R_pred R_meas^T)`` -- so calibration weights
+every board view by its own uncertainty. The detections (with their covariances) are
+also returned by :func:`detect_images` and :func:`board_poses_from_bag`.
 
 **Images from files.** A CSV table (``joints.csv``) with a column ``image`` (the file name,
 relative to the table's folder) and one column per joint of the model (rad); optional
@@ -29,13 +32,15 @@ from pathlib import Path
 
 import numpy as np
 
+from viscal.covariance import columns, to_quality
 from viscal.errors import DataError
 from viscal.kinematics.model import RobotModel
 from viscal.setwriter import SetWriter
 from viscal.vision.camera import PinholeCamera
 from viscal.vision.targets import BoardGeometry, BoardPose, make_target
 
-QUALITY = ("rx", "ry", "rz", "n_points", "rms", "sigma_pos", "sigma_rot")
+COV = tuple(columns(6))
+QUALITY = ("rx", "ry", "rz", "n_points", "rms", "sigma_pos", "sigma_rot", *COV)
 IMAGE = "sensor_msgs/msg/Image"
 
 
@@ -68,7 +73,9 @@ def image_from_msg(msg, path: str = "") -> np.ndarray:
 
 def _row(pose: BoardPose) -> tuple[np.ndarray | None, dict, str]:
     if pose.valid:
-        return pose.position, pose.quality(), ""
+        q = pose.quality()
+        q.update({k: float(v[0]) for k, v in to_quality(pose.cov[None]).items()})
+        return pose.position, q, ""
     q = {k: math.nan for k in QUALITY}
     return None, q, f"{pose.reason}: {pose.detail}"
 
