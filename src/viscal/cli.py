@@ -31,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "import-csv": ("viscal.capture.cli", "a foreign CSV table as a calibration set"),
     "export-csv": ("viscal.capture.cli", "a calibration set as a plain CSV table for other tools"),
     "ingest": ("viscal.capture.cli", "a ROS 1 / ROS 2 bag as a calibration set"),
+    "ingest-images": ("viscal.capture.cli", "board images and a joints table as a calibration set"),
     "configs": ("viscal.capture.cli", "prerecorded configuration sets"),
     "calibrate": ("viscal.calibrate.cli",
                   "estimate kinematic parameters from a calibration set"),
@@ -41,6 +42,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
               "Monte-Carlo study: error against the number of configurations"),
     "find-ball": ("viscal.vision.cli",
                   "locate the spherical fixture in a depth image (BallFinder)"),
+    "find-board": ("viscal.vision.cli",
+                   "the pose of a calibration board in an image (chessboard, ChArUco, "
+                   "ArUco/AprilTag grid)"),
     "serve": ("viscal.ui.cli", "the live, summary and review pages (local web server)"),
     "report": ("viscal.report.cli", "calibrate a set and write an HTML report with figures"),
 }
