@@ -4,6 +4,12 @@ from __future__ import annotations
 
 
 def run_demo(args) -> int:
+    if args.target == "board":
+        from pathlib import Path
+
+        from viscal.demo_board import run
+        run(Path(args.output), args.seed)
+        return 0
     from viscal.demo import run_demo as run
 
     return run(args)
@@ -22,5 +28,9 @@ def register(sub) -> None:
     p.add_argument("--ideal-head", action="store_true",
                    help="an ideal stereo head (exact nominal rig, 0.1 px white disparity noise) "
                         "instead of the as-built one")
+    p.add_argument("--target", choices=("sphere", "board"), default="sphere",
+                   help="sphere: the paper's Robonaut with its spherical fixture (default); "
+                        "board: hand-eye of a Franka Panda with a ChArUco board, eye-in-hand "
+                        "and eye-to-hand, from rendered images to a calibrated URDF")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run_demo)
