@@ -159,6 +159,10 @@ class CalibrationResult:
     predicted: dict | None = None  # cross-validated held-out error (see crossval)
     levels: list[dict] = field(default_factory=list)  # complete mode: the sets it chose among
     sessions: dict | None = None  # per-session mounts: label -> {name: value}
+    # posterior covariance (F, F) of the free parameters, SI units, in the order of
+    # ``covariance_names`` (session copies are named ``name@label``); for the history store
+    covariance: np.ndarray | None = None
+    covariance_names: list[str] = field(default_factory=list)
 
     @property
     def n_free(self) -> int:
@@ -471,6 +475,7 @@ def _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
     f_share = np.zeros(len(full))
     correlated: list[tuple[str, str, float]] = []
     obs = {"condition": float("nan")}
+    cov = None
     if len(cur):
         r, j = prob.data_part(x)
         cov, share, _ = posterior(j, r, cur.sigma, state["noise"])
@@ -537,7 +542,8 @@ def _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
         solver=opts.solver, loss=opts.loss, nfev=state["nfev"], seconds=0.0,
         message=state["message"], rotation=rotation,
         noise=state["noise"] if state["noise"] is not None else _noise(prob, x) if len(cur) else math.nan,
-        priors=opts.priors, sessions=sessions or None)
+        priors=opts.priors, sessions=sessions or None, covariance=cov,
+        covariance_names=list(cur.names) if cov is not None else [])
 
 
 def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selection | None = None,

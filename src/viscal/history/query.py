@@ -1,0 +1,182 @@
+"""Reading the history: lists, one calibration whole, one parameter's series."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from viscal.history import schema as S
+from viscal.history.store import Store
+
+
+@dataclass
+class Calibration:
+    """One recorded calibration (SI units)."""
+
+    id: int
+    robot: str
+    created: str
+    stamp: float
+    mode: str
+    free: list[str]
+    tool_version: str
+    model_name: str
+    n_train: int
+    errors: dict
+    noise: float | None
+    params: dict[str, dict] = field(default_factory=dict)  # name -> value, sigma, status, kind, grp
+    cov_names: list[str] = field(default_factory=list)
+    cov: np.ndarray | None = None
+    sets: list[dict] = field(default_factory=list)
+    model_text: str = ""
+
+    def summary(self) -> dict:
+        e = self.errors
+        return {"id": self.id, "robot": self.robot, "created": self.created, "mode": self.mode,
+                "n_free": len(self.free), "n_train": self.n_train,
+                "train_mean": (e.get("train") or {}).get("mean"),
+                "test_mean": (e.get("test") or {}).get("mean"),
+                "predicted_mean": (e.get("predicted") or {}).get("mean"),
+                "tool_version": self.tool_version}
+
+    def as_dict(self) -> dict:
+        out = self.summary()
+        out.update({"model_name": self.model_name, "free": self.free, "errors": self.errors,
+                    "noise": self.noise, "sets": self.sets,
+                    "parameters": [{"name": n, **p} for n, p in self.params.items()],
+                    "covariance": None if self.cov is None else
+                    {"names": self.cov_names, "matrix": self.cov.tolist()}})
+        return out
+
+    def model(self):
+        """The calibrated robot model."""
+        from viscal.robots.modelfile import load_model_text
+        return load_model_text(self.model_text, f"history calibration {self.id}")
+
+
+def robot_names(conn) -> list[str]:
+    from sqlalchemy import select
+    return list(conn.execute(select(S.robots.c.name).order_by(S.robots.c.name)).scalars())
+
+
+def _robot_id(store: Store, conn, robot: str) -> int:
+    from sqlalchemy import select
+    rid = conn.execute(select(S.robots.c.id).where(S.robots.c.name == robot)).scalar()
+    if rid is None:
+        known = robot_names(conn)
+        raise store.error(f"no robot {robot!r} in the history (known: "
+                          f"{', '.join(known) if known else 'none'})")
+    return int(rid)
+
+
+def _base_select():
+    from sqlalchemy import select
+    c = S.calibrations.c
+    return select(c.id, S.robots.c.name.label("robot"), c.created, c.stamp, c.mode, c.free,
+                  c.tool_version, c.model_name, c.n_train, c.errors, c.noise).join(
+        S.robots, S.robots.c.id == c.robot_id)
+
+
+def _cal(row) -> Calibration:
+    return Calibration(int(row.id), row.robot, row.created, float(row.stamp), row.mode,
+                       json.loads(row.free), row.tool_version, row.model_name, int(row.n_train),
+                       json.loads(row.errors), row.noise)
+
+
+def list_calibrations(store: Store, robot: str | None = None, limit: int | None = None,
+                      mode: str | None = None) -> list[Calibration]:
+    """Calibrations in time order (oldest first), of one robot or all; ``limit``: the last N."""
+    c = S.calibrations.c
+    with store.read() as conn:
+        q = _base_select()
+        if robot is not None:
+            q = q.where(c.robot_id == _robot_id(store, conn, robot))
+        if mode is not None:
+            q = q.where(c.mode == mode)
+        q = q.order_by(c.stamp.desc(), c.id.desc())
+        if limit:
+            q = q.limit(limit)
+        rows = [_cal(r) for r in conn.execute(q)]
+    return rows[::-1]
+
+
+def get(store: Store, cid: int) -> Calibration:
+    """Calibration ``cid`` whole: parameters, covariance, sets, model."""
+    from sqlalchemy import select
+    c = S.calibrations.c
+    with store.read() as conn:
+        row = conn.execute(_base_select().where(c.id == int(cid))).first()
+        if row is None:
+            raise store.error(f"no calibration {cid} in the history")
+        cal = _cal(row)
+        cal.model_text = conn.execute(select(c.model).where(c.id == cal.id)).scalar_one()
+        p = S.parameters.c
+        for r in conn.execute(select(p.name, p.value, p.sigma, p.status, p.kind, p.grp)
+                              .where(p.calibration_id == cal.id)):
+            cal.params[r.name] = {"value": r.value, "sigma": r.sigma, "status": r.status,
+                                  "kind": r.kind, "group": r.grp}
+        cv = conn.execute(select(S.covariances.c.names, S.covariances.c.matrix)
+                          .where(S.covariances.c.calibration_id == cal.id)).first()
+        if cv is not None:
+            cal.cov_names = json.loads(cv.names)
+            m = np.array([np.nan if v is None else v for v in json.loads(cv.matrix)], dtype=float)
+            cal.cov = m.reshape(len(cal.cov_names), len(cal.cov_names))
+        s, cs = S.sets.c, S.calibration_sets.c
+        for r in conn.execute(select(s.id, s.sha256, s.provenance, s.n_samples, s.path, cs.role)
+                              .join(S.calibration_sets, cs.set_id == s.id)
+                              .where(cs.calibration_id == cal.id).order_by(cs.role, s.id)):
+            cal.sets.append({"id": int(r.id), "sha256": r.sha256, "provenance": r.provenance,
+                             "n_samples": int(r.n_samples), "path": r.path, "role": r.role})
+    # parameter order: the model's
+    order = {n: k for k, n in enumerate(_names_in_model_order(cal))}
+    cal.params = dict(sorted(cal.params.items(), key=lambda kv: order.get(kv[0], 1 << 30)))
+    return cal
+
+
+def _names_in_model_order(cal: Calibration) -> list[str]:
+    try:
+        return [i.name for i in cal.model().infos]
+    except Exception:  # an unreadable stored model must not hide the rest
+        return sorted(cal.params)
+
+
+def last_before(store: Store, cal: Calibration, mode: str | None = None) -> Calibration | None:
+    """The latest calibration of ``cal``'s robot recorded before it (same mode if given)."""
+    from sqlalchemy import and_, or_
+    c = S.calibrations.c
+    with store.read() as conn:
+        q = _base_select().where(
+            c.robot_id == _robot_id(store, conn, cal.robot),
+            or_(c.stamp < cal.stamp, and_(c.stamp == cal.stamp, c.id < cal.id)))
+        if mode is not None:
+            q = q.where(c.mode == mode)
+        row = conn.execute(q.order_by(c.stamp.desc(), c.id.desc()).limit(1)).first()
+    return None if row is None else get(store, int(row.id))
+
+
+def series(store: Store, robot: str, names: list[str] | None = None) -> dict:
+    """Parameters over time of one robot: {name: {"id": [...], "stamp": [...], "value":
+    [...], "sigma": [...], "status": [...]}}, only parameters free in some calibration
+    unless ``names`` are given."""
+    from sqlalchemy import select
+    c, p = S.calibrations.c, S.parameters.c
+    out: dict[str, dict] = {}
+    with store.read() as conn:
+        rid = _robot_id(store, conn, robot)
+        q = (select(p.name, c.id, c.stamp, p.value, p.sigma, p.status)
+             .join(S.calibrations, c.id == p.calibration_id).where(c.robot_id == rid))
+        if names:
+            q = q.where(p.name.in_(list(names)))
+        else:
+            q = q.where(p.status == "free")
+        for r in conn.execute(q.order_by(p.name, c.stamp, c.id)):
+            d = out.setdefault(r.name, {"id": [], "stamp": [], "value": [], "sigma": [],
+                                        "status": []})
+            d["id"].append(int(r.id))
+            d["stamp"].append(float(r.stamp))
+            d["value"].append(float(r.value))
+            d["sigma"].append(r.sigma)
+            d["status"].append(r.status)
+    return out
