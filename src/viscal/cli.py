@@ -41,6 +41,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
                   "locate the spherical fixture in a depth image (BallFinder)"),
     "serve": ("viscal.ui.cli", "the live, summary and review pages (local web server)"),
     "report": ("viscal.report.cli", "calibrate a set and write an HTML report with figures"),
+    "history": ("viscal.history.cli", "the calibration history: list, show, diff, plot, check"),
 }
 
 

@@ -98,6 +98,7 @@ def run_calibrate(args) -> int:
     per_session = tuple(_csv_list(args.per_session))
     ignore = _csv_list(args.ignore_column)
     sets = [read_set(path, model.joint_names, ignore) for path in args.data]
+    files = list(zip(args.data, sets))  # for the history (viscal.history.recorder)
     data = concat_sets(sets, file_sessions=bool(per_session))
     data_path = " + ".join(args.data)
     test = None
@@ -128,9 +129,12 @@ def run_calibrate(args) -> int:
         save_model(res.model, args.output)
     if args.report:
         write_report(res, data, args.report, data_path=data_path, test=None if test is None else (tb, ta))
+    from viscal.history.recorder import after_calibrate
+    recorded, code = after_calibrate(args, res, files, [(args.test, test)] if args.test else [], ta)
     if args.json:
         out = result_dict(res, tb, ta)
         out["output"] = args.output
+        out["history"] = recorded
         json.dump(out, sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
@@ -140,7 +144,7 @@ def run_calibrate(args) -> int:
         print(result_text(res, title, tb, ta))
         if args.output:
             print(f"\nCalibrated model written to {args.output}")
-    return 0
+    return code
 
 
 def run_evaluate(args) -> int:
@@ -213,6 +217,8 @@ def register(sub) -> None:
                         "residual, nothing estimable); the failures become warnings")
     p.add_argument("--report", metavar="DIR",  # as viscal.report.html.add_report_option
                    help="write an HTML report (report.html + PNG figures) into this folder")
+    from viscal.history.recorder import add_options as add_history_options
+    add_history_options(p)
     p.set_defaults(func=run_calibrate)
 
     e = sub.add_parser("evaluate", help="distance errors of a model on a calibration set")

@@ -157,7 +157,7 @@ def last_before(store: Store, cal: Calibration, mode: str | None = None) -> Cali
 
 
 def series(store: Store, robot: str, names: list[str] | None = None) -> dict:
-    """Parameters over time of one robot: {name: {"id": [...], "stamp": [...], "value":
+    """Parameters over time of one robot: {name: {"kind": ..., "id": [...], "stamp": [...], "value":
     [...], "sigma": [...], "status": [...]}}, only parameters free in some calibration
     unless ``names`` are given."""
     from sqlalchemy import select
@@ -165,15 +165,15 @@ def series(store: Store, robot: str, names: list[str] | None = None) -> dict:
     out: dict[str, dict] = {}
     with store.read() as conn:
         rid = _robot_id(store, conn, robot)
-        q = (select(p.name, c.id, c.stamp, p.value, p.sigma, p.status)
+        q = (select(p.name, p.kind, c.id, c.stamp, p.value, p.sigma, p.status)
              .join(S.calibrations, c.id == p.calibration_id).where(c.robot_id == rid))
         if names:
             q = q.where(p.name.in_(list(names)))
         else:
             q = q.where(p.status == "free")
         for r in conn.execute(q.order_by(p.name, c.stamp, c.id)):
-            d = out.setdefault(r.name, {"id": [], "stamp": [], "value": [], "sigma": [],
-                                        "status": []})
+            d = out.setdefault(r.name, {"kind": r.kind, "id": [], "stamp": [], "value": [],
+                                        "sigma": [], "status": []})
             d["id"].append(int(r.id))
             d["stamp"].append(float(r.stamp))
             d["value"].append(float(r.value))

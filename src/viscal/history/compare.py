@@ -1,0 +1,121 @@
+"""The change between two calibrations: is it real or noise, and what does it do at the hand?
+
+* **Joint test** -- over the parameters free in both, the change ``d = b - a`` against the
+  covariance of the change ``S = S_a + S_b`` (independent data; with a shared prior this
+  over-states the variance, so the test errs towards "noise"): ``chi2 = d^T S^+ d`` on the
+  rank ``r`` of ``S`` (eigenvalues below 1e-10 of the largest dropped), p-value from the
+  chi-squared distribution with ``r`` degrees of freedom; significant when ``p < alpha``.
+* **Per-parameter tests** -- ``z = d_k / sqrt(S_kk)``, significant when ``|z|`` exceeds the
+  two-sided Bonferroni bound ``z_crit = Phi^-1(1 - alpha / (2 F))`` over the F common
+  parameters, so that the chance of naming any parameter of an unchanged robot is at most
+  ``alpha``.
+* **Effect at the hand** -- both calibrated models predict the target (eye frame) at
+  ``n`` configurations where the camera sees the hand (within joint limits, seeded); the
+  distances between their predictions (m): mean, RMS, max; and per parameter, the same
+  mean with only that parameter changed from ``a`` to ``b``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from viscal.history.query import Calibration
+
+ALPHA = 0.01
+N_CONFIGS = 500
+
+
+def workspace(model, n: int = N_CONFIGS, seed: int = 0) -> np.ndarray:
+    """(n, J) rad: configurations within the joint limits where ``model``'s camera sees the
+    fixture (uniform within the limits if none can be found)."""
+    from viscal.errors import CalibrationError
+    from viscal.sim.truth import sample_configurations
+
+    rng = np.random.default_rng([seed, 0x4A2D])
+    try:
+        return sample_configurations(model, n, rng, max_draws=200_000)
+    except CalibrationError:
+        lo, hi = model.joint_limits[:, 0], model.joint_limits[:, 1]
+        return rng.uniform(lo, hi, size=(n, len(lo)))
+
+
+def _common(a: Calibration, b: Calibration) -> list[str]:
+    ia, ib = set(a.cov_names), set(b.cov_names)
+    return [n for n in a.cov_names if n in ib and n in ia and "@" not in n
+            and a.params.get(n, {}).get("status") == "free"
+            and b.params.get(n, {}).get("status") == "free"]
+
+
+def _sub(cal: Calibration, names: list[str]) -> np.ndarray:
+    idx = [cal.cov_names.index(n) for n in names]
+    return cal.cov[np.ix_(idx, idx)]
+
+
+def diff(a: Calibration, b: Calibration, alpha: float = ALPHA, n_configs: int = N_CONFIGS,
+         seed: int = 0) -> dict:
+    """The comparison of calibration ``b`` with ``a`` (see the module's docstring), as a
+    JSON-ready dict: ``significant``, ``chi2``, ``dof``, ``p``, ``parameters`` (each with
+    ``change``, ``sigma``, ``z``, ``p``, ``significant``, ``hand_mean``), ``hand`` (m)."""
+    from scipy.stats import chi2 as chi2_dist, norm
+
+    names = _common(a, b)
+    out: dict = {"a": a.id, "b": b.id, "robot_a": a.robot, "robot_b": b.robot,
+                 "alpha": alpha, "common": names}
+    d = np.array([b.params[n]["value"] - a.params[n]["value"] for n in names])
+    ma, mb = a.model(), b.model()
+    q = workspace(ma, n_configs, seed)
+    pa = ma.predict(q).points
+    disp = np.linalg.norm(mb.predict(q).points - pa, axis=1)
+    out["hand"] = {"n": int(len(q)), "mean": float(disp.mean()),
+                   "rms": float(np.sqrt(np.mean(disp ** 2))), "max": float(disp.max())}
+    rows = []
+    if names:
+        s = _sub(a, names) + _sub(b, names)
+        ok = np.isfinite(s).all()
+        w, v = np.linalg.eigh(s) if ok else (np.zeros(len(names)), np.eye(len(names)))
+        keep = w > max(w.max(initial=0.0), 0.0) * 1e-10
+        r = int(keep.sum())
+        c2 = float(np.sum((v[:, keep].T @ d) ** 2 / w[keep])) if r else math.nan
+        p = float(chi2_dist.sf(c2, r)) if r else math.nan
+        sd = np.sqrt(np.clip(np.diag(s), 0, None))
+        z_crit = float(norm.isf(alpha / (2 * len(names))))
+        base = ma.values.copy()
+        for k, n in enumerate(names):
+            z = float(d[k] / sd[k]) if sd[k] > 0 else math.nan
+            one = base.copy()
+            one[ma.index[n]] = b.params[n]["value"]
+            hm = float(np.linalg.norm(ma.predict(q, params=one).points - pa, axis=1).mean())
+            rows.append({"name": n, "joint": n.rsplit(".", 1)[0], "kind": a.params[n]["kind"],
+                         "a": a.params[n]["value"], "b": b.params[n]["value"],
+                         "change": float(d[k]), "sigma": float(sd[k]), "z": z,
+                         "p": float(2 * norm.sf(abs(z))) if math.isfinite(z) else None,
+                         "significant": bool(math.isfinite(z) and abs(z) > z_crit),
+                         "hand_mean": hm})
+        out.update({"chi2": c2, "dof": r, "p": p, "z_crit": z_crit,
+                    "significant": bool(r and p < alpha)})
+    else:
+        out.update({"chi2": None, "dof": 0, "p": None, "z_crit": None, "significant": False,
+                    "note": "no parameter is free in both calibrations"})
+    out["parameters"] = rows
+    out["changed"] = [r["name"] for r in rows if r["significant"]]
+    return out
+
+
+def drift(a: Calibration, b: Calibration, threshold: float, alpha: float = ALPHA,
+          n_configs: int = N_CONFIGS, seed: int = 0) -> dict:
+    """The drift alarm on ``b`` against the previous calibration ``a``: ``alarm`` when the
+    change is significant *and* moves the predicted target by more than ``threshold`` m on
+    average over the workspace sample; ``joints`` names the significantly changed
+    parameters' joints (elements), largest effect first."""
+    out = diff(a, b, alpha, n_configs, seed)
+    out["threshold"] = threshold
+    out["alarm"] = bool(out["significant"] and out["hand"]["mean"] > threshold)
+    sig = sorted((r for r in out["parameters"] if r["significant"]), key=lambda r: -r["hand_mean"])
+    joints = []
+    for r in sig:
+        if r["joint"] not in joints:
+            joints.append(r["joint"])
+    out["joints"] = joints
+    return out

@@ -1,0 +1,92 @@
+"""What ``viscal calibrate`` does with the history: its options, the recording after the
+result is written, and the drift alarm against the robot's previous calibration of the
+same mode (a warning on stderr; exit code :data:`DRIFT_EXIT` only with ``--fail-on-drift``)."""
+
+from __future__ import annotations
+
+import sys
+
+DRIFT_MM = 2.0   # default alarm threshold: mean predicted target displacement, mm
+DRIFT_EXIT = 3   # exit code of a drift alarm with --fail-on-drift
+
+
+def add_db_option(p) -> None:
+    p.add_argument("--db", metavar="PATH|URL",
+                   help="history store: an SQLite file or postgresql://user@host/db (default: "
+                        "$VISCAL_HISTORY_DB, else $XDG_DATA_HOME/viscal/history.sqlite)")
+
+
+def add_drift_options(p) -> None:
+    p.add_argument("--drift-mm", type=float, default=DRIFT_MM,
+                   help="drift alarm threshold: mean change of the predicted target over the "
+                        f"workspace, mm (default {DRIFT_MM:g}); the change must also be "
+                        "statistically significant")
+    p.add_argument("--fail-on-drift", action="store_true",
+                   help=f"exit with code {DRIFT_EXIT} on a drift alarm (default: a warning, exit 0)")
+
+
+def add_options(p) -> None:
+    """``calibrate``'s history options."""
+    g = p.add_argument_group("history (docs/history.md)")
+    add_db_option(g)
+    g.add_argument("--no-record", action="store_true", help="do not record this calibration")
+    g.add_argument("--robot-id", metavar="ID",
+                   help="the robot's id in the history (default: the model's name)")
+    add_drift_options(g)
+
+
+def drift_lines(rep: dict, robot: str) -> list[str]:
+    """The warning of a drift alarm, one line per changed parameter after the summary."""
+    from viscal.kinematics.elements import DISPLAY
+    h = rep["hand"]["mean"] * 1e3
+    lines = [f"drift on {robot} since calibration {rep['a']}: {h:.2g} mm at the hand "
+             f"(threshold {rep['threshold'] * 1e3:g} mm), significant (chi2 {rep['chi2']:.1f} "
+             f"on {rep['dof']}, p = {rep['p']:.1e}); joints: {', '.join(rep['joints']) or '-'}"]
+    for r in sorted((r for r in rep["parameters"] if r["significant"]), key=lambda r: -r["hand_mean"]):
+        scale, unit = DISPLAY[r["kind"]]
+        lines.append(f"  {r['name']}: {r['change'] * scale:+.3g} {unit} (z = {r['z']:.1f}), "
+                     f"{r['hand_mean'] * 1e3:.2g} mm at the hand alone")
+    return lines
+
+
+def check(store, cal, threshold: float) -> dict | None:
+    """The drift report of calibration ``cal`` against the robot's previous one of the same
+    mode, None when it is the first."""
+    from viscal.history.compare import drift
+    from viscal.history.query import last_before
+    prev = last_before(store, cal, mode=cal.mode)
+    return None if prev is None else drift(prev, cal, threshold)
+
+
+def after_calibrate(args, res, files, test_files=(), test_after=None) -> tuple[dict | None, int]:
+    """Record ``res`` (unless ``--no-record``) with its training ``files`` and test
+    ``test_files`` ((path, CalibrationSet) pairs), then the drift check. Returns (what to
+    add to the JSON output or None, exit code)."""
+    if getattr(args, "no_record", False):
+        return None, 0
+    from viscal.history.query import get
+    from viscal.history.record import SetInfo, record
+    from viscal.history.store import open_store
+
+    robot = args.robot_id or res.initial.name
+    sets = [SetInfo.of_file(p, cs) for p, cs in files]
+    sets += [SetInfo.of_file(p, cs, role="test") for p, cs in test_files]
+    from viscal.history.store import StoreError
+    try:
+        with open_store(args.db) as st:
+            cid = record(st, res, robot_id=robot, sets=sets, test_after=test_after)
+            rep = check(st, get(st, cid), args.drift_mm * 1e-3)
+            where = st.where
+    except StoreError as exc:
+        raise StoreError(f"{exc.detail} (the calibration was not recorded: fix the store or "
+                         "calibrate with --no-record)", path=exc.path) from None
+    print(f"viscal calibrate: recorded as calibration {cid} of {robot} in {where}", file=sys.stderr)
+    info = {"id": cid, "robot": robot, "db": where, "drift": None}
+    code = 0
+    if rep is not None:
+        info["drift"] = {k: rep[k] for k in ("a", "significant", "alarm", "joints", "p", "hand")}
+        if rep["alarm"]:
+            for line in drift_lines(rep, robot):
+                print(f"viscal calibrate: warning: {line}", file=sys.stderr)
+            code = DRIFT_EXIT if args.fail_on_drift else 0
+    return info, code
