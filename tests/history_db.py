@@ -13,6 +13,8 @@ import subprocess
 import tempfile
 import uuid
 
+import pytest
+
 _server = {}
 
 
@@ -69,3 +71,25 @@ def fresh_database(server_url: str) -> str:
                          autocommit=True) as conn:
         conn.execute(f'CREATE DATABASE "{name}"')
     return server_url.rsplit("/", 1)[0] + "/" + name
+
+
+@pytest.fixture(scope="session")
+def pg_server():
+    url = os.environ.get("VISCAL_TEST_PG_URL")
+    if url:
+        yield url
+        return
+    if pg_binaries() is None:
+        pytest.skip("no PostgreSQL server binary here (CI's .ci/run installs Debian's)")
+    pytest.importorskip("psycopg")
+    url = start_server()
+    yield url
+    stop_server()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def db(request, tmp_path):
+    """A --db value of an empty store of each kind."""
+    if request.param == "sqlite":
+        return str(tmp_path / "h.sqlite")
+    return fresh_database(request.getfixturevalue("pg_server"))

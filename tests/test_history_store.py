@@ -12,32 +12,10 @@ import sqlite3
 import numpy as np
 import pytest
 
-from history_db import fresh_database, pg_binaries, start_server, stop_server
+from history_db import db, pg_server  # noqa: F401 (fixtures)
 from viscal.errors import ViscalError
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
-
-
-@pytest.fixture(scope="session")
-def pg_server():
-    url = os.environ.get("VISCAL_TEST_PG_URL")
-    if url:
-        yield url
-        return
-    if pg_binaries() is None:
-        pytest.skip("no PostgreSQL server binary here (CI's .ci/run installs Debian's)")
-    pytest.importorskip("psycopg")
-    url = start_server()
-    yield url
-    stop_server()
-
-
-@pytest.fixture(params=["sqlite", "postgresql"])
-def db(request, tmp_path):
-    """A --db value of an empty store of each kind."""
-    if request.param == "sqlite":
-        return str(tmp_path / "h.sqlite")
-    return fresh_database(request.getfixturevalue("pg_server"))
 
 
 @pytest.fixture(scope="module")

@@ -95,7 +95,8 @@ def _print_diff(rep: dict) -> None:
     print(f"calibration {rep['b']} against {rep['a']}: {verdict} at alpha {rep['alpha']:g} "
           f"(chi2 {chi})")
     print(f"  effect at the hand over {h['n']} configurations: mean {h['mean'] * 1e3:.3g} mm, "
-          f"RMS {h['rms'] * 1e3:.3g} mm, max {h['max'] * 1e3:.3g} mm")
+          f"RMS {h['rms'] * 1e3:.3g} mm, max {h['max'] * 1e3:.3g} mm; of the parameters "
+          f"named below: mean {rep['hand_changed']['mean'] * 1e3:.3g} mm")
     if rep["parameters"]:
         print(f"  {'parameter':<32} {'change':>10} {'sigma':>9}  unit   {'z':>6}  hand mm")
     for r in rep["parameters"]:
@@ -181,7 +182,7 @@ def run_check(args) -> int:
         why = "not significant" if not rep["significant"] else \
             f"below {args.drift_mm:g} mm at the hand"
         print(f"{robot}: calibration {cal.id} against {rep['a']}: no drift alarm ({why}; "
-              f"{rep['hand']['mean'] * 1e3:.2g} mm mean at the hand, p = {rep['p']:.2g})")
+              f"{rep['effect'] * 1e3:.2g} mm mean at the hand, p = {rep['p']:.2g})")
     return DRIFT_EXIT if rep["alarm"] and args.fail_on_drift else 0
 
 

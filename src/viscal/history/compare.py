@@ -11,8 +11,11 @@
   ``alpha``.
 * **Effect at the hand** -- both calibrated models predict the target (eye frame) at
   ``n`` configurations where the camera sees the hand (within joint limits, seeded); the
-  distances between their predictions (m): mean, RMS, max; and per parameter, the same
-  mean with only that parameter changed from ``a`` to ``b``.
+  distances between their predictions (m): mean, RMS, max; per parameter, the same
+  mean with only that parameter changed from ``a`` to ``b``; and ``hand_changed``, with
+  only the parameters the per-parameter tests name changed (the real part of the change:
+  the whole ``hand`` includes the noise of every estimate, ~1 mm for a daily calibration
+  on 80 samples at 2 mm).
 """
 
 from __future__ import annotations
@@ -100,18 +103,30 @@ def diff(a: Calibration, b: Calibration, alpha: float = ALPHA, n_configs: int = 
                     "note": "no parameter is free in both calibrations"})
     out["parameters"] = rows
     out["changed"] = [r["name"] for r in rows if r["significant"]]
+    if out["changed"]:
+        part = ma.values.copy()
+        for n in out["changed"]:
+            part[ma.index[n]] = b.params[n]["value"]
+        ds = np.linalg.norm(ma.predict(q, params=part).points - pa, axis=1)
+        out["hand_changed"] = {"mean": float(ds.mean()), "max": float(ds.max())}
+    else:
+        out["hand_changed"] = {"mean": 0.0, "max": 0.0}
     return out
 
 
 def drift(a: Calibration, b: Calibration, threshold: float, alpha: float = ALPHA,
           n_configs: int = N_CONFIGS, seed: int = 0) -> dict:
     """The drift alarm on ``b`` against the previous calibration ``a``: ``alarm`` when the
-    change is significant *and* moves the predicted target by more than ``threshold`` m on
-    average over the workspace sample; ``joints`` names the significantly changed
+    change is significant *and* its real part moves the predicted target by more than
+    ``threshold`` m on average over the workspace sample -- the real part being the
+    parameters the per-parameter tests name (``hand_changed``; the whole change, noise
+    included, when the joint test alone is significant); ``joints`` names those
     parameters' joints (elements), largest effect first."""
     out = diff(a, b, alpha, n_configs, seed)
     out["threshold"] = threshold
-    out["alarm"] = bool(out["significant"] and out["hand"]["mean"] > threshold)
+    effect = out["hand_changed"]["mean"] if out["changed"] else out["hand"]["mean"]
+    out["effect"] = effect
+    out["alarm"] = bool(out["significant"] and effect > threshold)
     sig = sorted((r for r in out["parameters"] if r["significant"]), key=lambda r: -r["hand_mean"])
     joints = []
     for r in sig:

@@ -11,6 +11,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -102,6 +104,19 @@ def _upsert_id(conn, table, key: dict, values: dict) -> int:
     return int(conn.execute(select(table.c.id).where(*cond)).scalar_one())
 
 
+PAUSE_ENV = "VISCAL_HISTORY_TEST_PAUSE"
+
+
+def _fault_point() -> None:
+    """For the crash tests only: with ``$VISCAL_HISTORY_TEST_PAUSE`` naming a file, create
+    it and wait in the middle of the recording transaction, to be killed there."""
+    marker = os.environ.get(PAUSE_ENV)
+    if marker:
+        with open(marker, "w") as fh:
+            fh.write(str(os.getpid()))
+        time.sleep(120)
+
+
 def record(store: Store, res, *, robot_id: str, sets: list[SetInfo],
            test_after: dict | None = None, when: tuple[str, float] | None = None,
            tool_version: str | None = None) -> int:
@@ -153,6 +168,7 @@ def record(store: Store, res, *, robot_id: str, sets: list[SetInfo],
                 conn.execute(insert(S.calibration_sets).values(calibration_id=cid, set_id=sid,
                                                                role=s.role))
         conn.execute(insert(S.parameters), [dict(calibration_id=cid, **p) for p in params])
+        _fault_point()
         if cov is not None:
             conn.execute(insert(S.covariances).values(calibration_id=cid, **cov))
     return cid

@@ -38,7 +38,7 @@ def add_options(p) -> None:
 def drift_lines(rep: dict, robot: str) -> list[str]:
     """The warning of a drift alarm, one line per changed parameter after the summary."""
     from viscal.kinematics.elements import DISPLAY
-    h = rep["hand"]["mean"] * 1e3
+    h = rep["effect"] * 1e3
     lines = [f"drift on {robot} since calibration {rep['a']}: {h:.2g} mm at the hand "
              f"(threshold {rep['threshold'] * 1e3:g} mm), significant (chi2 {rep['chi2']:.1f} "
              f"on {rep['dof']}, p = {rep['p']:.1e}); joints: {', '.join(rep['joints']) or '-'}"]
@@ -84,7 +84,8 @@ def after_calibrate(args, res, files, test_files=(), test_after=None) -> tuple[d
     info = {"id": cid, "robot": robot, "db": where, "drift": None}
     code = 0
     if rep is not None:
-        info["drift"] = {k: rep[k] for k in ("a", "significant", "alarm", "joints", "p", "hand")}
+        info["drift"] = {k: rep[k] for k in ("a", "significant", "alarm", "joints", "p", "hand",
+                                             "effect", "threshold")}
         if rep["alarm"]:
             for line in drift_lines(rep, robot):
                 print(f"viscal calibrate: warning: {line}", file=sys.stderr)
