@@ -52,8 +52,11 @@ class Calibration:
 
     def model(self):
         """The calibrated robot model."""
+        import yaml
+
         from viscal.robots.modelfile import load_model_text
-        return load_model_text(self.model_text, f"history calibration {self.id}")
+        text = yaml.safe_dump(json.loads(self.model_text), sort_keys=False)
+        return load_model_text(text, f"history calibration {self.id}")
 
 
 def robot_names(conn) -> list[str]:
@@ -114,7 +117,7 @@ def get(store: Store, cid: int) -> Calibration:
         cal.model_text = conn.execute(select(c.model).where(c.id == cal.id)).scalar_one()
         p = S.parameters.c
         for r in conn.execute(select(p.name, p.value, p.sigma, p.status, p.kind, p.grp)
-                              .where(p.calibration_id == cal.id)):
+                              .where(p.calibration_id == cal.id).order_by(p.idx)):
             cal.params[r.name] = {"value": r.value, "sigma": r.sigma, "status": r.status,
                                   "kind": r.kind, "group": r.grp}
         cv = conn.execute(select(S.covariances.c.names, S.covariances.c.matrix)
@@ -129,17 +132,7 @@ def get(store: Store, cid: int) -> Calibration:
                               .where(cs.calibration_id == cal.id).order_by(cs.role, s.id)):
             cal.sets.append({"id": int(r.id), "sha256": r.sha256, "provenance": r.provenance,
                              "n_samples": int(r.n_samples), "path": r.path, "role": r.role})
-    # parameter order: the model's
-    order = {n: k for k, n in enumerate(_names_in_model_order(cal))}
-    cal.params = dict(sorted(cal.params.items(), key=lambda kv: order.get(kv[0], 1 << 30)))
     return cal
-
-
-def _names_in_model_order(cal: Calibration) -> list[str]:
-    try:
-        return [i.name for i in cal.model().infos]
-    except Exception:  # an unreadable stored model must not hide the rest
-        return sorted(cal.params)
 
 
 def last_before(store: Store, cal: Calibration, mode: str | None = None) -> Calibration | None:

@@ -123,10 +123,23 @@ def record(store: Store, res, *, robot_id: str, sets: list[SetInfo],
     """Record the calibration ``res`` (a CalibrationResult) of robot ``robot_id`` on
     ``sets``; ``test_after``: its held-out error statistics (m) when a test set was given.
     Returns the new calibration's id."""
-    from sqlalchemy import insert
+    item = _prepare(store, res, robot_id, sets, test_after, when, tool_version)
+    with store.write() as conn:
+        return _insert(conn, *item)
 
+
+def record_many(store: Store, items: list[dict]) -> list[int]:
+    """Record several calibrations (each a dict of :func:`record`'s keyword arguments and
+    ``res``) in one transaction: an import of a past history, or a benchmark's fill."""
+    prepared = [_prepare(store, it["res"], it["robot_id"], it["sets"], it.get("test_after"),
+                         it.get("when"), it.get("tool_version")) for it in items]
+    with store.write() as conn:
+        return [_insert(conn, *item) for item in prepared]
+
+
+def _prepare(store, res, robot_id, sets, test_after, when, tool_version) -> tuple:
     from viscal import __version__
-    from viscal.robots.modelfile import model_text
+    from viscal.robots.modelfile import model_to_dict
 
     if not robot_id or not str(robot_id).strip():
         raise StoreError("the robot id is empty", path=store.where)
@@ -137,7 +150,7 @@ def record(store: Store, res, *, robot_id: str, sets: list[SetInfo],
                      "predicted": {k: v for k, v in pred.items() if k != "regions"},
                      "predicted_regions": pred.get("regions")})
     free = [p.name for p in res.parameters if p.status == "free"]
-    text = model_text(res.model, "the calibrated model")
+    text = json.dumps(model_to_dict(res.model))  # JSON: 100x faster than the YAML emitter
     row = dict(created=created, stamp=stamp, mode=res.mode, free=json.dumps(free),
                tool_version=tool_version or __version__, model_name=res.initial.name,
                n_train=int(len(res.distances_after)),
@@ -146,29 +159,33 @@ def record(store: Store, res, *, robot_id: str, sets: list[SetInfo],
                test_rms=_num((test_after or {}).get("rms")),
                predicted_mean=_num(pred.get("mean")), predicted_rms=_num(pred.get("rms")),
                noise=_num(res.noise), errors=json.dumps(errors), model=text)
-    params = [dict(name=p.name, value=float(p.value), sigma=_num(p.sigma), status=p.status,
-                   kind=p.kind, grp=p.group) for p in res.parameters]
+    params = [dict(name=p.name, idx=k, value=float(p.value), sigma=_num(p.sigma), status=p.status,
+                   kind=p.kind, grp=p.group) for k, p in enumerate(res.parameters)]
     cov = None
     if res.covariance is not None and len(res.covariance_names):
         c = np.asarray(res.covariance, dtype=float)
         cov = dict(names=json.dumps(list(res.covariance_names)),
                    matrix=json.dumps([_num(v) for v in c.ravel()]))
-    with store.write() as conn:
-        rid = _upsert_id(conn, S.robots, {"name": str(robot_id)}, {"created": created})
-        cid = int(conn.execute(insert(S.calibrations).values(robot_id=rid, **row)
-                               .returning(S.calibrations.c.id)).scalar_one())
-        seen = set()
-        for s in sets:
-            sid = _upsert_id(conn, S.sets, {"sha256": s.sha256},
-                             dict(provenance=s.provenance, n_samples=int(s.n_samples),
-                                  path=s.path, meta=json.dumps(s.meta, sort_keys=True),
-                                  created=created))
-            if (sid, s.role) not in seen:
-                seen.add((sid, s.role))
-                conn.execute(insert(S.calibration_sets).values(calibration_id=cid, set_id=sid,
-                                                               role=s.role))
-        conn.execute(insert(S.parameters), [dict(calibration_id=cid, **p) for p in params])
-        _fault_point()
-        if cov is not None:
-            conn.execute(insert(S.covariances).values(calibration_id=cid, **cov))
+    return robot_id, created, row, sets, params, cov
+
+
+def _insert(conn, robot_id, created, row, sets, params, cov) -> int:
+    from sqlalchemy import insert
+    rid = _upsert_id(conn, S.robots, {"name": str(robot_id)}, {"created": created})
+    cid = int(conn.execute(insert(S.calibrations).values(robot_id=rid, **row)
+                           .returning(S.calibrations.c.id)).scalar_one())
+    seen = set()
+    for s in sets:
+        sid = _upsert_id(conn, S.sets, {"sha256": s.sha256},
+                         dict(provenance=s.provenance, n_samples=int(s.n_samples),
+                              path=s.path, meta=json.dumps(s.meta, sort_keys=True),
+                              created=created))
+        if (sid, s.role) not in seen:
+            seen.add((sid, s.role))
+            conn.execute(insert(S.calibration_sets).values(calibration_id=cid, set_id=sid,
+                                                           role=s.role))
+    conn.execute(insert(S.parameters), [dict(calibration_id=cid, **p) for p in params])
+    _fault_point()
+    if cov is not None:
+        conn.execute(insert(S.covariances).values(calibration_id=cid, **cov))
     return cid

@@ -8,8 +8,8 @@ Tables (SI units throughout; times are UTC, ISO 8601 text and seconds since the 
   with its provenance (collect / observe / ingest / import / simulate / unknown, from the
   set's metadata), its number of samples and the metadata itself.
 * ``calibrations`` -- one calibration: robot, time, mode, free parameters, tool version,
-  errors (training, held-out, predicted held-out; m), noise, and the calibrated model's
-  file text (so that the comparison can evaluate it anywhere in the workspace).
+  errors (training, held-out, predicted held-out; m), noise, and the calibrated model
+  (the model file's data as JSON) (so that the comparison can evaluate it anywhere in the workspace).
 * ``calibration_sets`` -- which sets a calibration used, as training or test data.
 * ``parameters`` -- every parameter of a calibration: value, sigma (NULL when not
   estimated), status (free / tied / held / fixed), kind, group.
@@ -69,7 +69,7 @@ calibrations = Table(
     Column("predicted_mean", Float), Column("predicted_rms", Float),
     Column("noise", Float),
     Column("errors", Text, nullable=False),              # JSON: the full error statistics
-    Column("model", Text, nullable=False),               # the calibrated model file (YAML)
+    Column("model", Text, nullable=False),               # the calibrated model (model file as JSON)
     Index("calibrations_robot_stamp", "robot_id", "stamp"),
 )
 
@@ -84,6 +84,7 @@ parameters = Table(
     "parameters", metadata,
     Column("calibration_id", Key, ForeignKey("calibrations.id"), primary_key=True),
     Column("name", String(200), primary_key=True),
+    Column("idx", Integer, nullable=False),             # position in the model
     Column("value", Float, nullable=False),
     Column("sigma", Float, nullable=True),
     Column("status", String(10), nullable=False),

@@ -85,7 +85,11 @@ class Store:
 
     def read(self):
         """A connection in a read transaction (``with store.read() as conn``)."""
-        return self._guard(self.engine.connect())
+        try:
+            conn = self.engine.connect()
+        except Exception as exc:
+            raise _translate(self.where, exc) from None
+        return _Txn(self, conn)
 
     def write(self):
         """A connection in one write transaction, committed on success (``with store.write()
@@ -94,9 +98,6 @@ class Store:
         if self.dialect == "sqlite":
             eng = eng.execution_options(sqlite_immediate=True)
         return _Txn(self, eng.begin())
-
-    def _guard(self, ctx):
-        return _Txn(self, ctx)
 
     def close(self) -> None:
         self.engine.dispose()
@@ -162,6 +163,7 @@ def _engine(url: str, sqlite_file: str | None):
         cur = dbapi_conn.cursor()
         cur.execute(f"PRAGMA busy_timeout = {int(BUSY_TIMEOUT * 1000)}")
         cur.execute("PRAGMA foreign_keys = ON")
+        cur.execute("PRAGMA synchronous = FULL")  # a commit survives a power cut
         cur.close()
 
     @event.listens_for(eng, "begin")

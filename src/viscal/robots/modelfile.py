@@ -100,14 +100,9 @@ def save_model(model: RobotModel, path: str | Path) -> None:
     atomic_write_text(path, text, ModelError)
 
 
-def model_text(model: RobotModel, where: str = "model") -> str:
-    """The model file's text (YAML) of ``model``, checked to read back (for stores that keep
-    a model alongside other records, e.g. the calibration history)."""
-    return _checked_text(model, where, "the model would not read back")
-
-
 def load_model_text(text: str, where: str = "model") -> RobotModel:
-    """A model from the text of a model file; errors name ``where``."""
+    """A model from the text of a model file (e.g. one kept in the calibration history);
+    errors name ``where``."""
     return _model_of(_Located(where, text=text))
 
 
