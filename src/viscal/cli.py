@@ -42,6 +42,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "serve": ("viscal.ui.cli", "the live, summary and review pages (local web server)"),
     "report": ("viscal.report.cli", "calibrate a set and write an HTML report with figures"),
     "history": ("viscal.history.cli", "the calibration history: list, show, diff, plot, check"),
+    "watch": ("viscal.history.cli",
+              "continuous calibration: observe, rolling estimate, drift alarms"),
 }
 
 

@@ -1,5 +1,5 @@
 """CLI: ``viscal history list | show ID | diff A B | plot | check`` -- the calibration
-history (docs/history.md). Exit codes: 0, 2 on bad input or an unusable store, and
+history -- and ``viscal watch``, continuous calibration (docs/history.md). Exit codes: 0, 2 on bad input or an unusable store, and
 :data:`~viscal.history.recorder.DRIFT_EXIT` from ``check --fail-on-drift`` on an alarm."""
 
 from __future__ import annotations
@@ -186,6 +186,68 @@ def run_check(args) -> int:
     return DRIFT_EXIT if rep["alarm"] and args.fail_on_drift else 0
 
 
+def _pairs(items, what: str, with_time: bool):
+    """NAME=VALUE (or NAME=VALUE@T) arguments of the simulator's drift options."""
+    from viscal.errors import RobotError
+    out = []
+    for it in items or []:
+        name, eq, rest = it.partition("=")
+        try:
+            if with_time:
+                v, at, t = rest.partition("@")
+                if not at:
+                    raise ValueError
+                out.append((name.strip(), float(v), float(t)))
+            else:
+                out.append((name.strip(), float(rest)))
+        except ValueError:
+            form = "NAME=STEP@SECONDS" if with_time else "NAME=RATE"
+            raise RobotError(f"{what} must be {form} (SI units), got {it!r}") from None
+        if not eq or not name.strip():
+            raise RobotError(f"{what} needs a parameter name, got {it!r}")
+    return out
+
+
+def run_watch(args) -> int:
+    from viscal.capture.cli import _finder, _seed_model, open_robot
+    from viscal.errors import RobotError
+    from viscal.history.watch import sim_changes, watch
+
+    drifts = _pairs(args.sim_drift, "--sim-drift", False)
+    jumps = _pairs(args.sim_jump, "--sim-jump", True)
+    if args.window < 5:
+        raise RobotError(f"--window must be at least 5 samples, got {args.window}")
+    driver = open_robot(args.robot, args.sim_seed, args.day)
+    model = _seed_model(args, driver)
+    before = None
+    if drifts or jumps:
+        if not hasattr(driver, "as_built"):
+            raise RobotError("--sim-drift and --sim-jump need a simulated robot (sim:...)")
+        before = sim_changes(driver, dict(drifts), jumps)
+    robot = args.robot_id or model.name
+    store = None
+    if not args.no_record:
+        from viscal.history.store import open_store
+        store = open_store(args.db)
+    try:
+        rep = watch(driver, model, args.output, _finder(driver, model, args), args.duration,
+                    window=args.window, record_every=args.record_every, store=store,
+                    robot_id=robot, threshold=args.drift_mm * 1e-3, before_poll=before)
+    finally:
+        if store is not None:
+            store.close()
+    if args.json:
+        _dump(_finite(rep.as_dict()))
+    else:
+        print(f"{rep.samples} samples ({rep.used} valid) in {args.output}; "
+              f"{len(rep.estimates)} window estimates, {len(rep.alarms)} drift alarm(s), "
+              f"{len(rep.recorded)} recorded")
+        for a in rep.alarms:
+            print(f"  alarm at t = {a['t']:.0f} s, sample {a['sample']}: "
+                  f"{a['effect'] * 1e3:.2g} mm; joints {', '.join(a['joints']) or '-'}")
+    return DRIFT_EXIT if rep.alarms and args.fail_on_drift else 0
+
+
 def register(sub) -> None:
     p = sub.add_parser("history", help="the calibration history: list, show, diff, plot, check",
                        description="Recorded calibrations (every `viscal calibrate` records "
@@ -225,3 +287,32 @@ def register(sub) -> None:
         add_db_option(q)
         q.add_argument("--json", action="store_true", help="print JSON")
         q.set_defaults(func=f)
+
+    w = sub.add_parser("watch", help="continuous calibration: observe, rolling estimate, drift "
+                                     "alarms",
+                       description="Observe the robot passively, keep a sliding-window daily "
+                                   "calibration with sigma, record it at an interval and "
+                                   "alarm on drift (docs/history.md).")
+    w.add_argument("--robot", required=True, help="robot backend: sim:<robot>")
+    w.add_argument("--initial", help="model file to start from (e.g. the full calibration)")
+    w.add_argument("--model", help="model (default: the backend's robot)")
+    w.add_argument("--duration", type=float, required=True, help="seconds of robot time")
+    w.add_argument("-o", "--output", required=True, help="the observed calibration set (CSV)")
+    w.add_argument("--window", type=int, default=40,
+                   help="samples in the sliding window (default 40)")
+    w.add_argument("--record-every", type=float, default=600.0,
+                   help="record the rolling estimate every this many s (default 600)")
+    w.add_argument("--no-record", action="store_true", help="record nothing")
+    w.add_argument("--robot-id", metavar="ID", help="robot id in the history (default: model name)")
+    add_db_option(w)
+    add_drift_options(w)
+    w.add_argument("--seed-error", type=float, default=0.25,
+                   help="BallFinder seed error, m (as observe)")
+    w.add_argument("--sim-seed", type=int, default=0, help="simulator: as-built seed")
+    w.add_argument("--day", type=int, default=0, help="simulator: power cycle")
+    w.add_argument("--sim-drift", action="append", metavar="NAME=RATE",
+                   help="simulator: drift a parameter by RATE SI units per s (repeatable)")
+    w.add_argument("--sim-jump", action="append", metavar="NAME=STEP@T",
+                   help="simulator: step a parameter by STEP (SI) at robot time T s (repeatable)")
+    w.add_argument("--json", action="store_true", help="print the watch report as JSON")
+    w.set_defaults(func=run_watch)

@@ -57,10 +57,11 @@ def _sub(cal: Calibration, names: list[str]) -> np.ndarray:
 
 
 def diff(a: Calibration, b: Calibration, alpha: float = ALPHA, n_configs: int = N_CONFIGS,
-         seed: int = 0) -> dict:
+         seed: int = 0, configs: np.ndarray | None = None) -> dict:
     """The comparison of calibration ``b`` with ``a`` (see the module's docstring), as a
     JSON-ready dict: ``significant``, ``chi2``, ``dof``, ``p``, ``parameters`` (each with
-    ``change``, ``sigma``, ``z``, ``p``, ``significant``, ``hand_mean``), ``hand`` (m)."""
+    ``change``, ``sigma``, ``z``, ``p``, ``significant``, ``hand_mean``), ``hand`` (m).
+    ``configs``: a workspace sample to use instead of drawing one (repeated comparisons)."""
     from scipy.stats import chi2 as chi2_dist, norm
 
     names = _common(a, b)
@@ -68,7 +69,7 @@ def diff(a: Calibration, b: Calibration, alpha: float = ALPHA, n_configs: int = 
                  "alpha": alpha, "common": names}
     d = np.array([b.params[n]["value"] - a.params[n]["value"] for n in names])
     ma, mb = a.model(), b.model()
-    q = workspace(ma, n_configs, seed)
+    q = workspace(ma, n_configs, seed) if configs is None else configs
     pa = ma.predict(q).points
     disp = np.linalg.norm(mb.predict(q).points - pa, axis=1)
     out["hand"] = {"n": int(len(q)), "mean": float(disp.mean()),
@@ -115,14 +116,14 @@ def diff(a: Calibration, b: Calibration, alpha: float = ALPHA, n_configs: int = 
 
 
 def drift(a: Calibration, b: Calibration, threshold: float, alpha: float = ALPHA,
-          n_configs: int = N_CONFIGS, seed: int = 0) -> dict:
+          n_configs: int = N_CONFIGS, seed: int = 0, configs: np.ndarray | None = None) -> dict:
     """The drift alarm on ``b`` against the previous calibration ``a``: ``alarm`` when the
     change is significant *and* its real part moves the predicted target by more than
     ``threshold`` m on average over the workspace sample -- the real part being the
     parameters the per-parameter tests name (``hand_changed``; the whole change, noise
     included, when the joint test alone is significant); ``joints`` names those
     parameters' joints (elements), largest effect first."""
-    out = diff(a, b, alpha, n_configs, seed)
+    out = diff(a, b, alpha, n_configs, seed, configs)
     out["threshold"] = threshold
     effect = out["hand_changed"]["mean"] if out["changed"] else out["hand"]["mean"]
     out["effect"] = effect

@@ -52,11 +52,30 @@ class Calibration:
 
     def model(self):
         """The calibrated robot model."""
+        if getattr(self, "_model", None) is not None:
+            return self._model
         import yaml
 
         from viscal.robots.modelfile import load_model_text
         text = yaml.safe_dump(json.loads(self.model_text), sort_keys=False)
         return load_model_text(text, f"history calibration {self.id}")
+
+
+def from_result(res, robot: str = "", cid: int = 0, stamp: float = 0.0) -> Calibration:
+    """A calibration not (yet) recorded, from a CalibrationResult: for comparisons in
+    memory (``viscal watch``)."""
+    from viscal.robots.modelfile import model_to_dict
+    cal = Calibration(cid, robot, "", stamp, res.mode,
+                      [p.name for p in res.parameters if p.status == "free"], "",
+                      res.initial.name, int(len(res.distances_after)), {"train": res.after},
+                      res.noise)
+    cal.params = {p.name: {"value": p.value, "sigma": p.sigma, "status": p.status,
+                           "kind": p.kind, "group": p.group} for p in res.parameters}
+    cal.cov_names = list(res.covariance_names)
+    cal.cov = None if res.covariance is None else np.asarray(res.covariance, dtype=float)
+    cal.model_text = json.dumps(model_to_dict(res.model))
+    cal._model = res.model
+    return cal
 
 
 def robot_names(conn) -> list[str]:

@@ -38,7 +38,7 @@ def run_serve(args) -> int:
         rng = np.random.default_rng(args.sim_seed + 1000)
         driver.start_teleop(sample_configurations(previous, 200, rng), speed=0.3, dwell=2.0)
     app = create_app(session, token=args.token, loopback_only=is_loopback(args.host),
-                     max_fps=args.fps)
+                     max_fps=args.fps, history_db=args.db)
     try:
         server = Server(app, args.host, args.port)
     except ViscalError:
@@ -65,6 +65,8 @@ def register(sub) -> None:
                                    "RoboVisCal (review) pages. Binds 127.0.0.1 unless --host; "
                                    "any other address needs --token.")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    from viscal.history.recorder import add_db_option
+    add_db_option(p)  # the /history page's store
     p.add_argument("--port", type=int, default=8765, help="port (default 8765; 0 = any free)")
     p.add_argument("--token", help="secret every state-changing request must carry "
                                    "(required for a non-loopback --host)")

@@ -1,7 +1,8 @@
 """The web application (Starlette on uvicorn): three pages and a small JSON/SSE API.
 
 Pages (plain HTML/JS in ``static/``, no build step): ``/live`` (GenVisCalData), ``/summary``
-(SumVisCal), ``/review`` (RoboVisCal).
+(SumVisCal), ``/review`` (RoboVisCal), ``/history`` (the calibration history, with its
+read-only API in :mod:`viscal.ui.history_routes`).
 
 API (SI units throughout):
 
@@ -53,7 +54,8 @@ from viscal.ui.session import ConflictError, Session
 STATIC = Path(str(resources.files("viscal.ui") / "static"))
 LOOPBACK_NAMES = ("127.0.0.1", "localhost", "::1", "[::1]")
 TOKEN_HEADER = "x-viscal-token"
-PAGES = {"live": "live.html", "summary": "summary.html", "review": "review.html"}
+PAGES = {"live": "live.html", "summary": "summary.html", "review": "review.html",
+         "history": "history.html"}
 MAX_BODY = 64 * 1024  # bytes of a request body; the largest real one (a q list) is < 1 KiB
 MAX_DEPTH = 8  # nesting of a request body's JSON (the real ones have 2)
 STATIC_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
@@ -160,9 +162,11 @@ def _error(exc: Exception) -> JSONResponse:
 
 
 def create_app(session: Session, *, token: str | None = None, loopback_only: bool = True,
-               max_fps: float = 20.0) -> Starlette:
+               max_fps: float = 20.0, history_db: str | None = None) -> Starlette:
     """The application for ``session``. ``token``: required on every state-changing request
-    when set. ``loopback_only``: refuse requests whose Host header is not loopback."""
+    when set. ``loopback_only``: refuse requests whose Host header is not loopback.
+    ``history_db``: the calibration history shown on ``/history`` (default: the default
+    store, see viscal.history.store)."""
 
     if not max_fps > 0:  # also refuses NaN
         raise ViscalError(f"the live frame-rate cap must be positive (frames/s), got {max_fps}")
@@ -344,9 +348,11 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
             raise ViscalError(f"unknown mode {mode!r} (daily, full, complete)")
         return await run_in_threadpool(session.calibrate, mode)
 
+    from viscal.ui.history_routes import routes as history_routes
     routes = [
         Route("/", root),
-        *[Route(f"/{p}", page) for p in PAGES],
+        *[Route(f"/{p}", page) for p in PAGES if p != "history"],
+        *history_routes(history_db, page),
         Route("/static/{name}", static),
         Route("/api/state", state),
         Route("/api/live/frame.jpg", frame),
