@@ -146,8 +146,13 @@ def _translate(where: str, exc: Exception) -> Exception:
 
 
 def _engine(url: str, sqlite_file: str | None):
-    from sqlalchemy import create_engine, event
-    from sqlalchemy.pool import NullPool
+    try:
+        from sqlalchemy import create_engine, event
+        from sqlalchemy.pool import NullPool
+    except ImportError:
+        raise StoreError("the calibration history needs SQLAlchemy (pip install "
+                         "'SQLAlchemy>=2.0'), or calibrate with --no-record",
+                         path=sqlite_file or _hide_password(url)) from None
 
     if sqlite_file is None:
         try:
