@@ -90,4 +90,5 @@ def after_calibrate(args, res, files, test_files=(), test_after=None) -> tuple[d
             for line in drift_lines(rep, robot):
                 print(f"viscal calibrate: warning: {line}", file=sys.stderr)
             code = DRIFT_EXIT if args.fail_on_drift else 0
-    return info, code
+    from viscal.history.cli import _finite
+    return _finite(info), code
