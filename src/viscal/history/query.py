@@ -32,13 +32,15 @@ class Calibration:
     sets: list[dict] = field(default_factory=list)
     model_text: str = ""
 
+    means: dict | None = None  # train / test / predicted mean errors (m), from the columns
+
     def summary(self) -> dict:
         e = self.errors
+        means = self.means or {"train_mean": (e.get("train") or {}).get("mean"),
+                               "test_mean": (e.get("test") or {}).get("mean"),
+                               "predicted_mean": (e.get("predicted") or {}).get("mean")}
         return {"id": self.id, "robot": self.robot, "created": self.created, "mode": self.mode,
-                "n_free": len(self.free), "n_train": self.n_train,
-                "train_mean": (e.get("train") or {}).get("mean"),
-                "test_mean": (e.get("test") or {}).get("mean"),
-                "predicted_mean": (e.get("predicted") or {}).get("mean"),
+                "n_free": len(self.free), "n_train": self.n_train, **means,
                 "tool_version": self.tool_version}
 
     def as_dict(self) -> dict:
@@ -93,18 +95,24 @@ def _robot_id(store: Store, conn, robot: str) -> int:
     return int(rid)
 
 
-def _base_select():
+def _base_select(errors: bool = True):
     from sqlalchemy import select
     c = S.calibrations.c
-    return select(c.id, S.robots.c.name.label("robot"), c.created, c.stamp, c.mode, c.free,
-                  c.tool_version, c.model_name, c.n_train, c.errors, c.noise).join(
-        S.robots, S.robots.c.id == c.robot_id)
+    cols = [c.id, S.robots.c.name.label("robot"), c.created, c.stamp, c.mode, c.free,
+            c.tool_version, c.model_name, c.n_train, c.noise, c.train_mean, c.test_mean,
+            c.predicted_mean] + ([c.errors] if errors else [])
+    return select(*cols).join(S.robots, S.robots.c.id == c.robot_id)
 
 
-def _cal(row) -> Calibration:
-    return Calibration(int(row.id), row.robot, row.created, float(row.stamp), row.mode,
-                       json.loads(row.free), row.tool_version, row.model_name, int(row.n_train),
-                       json.loads(row.errors), row.noise)
+def _cal(row, light: bool = False) -> Calibration:
+    """A calibration from its row; ``light``: without parsing the full error statistics
+    (lists: the summary's means come from their own columns)."""
+    cal = Calibration(int(row.id), row.robot, row.created, float(row.stamp), row.mode,
+                      json.loads(row.free), row.tool_version, row.model_name, int(row.n_train),
+                      {} if light else json.loads(row.errors), row.noise)
+    cal.means = {"train_mean": row.train_mean, "test_mean": row.test_mean,
+                 "predicted_mean": row.predicted_mean}
+    return cal
 
 
 def list_calibrations(store: Store, robot: str | None = None, limit: int | None = None,
@@ -112,7 +120,7 @@ def list_calibrations(store: Store, robot: str | None = None, limit: int | None 
     """Calibrations in time order (oldest first), of one robot or all; ``limit``: the last N."""
     c = S.calibrations.c
     with store.read() as conn:
-        q = _base_select()
+        q = _base_select(errors=False)
         if robot is not None:
             q = q.where(c.robot_id == _robot_id(store, conn, robot))
         if mode is not None:
@@ -120,7 +128,7 @@ def list_calibrations(store: Store, robot: str | None = None, limit: int | None 
         q = q.order_by(c.stamp.desc(), c.id.desc())
         if limit:
             q = q.limit(limit)
-        rows = [_cal(r) for r in conn.execute(q)]
+        rows = [_cal(r, light=True) for r in conn.execute(q)]
     return rows[::-1]
 
 
