@@ -66,3 +66,28 @@ def test_bad_requests_are_400(client, tmp_path):
     finally:
         s.close()
     assert not (tmp_path / "none.sqlite").exists()
+
+
+def test_history_page_in_chromium(page, store):
+    """The page in real headless Chromium: the table, the plot image and the diff of two
+    ticked rows, without console errors."""
+    pytest.importorskip("uvicorn")
+    from helpers_ui import shot
+    from viscal.ui.server import Server
+    s = Session(robot(), load_robot("robonaut-a"))
+    try:
+        with Server(create_app(s, history_db=store)) as srv:
+            page.goto(srv.url + "/history")
+            page.wait_for_selector("#calibrations tbody tr >> nth=1")
+            assert page.locator("#calibrations tbody tr").count() == 2
+            page.wait_for_function("document.getElementById('plot').naturalWidth > 0")
+            boxes = page.locator("#calibrations input[type=checkbox]")
+            boxes.nth(0).check()
+            boxes.nth(1).check()
+            page.wait_for_selector("#verdict")
+            assert "not significant" in page.inner_text("#verdict")
+            assert page.locator("#diff tr").count() == 10
+            shot(page, "history")
+    finally:
+        s.close()
+    assert page.errors == []

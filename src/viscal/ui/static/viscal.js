@@ -24,7 +24,7 @@ const viscal = (() => {
     el.textContent = text; el.classList.toggle("error", !!isError);
   }
   function nav(here) {
-    const links = [["live", "Live (GenVisCalData)"], ["summary", "Summary (SumVisCal)"], ["review", "Review (RoboVisCal)"]];
+    const links = [["live", "Live (GenVisCalData)"], ["summary", "Summary (SumVisCal)"], ["review", "Review (RoboVisCal)"], ["history", "History"]];
     const t = token() ? "?token=" + encodeURIComponent(token()) : "";
     document.getElementById("nav").innerHTML = links.map(([p, n]) =>
       `<a href="/${p}${t}" class="${p === here ? "here" : ""}" id="nav-${p}">${n}</a>`).join("");
