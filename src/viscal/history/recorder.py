@@ -71,12 +71,18 @@ def after_calibrate(args, res, files, test_files=(), test_after=None) -> tuple[d
     robot = args.robot_id or res.initial.name
     sets = [SetInfo.of_file(p, cs) for p, cs in files]
     sets += [SetInfo.of_file(p, cs, role="test") for p, cs in test_files]
+    from viscal.errors import ViscalError
     from viscal.history.store import StoreError
     try:
         with open_store(args.db) as st:
             cid = record(st, res, robot_id=robot, sets=sets, test_after=test_after)
-            rep = check(st, get(st, cid), args.drift_mm * 1e-3)
             where = st.where
+            try:
+                rep = check(st, get(st, cid), args.drift_mm * 1e-3)
+            except ViscalError as exc:  # recorded: a comparison that cannot be made is a note
+                print(f"viscal calibrate: note: no drift check against the previous "
+                      f"calibration: {exc}", file=sys.stderr)
+                rep = None
     except StoreError as exc:
         raise StoreError(f"{exc.detail} (the calibration was not recorded: fix the store or "
                          "calibrate with --no-record)", path=exc.path) from None
