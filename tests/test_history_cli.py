@@ -141,3 +141,16 @@ def test_bad_stores_exit_2_untouched(hist, tmp_path):
     r = run("history", "list", "--db", tmp_path / "missing.sqlite")
     assert r.returncode == 2 and "no history store" in r.stderr
     assert not (tmp_path / "missing.sqlite").exists()
+
+
+def test_unreachable_postgresql_exits_2():
+    pytest.importorskip("psycopg")
+    import socket
+    with socket.socket() as s:  # a loopback port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    r = run("history", "list", "--db", f"postgresql://viscal:secret@127.0.0.1:{port}/none")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "secret" not in r.stderr
+    r = run("history", "list", "--db", "mysql://x@127.0.0.1/db")
+    assert r.returncode == 2 and "unknown database URL scheme" in r.stderr
