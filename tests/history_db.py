@@ -1,7 +1,8 @@
 """Test databases for the history store: an SQLite file, or a fresh database on a real
 PostgreSQL server -- the one ``$VISCAL_TEST_PG_URL`` names (CI's ``.ci/run`` starts it),
 else a throw-away server on loopback started here from the local PostgreSQL binaries
-(Debian's package); the PostgreSQL cases skip only when no server binary exists."""
+(Debian's package); the PostgreSQL cases skip only when no server binary exists. The
+fixtures ``pg_server`` and ``db`` are in tests/conftest.py (one server per session)."""
 
 from __future__ import annotations
 
@@ -12,8 +13,6 @@ import socket
 import subprocess
 import tempfile
 import uuid
-
-import pytest
 
 _server = {}
 
@@ -67,29 +66,6 @@ def fresh_database(server_url: str) -> str:
     """A new, empty database on the server; its URL."""
     import psycopg
     name = "viscal_" + uuid.uuid4().hex[:12]
-    with psycopg.connect(server_url.replace("postgresql://", "postgresql://", 1),
-                         autocommit=True) as conn:
+    with psycopg.connect(server_url, autocommit=True) as conn:
         conn.execute(f'CREATE DATABASE "{name}"')
     return server_url.rsplit("/", 1)[0] + "/" + name
-
-
-@pytest.fixture(scope="session")
-def pg_server():
-    url = os.environ.get("VISCAL_TEST_PG_URL")
-    if url:
-        yield url
-        return
-    if pg_binaries() is None:
-        pytest.skip("no PostgreSQL server binary here (CI's .ci/run installs Debian's)")
-    pytest.importorskip("psycopg")
-    url = start_server()
-    yield url
-    stop_server()
-
-
-@pytest.fixture(params=["sqlite", "postgresql"])
-def db(request, tmp_path):
-    """A --db value of an empty store of each kind."""
-    if request.param == "sqlite":
-        return str(tmp_path / "h.sqlite")
-    return fresh_database(request.getfixturevalue("pg_server"))

@@ -12,7 +12,6 @@ import sqlite3
 import numpy as np
 import pytest
 
-from history_db import db, pg_server  # noqa: F401 (fixtures)
 from viscal.errors import ViscalError
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")

@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from history_db import db, pg_server  # noqa: F401 (fixtures)
 
 VISCAL = shutil.which("viscal", path=str(Path(sys.executable).parent)) or "viscal"
 DEG = math.pi / 180
