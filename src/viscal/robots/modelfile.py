@@ -109,6 +109,12 @@ def save_model(model: RobotModel, path: str | Path) -> None:
     atomic_write_text(path, text, ModelError)
 
 
+def load_model_text(text: str, where: str = "model") -> RobotModel:
+    """A model from the text of a model file (e.g. one kept in the calibration history);
+    errors name ``where``."""
+    return _model_of(_Located(where, text=text))
+
+
 def check_model(model: RobotModel, source: str, why: str = "the model would not read back") -> None:
     """Raise a ModelError naming ``source`` if ``model``'s file would be refused by
     :func:`load_model` (e.g. a model converted from a URDF with lengths in millimetres)."""
