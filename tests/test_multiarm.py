@@ -193,3 +193,57 @@ def test_collect_each_arm_in_the_simulator_then_calibrate_both(tmp_path):
     import json
     res = json.loads(r.stdout)
     assert res["errors"]["after"]["train"]["mean"] < 0.5 * res["errors"]["before"]["train"]["mean"]
+
+
+def _dual_arm_urdf(torso: bool = False) -> str:
+    """A small two-armed robot with a pan-tilt camera head on its base (and, with
+    ``torso``, a waist joint both arms hang from but the head does not)."""
+    def joint(name, parent, child, xyz, axis="0 0 1", kind="revolute"):
+        lim = '<limit lower="-2" upper="2" effort="1" velocity="1"/>' if kind != "fixed" else ""
+        ax = f'<axis xyz="{axis}"/>' if kind != "fixed" else ""
+        return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/>'
+                f'<child link="{child}"/><origin xyz="{xyz}" rpy="0 0 0"/>{ax}{lim}</joint>')
+    links = ["base", "waist", "neck", "camera", "optical", "l1", "l2", "l3", "lhand", "r1", "r2",
+             "r3", "rhand"]
+    body = "waist" if torso else "base"
+    joints = [joint("waist_joint", "base", "waist", "0 0 0.1", kind="revolute" if torso else "fixed"),
+              joint("pan", "base", "neck", "0 0 0.5"), joint("tilt", "neck", "camera", "0 0 0.1", "0 1 0"),
+              '<joint name="optical_joint" type="fixed"><parent link="camera"/><child link="optical"/>'
+              '<origin xyz="0.05 0 0" rpy="-1.5708 0 -1.5708"/></joint>']
+    for side, y in (("l", 0.2), ("r", -0.2)):
+        joints += [joint(f"{side}_j1", body, f"{side}1", f"0 {y} 0.3", "0 1 0"),
+                   joint(f"{side}_j2", f"{side}1", f"{side}2", "0.3 0 0", "0 0 1"),
+                   joint(f"{side}_j3", f"{side}2", f"{side}3", "0.3 0 0", "0 1 0"),
+                   joint(f"{side}_hand_joint", f"{side}3", f"{side}hand", "0.1 0 0", kind="fixed")]
+    return ('<?xml version="1.0"?><robot name="duo">' + "".join(f'<link name="{n}"/>' for n in links)
+            + "".join(joints) + "</robot>")
+
+
+def test_urdf_with_two_target_links_calibrates_both_arms(tmp_path):
+    urdf = tmp_path / "duo.urdf"
+    urdf.write_text(_dual_arm_urdf())
+    r = subprocess.run([VISCAL, "model", "from-urdf", str(urdf), "--camera-link", "optical",
+                        "--target-link", "lhand", "--target-link", "rhand", "-o",
+                        str(tmp_path / "duo.yaml")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    m = load_model(tmp_path / "duo.yaml")
+    assert [f.name for f in m.fixtures] == ["fixture", "fixture2"] and len(m.arms) == 2
+    assert m.meta["fixtures"] == {"fixture": "lhand", "fixture2": "rhand"}
+    # truth: joint offsets of both arms and the head; both arms' samples calibrate them all
+    truth = m.with_values(m.values + np.where([i.group == "offsets" for i in m.infos],
+                                              np.random.default_rng(3).uniform(-0.01, 0.01, m.n_params), 0))
+    rng = np.random.default_rng(4)
+    lim = m.joint_limits
+    q = rng.uniform(lim[:, 0] * 0.5, lim[:, 1] * 0.5, (80, len(lim)))
+    t = np.repeat([0, 1], 40)
+    y = truth.predict(q, target=t).points + rng.normal(0, 1e-4, (80, 3))
+    res = calibrate(m, q, y, "daily", targets=t, options=Options(folds=0))
+    est = {p.name: p.value for p in res.parameters if p.free}
+    for n in ("l_j2.offset", "r_j2.offset", "tilt.offset"):
+        assert abs(est[n] - truth.value(n)) < 2e-3, (n, est[n], truth.value(n))
+    # arms hanging from one waist joint are not separate chains: refused, naming it
+    urdf.write_text(_dual_arm_urdf(torso=True))
+    r = subprocess.run([VISCAL, "model", "from-urdf", str(urdf), "--camera-link", "optical",
+                        "--target-link", "lhand", "--target-link", "rhand", "-o",
+                        str(tmp_path / "duo2.yaml")], capture_output=True, text=True)
+    assert r.returncode == 2 and "waist" in r.stderr and "Traceback" not in r.stderr, r.stderr

@@ -51,7 +51,8 @@ def run_from_urdf(args) -> int:
     from viscal.robots import save_model
     from viscal.robots.urdf import model_from_urdf
     warnings: list[str] = []
-    m = model_from_urdf(args.urdf, args.camera_link, args.target_link, args.base_link,
+    m = model_from_urdf(args.urdf, args.camera_link, args.target_link if len(args.target_link) > 1
+                        else args.target_link[0], args.base_link,
                         name=args.name, target_pose=args.target_pose,
                         compliance=args.compliance, vision=not args.no_vision, force=args.force,
                         warnings=warnings, setup=args.setup, camera_joint=args.camera_joint,
@@ -140,7 +141,9 @@ def register(sub) -> None:
     u = msub.add_parser("from-urdf", help="a hand-eye model from a URDF's camera and target links")
     u.add_argument("urdf")
     u.add_argument("--camera-link", required=True, help="link of the camera (optical) frame")
-    u.add_argument("--target-link", required=True, help="link that carries the target")
+    u.add_argument("--target-link", required=True, action="append",
+                   help="link that carries the target; repeat it for several arms sharing the "
+                        "camera (their targets: fixture, fixture2, ...)")
     u.add_argument("--base-link", help="a link above both (the chains start at their deepest "
                                         "common ancestor either way)")
     u.add_argument("--setup", choices=("head", "eye-in-hand", "eye-to-hand"), default="head",

@@ -33,7 +33,7 @@ from viscal.fileio import atomic_write_text
 from viscal.kinematics.chain import rotation_matrix
 from viscal.kinematics.elements import ChainSpec, Fixture, FixedTransform, Strain, URDFJoint
 from viscal.kinematics.gravity import STANDARD_GRAVITY, Body, Gravity
-from viscal.kinematics.model import RobotModel
+from viscal.kinematics.model import RobotModel, Target
 
 
 MAX_ANGLE = 2 * math.pi + 1e-6  # rad: what the model reader accepts (beyond: degrees)
@@ -216,7 +216,7 @@ class URDF:
 SETUPS = ("head", "eye-in-hand", "eye-to-hand")
 
 
-def model_from_urdf(path: str | Path, camera_link: str, target_link: str,
+def model_from_urdf(path: str | Path, camera_link: str, target_link: str | list[str],
                     base_link: str | None = None, name: str | None = None,
                     target_pose: bool = False, arm: str = "arm", head: str = "head",
                     compliance: bool = False, vision: bool = True, force: bool = False,
@@ -245,6 +245,13 @@ def model_from_urdf(path: str | Path, camera_link: str, target_link: str,
     something else hangs from)."""
     if setup not in SETUPS:
         raise ModelError(f"unknown setup {setup!r} ({', '.join(SETUPS)})")
+    links = [target_link] if isinstance(target_link, str) else list(target_link)
+    if not links or len(set(links)) < len(links):
+        raise ModelError("give one or more distinct target links")
+    if len(links) > 1:
+        return _several_targets(path, camera_link, links, base_link, name, target_pose, arm,
+                                head, compliance, vision, force, warnings, setup, camera_joint,
+                                target_joint)
     urdf = URDF(path, force=force)
     cam, tgt = urdf.lineage(camera_link), urdf.lineage(target_link)
     common = 0
@@ -300,6 +307,54 @@ def model_from_urdf(path: str | Path, camera_link: str, target_link: str,
         model = with_compliance(model, urdf)
     if warnings is not None:
         warnings.extend(urdf.warnings + notes)
+    return model
+
+
+def _several_targets(path, camera_link, links, base_link, name, target_pose, arm, head,
+                     compliance, vision, force, warnings, setup, camera_joint, target_joint):
+    """:func:`model_from_urdf` with several target links (several arms, one head): one
+    single-target model per link, its arm chain and fixture taken into one model whose
+    chains all start at the links' deepest common ancestor. Arms that share moving joints
+    below it (a torso) cannot be separate chains and are refused."""
+    urdf = URDF(path, force=force)
+    if compliance:
+        raise ModelError("joint compliance with several target links is not supported: "
+                         "calibrate it arm by arm", path=urdf.path)
+    lineages = [urdf.lineage(camera_link), *(urdf.lineage(t) for t in links)]
+    common = 0
+    while all(common < len(x) for x in lineages) and len({x[common] for x in lineages}) == 1:
+        common += 1
+    if common == 0:
+        raise ModelError(f"links {camera_link!r}, {', '.join(map(repr, links))} are not in one "
+                         "tree", path=urdf.path)
+    ancestor = lineages[0][common - 1]
+    base = base_link or ancestor
+    parts = [model_from_urdf(path, camera_link, t, base, name, target_pose,
+                             arm if k == 0 else f"{arm}{k + 1}", head, compliance, vision, force,
+                             warnings if k == 0 else None, setup, camera_joint,
+                             target_joint if k == 0 else None) for k, t in enumerate(links)]
+    if len({p.meta["base_link"] for p in parts}) > 1:
+        raise ModelError(f"the target links {', '.join(links)} do not branch from the camera "
+                         f"chain at one link (arms sharing joints below {ancestor!r}, such as "
+                         "a torso, are not separate chains)", path=urdf.path)
+    first = parts[0]
+    seen = {e.name for e in first.chains[first.arm].elements}
+    more = []
+    for k, p in enumerate(parts[1:], start=2):
+        els = p.chains[p.arm].elements
+        shared = seen & {e.name for e in els}
+        if shared:
+            raise ModelError(f"target links {links[0]!r} and {links[k - 1]!r} share joints "
+                             f"{', '.join(sorted(shared))}: their arms are not separate chains",
+                             path=urdf.path)
+        seen |= {e.name for e in els}
+        first.chains[p.arm] = p.chains[p.arm]
+        more.append(Target(p.arm, dataclasses.replace(p.fixture, name=f"fixture{k}")))
+    model = dataclasses.replace(
+        first, more_targets=more, name=name or f"{urdf.name}:{camera_link}:{'+'.join(links)}",
+        meta={**first.meta, "target_link": links[0], "target_links": list(links),
+              "fixtures": {f"fixture{k}" if k > 1 else "fixture": t
+                           for k, t in enumerate(links, start=1)}})
     return model
 
 
