@@ -236,6 +236,7 @@ def run_watch(args) -> int:
     finally:
         if store is not None:
             store.close()
+        driver.close()  # a live robot: leave the network
     if args.json:
         _dump(_finite(rep.as_dict()))
     else:
@@ -293,7 +294,8 @@ def register(sub) -> None:
                        description="Observe the robot passively, keep a sliding-window daily "
                                    "calibration with sigma, record it at an interval and "
                                    "alarm on drift (docs/history.md).")
-    w.add_argument("--robot", required=True, help="robot backend: sim:<robot>")
+    w.add_argument("--robot", required=True,
+                   help="robot backend: sim:<robot> (the simulator) or ros2:ROBOT.yaml (docs/ros2.md)")
     w.add_argument("--initial", help="model file to start from (e.g. the full calibration)")
     w.add_argument("--model", help="model (default: the backend's robot)")
     w.add_argument("--duration", type=float, required=True, help="seconds of robot time")
