@@ -331,3 +331,24 @@ def test_stale_joint_states_during_a_move_publish_a_hold(tmp_path, dds_env, proc
     assert "stale" in r.stderr and "hold" in r.stderr and "--resume" in r.stderr, r.stderr
     holds = [t for t, msg in listener.got if not msg.points]
     assert sorted(holds) == sorted(c.topic for c in listener.cfg.controllers), listener.got
+
+
+def test_a_silent_camera_logs_the_sample_invalid_and_goes_on(tmp_path, dds_env, procs):
+    """The simulator's camera stops after 3 frames; the joints keep answering: every later
+    sample is logged invalid with reason no_frame (joints kept), and collect exits 0."""
+    yaml_path = tmp_path / "R.yaml"
+    procs.sim(tmp_path, yaml_path, "--freeze-camera-after", 3)
+    yaml_path.write_text(yaml_path.read_text().replace("frame: 10.0", "frame: 3.0"))
+    r = viscal("collect", "--robot", f"ros2:{yaml_path}", "--configs",
+               configs(tmp_path / "c.yaml", 5), "-o", tmp_path / "s.csv", "--quiet")
+    assert r.returncode == 0, r.stderr + r.stdout
+    got = rows(tmp_path / "s.csv")
+    assert len(got) == 5
+    silent = [x["reason"].startswith("no_frame:") for x in got]
+    assert silent[3] and silent[4], [x["reason"] for x in got]
+    first = silent.index(True)
+    assert all(silent[first:]) and not any(x["valid"] == "1" for x in got[first:])
+    assert "/head/depth/image_rect" in got[4]["reason"] and "timeouts.frame" in got[4]["reason"]
+    want = yaml.safe_load((tmp_path / "c.yaml").read_text())["configurations"]
+    for x, c in zip(got, want):  # the joint state of every sample is kept
+        assert all(abs(float(x[n]) - float(v)) < 0.02 for n, v in c.items()), (x, c)

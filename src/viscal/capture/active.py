@@ -5,7 +5,9 @@ For every configuration: command it (the driver checks limits and speed), wait u
 robot has settled, read the joints, grab a frame, run the BallFinder seeded by the current
 model's prediction, and append the sample to the calibration set at once (flushed and
 fsynced by :class:`~viscal.dataset.SetWriter`). Detection failures are logged as invalid
-samples with the reason. An interrupted run keeps every sample; ``resume`` continues with
+samples with the reason, and so is a frame that never came while the joints still answer
+(:class:`~viscal.capture.driver.FrameTimeout`, reason ``no_frame: ...``): the camera
+stopped, the collection goes on. An interrupted run keeps every sample; ``resume`` continues with
 the configurations not yet in the file -- known by the configuration id each row carries in
 its source (``config i; ...``), or for a row without one by its joint angles -- not by the
 number of rows: a duplicated row must not make one configuration collected twice and the
@@ -23,7 +25,7 @@ from typing import Callable
 
 import numpy as np
 
-from viscal.capture.driver import Frame, RobotDriver
+from viscal.capture.driver import Frame, FrameTimeout, RobotDriver
 from viscal.dataset import SetWriter, read_set, utc_session_label, write_set
 from viscal.errors import DataError, ModelError, RobotError
 from viscal.kinematics.model import RobotModel
@@ -65,7 +67,14 @@ def measure(driver: RobotDriver, model: RobotModel, finder: BallFinder,
     q = _model_order(driver, model, reading.positions)
     seed = model.predict(q[None, :], target=target).points[0]
     t1 = time.perf_counter()
-    frame = driver.grab_frame()
+    try:
+        frame = driver.grab_frame()
+    except FrameTimeout as exc:  # the camera is silent, the joints answer: log, go on
+        t2 = time.perf_counter()
+        if progress is not None:
+            progress.seconds["frame grab / render"] += t2 - t1
+            progress.seconds["viscal bookkeeping"] += t1 - t0
+        return q, reading.stamp, Frame(reading.stamp, source="no frame"), no_frame(exc, seed)
     t2 = time.perf_counter()
     if frame.depth is None:
         raise RobotError("the driver's frame has no depth map (stereo pairs need "
@@ -77,6 +86,12 @@ def measure(driver: RobotDriver, model: RobotModel, finder: BallFinder,
         progress.seconds["ballfinder"] += t3 - t2
         progress.seconds["viscal bookkeeping"] += t1 - t0
     return q, reading.stamp, frame, result
+
+
+def no_frame(exc: FrameTimeout, seed: np.ndarray) -> BallResult:
+    """The invalid result of a sample whose camera frame never came (reason ``no_frame``)."""
+    return BallResult(False, np.full(3, np.nan), "no_frame", str(exc),
+                      seed=np.asarray(seed, dtype=float).copy())
 
 
 def _model_order(driver: RobotDriver, model: RobotModel, positions: np.ndarray) -> np.ndarray:

@@ -38,6 +38,12 @@ class Frame:
     truth: dict = field(default_factory=dict)  # simulators may fill in ground truth
 
 
+class FrameTimeout(RobotError):
+    """No camera frame arrived in time while the joints still answer: the camera stopped
+    publishing. Collection logs the sample invalid (reason ``no_frame``) and goes on;
+    a robot that stops answering altogether raises a plain :class:`RobotError`."""
+
+
 class RobotDriver(abc.ABC):
     """A robot with a head camera. Subclasses implement the ``_``-prefixed primitives;
     :meth:`command` performs the safety checks every backend shares."""
@@ -93,7 +99,7 @@ class RobotDriver(abc.ABC):
 
     @abc.abstractmethod
     def grab_frame(self) -> Frame:
-        """A camera frame taken now."""
+        """A camera frame taken now; :class:`FrameTimeout` if the camera sends none in time."""
 
     def now(self) -> float:
         """The robot's clock (s); the simulator's is virtual."""

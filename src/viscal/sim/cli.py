@@ -112,7 +112,8 @@ def run_sim_ros2(args) -> int:
                                     dwell=3.0)
         print(f"viscal sim ros2: teleoperation script of {script:.0f} s", file=sys.stderr)
     node = SimNode(robot, cfg, joint_rate=args.joint_rate, fps=args.fps,
-                   freeze_joints_after=args.freeze_joints_after)
+                   freeze_joints_after=args.freeze_joints_after,
+                   freeze_camera_after=args.freeze_camera_after)
     try:
         st = node.run(args.duration)
     except KeyboardInterrupt:
@@ -141,4 +142,5 @@ def register_sim(sub) -> None:
     r.add_argument("--joint-rate", type=float, default=50.0, help="joint states per second")
     r.add_argument("--duration", type=float, help="stop after this many seconds (default: never)")
     r.add_argument("--freeze-joints-after", type=int, help=argparse.SUPPRESS)
+    r.add_argument("--freeze-camera-after", type=int, help=argparse.SUPPRESS)  # frames
     r.set_defaults(func=run_sim_ros2)

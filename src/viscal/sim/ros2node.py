@@ -88,10 +88,12 @@ class SimNode:
     """The node: ``run()`` until ``stop()`` (or SIGTERM / Ctrl-C in the CLI)."""
 
     def __init__(self, robot: SimRobot, cfg: RobotConfig, *, joint_rate: float = 50.0,
-                 fps: float = 10.0, freeze_joints_after: int | None = None, log=sys.stderr):
+                 fps: float = 10.0, freeze_joints_after: int | None = None,
+                 freeze_camera_after: int | None = None, log=sys.stderr):
         self.robot, self.cfg = robot, cfg
         self.joint_rate, self.fps = float(joint_rate), float(fps)
         self.freeze_joints_after = freeze_joints_after
+        self.freeze_camera_after = freeze_camera_after  # frames, then the camera is silent
         self.log = log
         self.stats = NodeStats()
         self._lock = threading.Lock()
@@ -155,7 +157,9 @@ class SimNode:
                 still = not self.robot.moving()
                 scene = self.robot.scene() if still else None
                 stamp = dds.wall_stamp()
-            if scene is None or dds.matched(self._img) == 0:
+            frozen = (self.freeze_camera_after is not None
+                      and self.stats.frames >= self.freeze_camera_after)
+            if scene is None or frozen or dds.matched(self._img) == 0:
                 next_t = time.monotonic() + 0.02
                 continue
             depth, _ = render_depth(scene, self.robot.camera, self._rng, self.robot.noise)

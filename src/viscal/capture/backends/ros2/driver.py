@@ -20,7 +20,7 @@
 * Frames: the first depth ``Image`` (32FC1 m or 16UC1 mm) or organised ``PointCloud2``
   stamped at or after the settled joint reading; the camera from ``CameraInfo``.
 * Every wait has a timeout (``timeouts``) and ends in a :class:`RobotError` naming the
-  topic; a domain with no robot fails at connection after ``timeouts.connect`` s.
+  topic (a silent camera with live joints: :class:`FrameTimeout`, a sample logged invalid); a domain with no robot fails at connection after ``timeouts.connect`` s.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ import numpy as np
 from viscal.capture.backends.ros2 import dds
 from viscal.capture.backends.ros2 import msgs as m
 from viscal.capture.backends.ros2.config import RobotConfig
-from viscal.capture.driver import Frame, JointReading, RobotDriver
+from viscal.capture.driver import Frame, FrameTimeout, JointReading, RobotDriver
 from viscal.errors import RobotError, ViscalError
 
 PEAK = 1.5            # peak / mean speed of a cubic with zero end velocities
@@ -259,7 +259,9 @@ class Ros2Robot(RobotDriver):
     # ----- camera -------------------------------------------------------------------------
     def grab_frame(self) -> Frame:
         """The first depth frame stamped at or after the newest joint state (the robot's
-        clock); RobotError after ``timeouts.frame`` s."""
+        clock). After ``timeouts.frame`` s without one: :class:`FrameTimeout` (the sample
+        is logged invalid, ``no_frame``) while the joint states still arrive, else a
+        RobotError (the robot is gone)."""
         self._pump_joints()
         after = self._stamp
         t_call = time.monotonic()
@@ -271,8 +273,12 @@ class Ros2Robot(RobotDriver):
                     return Frame(stamp if stamp > 0 else self._stamp, self._depth_map(msg),
                                  source=f"ros2 {self.cfg.depth.topic} at {stamp:.3f} s")
             if time.monotonic() - t_call > limit:
-                raise RobotError(f"no depth frame on {self.cfg.depth.topic} within {limit:g} s "
-                                 "(timeouts.frame): is the camera publishing?")
+                self._pump_joints()
+                age = self.joint_age()
+                text = f"no depth frame on {self.cfg.depth.topic} within {limit:g} s (timeouts.frame)"
+                if age > self.cfg.timeouts["joint_states"]:  # the whole robot is gone
+                    raise RobotError(f"{text}, and {self._stale_text(age)}")
+                raise FrameTimeout(f"{text}; the joint states still arrive")
             time.sleep(POLL)
 
     def _depth_map(self, msg) -> np.ndarray:
