@@ -352,3 +352,65 @@ def test_a_silent_camera_logs_the_sample_invalid_and_goes_on(tmp_path, dds_env, 
     want = yaml.safe_load((tmp_path / "c.yaml").read_text())["configurations"]
     for x, c in zip(got, want):  # the joint state of every sample is kept
         assert all(abs(float(x[n]) - float(v)) < 0.02 for n, v in c.items()), (x, c)
+
+
+def test_observe_over_dds_while_the_simulator_teleoperates(tmp_path, dds_env, procs):
+    """`viscal observe` on a simulator that moves itself (its teleoperation script): the
+    still poses are logged and calibrate to an error comparable to the in-process
+    simulator's observation of the same script."""
+    yaml_path = tmp_path / "R.yaml"
+    procs.sim(tmp_path, yaml_path, "--teleop")
+    duration = 150
+    r = viscal("observe", "--robot", f"ros2:{yaml_path}", "--duration", duration, "-o",
+               tmp_path / "dds.csv", "--quiet")
+    assert r.returncode == 0, r.stderr + r.stdout
+    r2 = viscal("observe", "--robot", "sim:robonaut-a", "--duration", duration, "-o",
+                tmp_path / "local.csv", "--quiet")
+    assert r2.returncode == 0, r2.stderr
+    a, b = rows(tmp_path / "dds.csv"), rows(tmp_path / "local.csv")
+    va, vb = sum(x["valid"] == "1" for x in a), sum(x["valid"] == "1" for x in b)
+    assert va >= 5 and va >= 0.6 * vb, (va, vb, [x["reason"] for x in a])
+    assert all(x["source"].startswith("passive; ros2 /head/depth/image_rect") for x in a)
+
+    def err(p):
+        r = viscal("calibrate", p, "--robot", "robonaut-a", "--mode", "daily", "--json",
+                   "--force")
+        assert r.returncode == 0, r.stderr
+        return json.loads(r.stdout)["errors"]["after"]["train"]["mean"]
+    ea, eb = err(tmp_path / "dds.csv"), err(tmp_path / "local.csv")
+    assert abs(ea - eb) < 0.5 * eb + 0.002, (ea, eb)  # measured: 4.273 cm vs 4.275 cm (daily)
+
+
+def test_record_bag_while_collecting_then_ingest_it(tmp_path, dds_env, procs):
+    """collect --record-bag writes each sample's raw topics into an MCAP ROS 2 bag; `viscal
+    ingest` of that bag (joint names through the ROBOT.yaml) gives the same samples: the
+    same frames, so the same fixture centres up to the seed (the median joints)."""
+    yaml_path = tmp_path / "R.yaml"
+    procs.sim(tmp_path, yaml_path)
+    bag = tmp_path / "bag"
+    r = viscal("collect", "--robot", f"ros2:{yaml_path}", "--configs",
+               configs(tmp_path / "c.yaml", 6), "-o", tmp_path / "s.csv", "--quiet",
+               "--record-bag", bag)
+    assert r.returncode == 0, r.stderr + r.stdout
+    assert list(bag.glob("*.mcap")) and (bag / "metadata.yaml").exists()
+    from rosbags.highlevel import AnyReader
+    with AnyReader([bag]) as rd:
+        count = {c.topic: c.msgcount for c in rd.connections}
+    assert count["/head/depth/image_rect"] == 6 and count["/head/depth/camera_info"] == 6
+    assert count["/joint_states"] >= 6 * 20  # ~2 s of 50 Hz joint states per sample
+    r = viscal("ingest", bag, "--robot", "robonaut-a", "--ros2-config", yaml_path,
+               "--settle", "0.05", "-o", tmp_path / "i.csv")
+    assert r.returncode == 0, r.stderr + r.stdout
+    a, b = rows(tmp_path / "s.csv"), rows(tmp_path / "i.csv")
+    assert len(a) == len(b) == 6, (r.stdout, [x["source"] for x in b])
+    names = read_robot_config(yaml_path).joint_names
+    for x, y in zip(a, b):
+        assert all(abs(float(x[n]) - float(y[n])) < 2e-3 for n in names), (x, y)
+        assert x["valid"] == y["valid"], (x["reason"], y["reason"])
+        assert x["stamp"] == y["stamp"] or abs(float(x["stamp"]) - float(y["stamp"])) < 1.0
+        if x["valid"] == "1":
+            gap = np.linalg.norm([float(x[k]) - float(y[k]) for k in "xyz"])
+            assert gap < 0.002, (x, y)
+    r = viscal("collect", "--robot", f"ros2:{yaml_path}", "--configs", tmp_path / "c.yaml",
+               "-o", tmp_path / "s2.csv", "--quiet", "--record-bag", bag)
+    assert r.returncode == 2 and "exists" in r.stderr and str(bag) in r.stderr, r.stderr
