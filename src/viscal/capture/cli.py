@@ -28,6 +28,17 @@ def open_robot(spec: str, seed: int = 0, day: int = 0, **kw):
     return _open(spec, seed=seed, day=day, **kw)
 
 
+def _live_options(args) -> dict:
+    """Backend options of collect / observe: ``--record-bag`` (ros2: robots only)."""
+    bag = getattr(args, "record_bag", None)
+    if bag is None:
+        return {}
+    if not str(args.robot).startswith("ros2:"):
+        raise RobotError("--record-bag records the topics of a ros2: robot; "
+                         f"{args.robot!r} has none")
+    return {"record_bag": bag}
+
+
 def _seed_model(args, driver):
     from viscal.robots import load_model, load_robot
 
@@ -57,7 +68,8 @@ def run_collect(args) -> int:
     from viscal.capture.active import collect, terminal_progress
     from viscal.capture.configs import read_configs
 
-    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after)
+    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after,
+                        **_live_options(args))
     try:
         return _collect(args, driver, collect, terminal_progress, read_configs)
     finally:
@@ -96,7 +108,8 @@ def run_observe(args) -> int:
 
     from viscal.capture.passive import observe
 
-    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after)
+    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after,
+                        **_live_options(args))
     try:
         return _observe(args, driver, np, observe)
     finally:
@@ -217,12 +230,23 @@ def run_ingest(args) -> int:
                      stereo_topics=stereo, info_topic=args.info_topic,
                      camera=load_camera(args.camera) if args.camera else None,
                      baseline=args.baseline, still_speed=args.still_speed, settle=args.settle,
-                     seed_error=args.seed_error, resume=args.resume, session=args.session)
+                     seed_error=args.seed_error, resume=args.resume, session=args.session,
+                     rename=_rename(args.ros2_config))
     print(f"{rep.joint_messages} joint messages, {rep.still_periods} still periods -> "
           f"{rep.samples} samples ({rep.valid} valid) in {args.output}, session {rep.session}")
     for s in rep.skipped:
         print(f"  skipped: {s}")
     return 0
+
+
+def _rename(path):
+    """The robot's joint name -> the model's, from a ROBOT.yaml (``ingest --ros2-config``)."""
+    if path is None:
+        return None
+    from viscal.capture.backends.ros2.config import read_robot_config
+
+    cfg = read_robot_config(path)
+    return dict(zip(cfg.ros_names, cfg.joint_names))
 
 
 def _robot_args(p):
@@ -241,6 +265,13 @@ def _target_arg(p) -> None:
                                     "left_fixture of robonaut-a+both; default: the primary)")
 
 
+def _record_arg(p) -> None:
+    p.add_argument("--record-bag", metavar="DIR",
+                   help="ros2: robots: also write each sample's raw topics (joint states, "
+                        "depth frame, CameraInfo) into a new ROS 2 bag folder DIR (MCAP), "
+                        "for `viscal ingest` later")
+
+
 def _session_arg(p) -> None:
     p.add_argument("--session", help=f"session label of this run's samples ({SESSION_HELP}; "
                                      "default: the start time in UTC, YYYYmmddTHHMMSSZ, or "
@@ -256,6 +287,7 @@ def register(sub) -> None:
     _session_arg(c)
     c.add_argument("--quiet", action="store_true")
     c.add_argument("--sim-fail-after", type=int, help=argparse.SUPPRESS)
+    _record_arg(c)
     c.set_defaults(func=run_collect)
 
     o = sub.add_parser("observe", help="log samples while something else moves the robot")
@@ -266,6 +298,7 @@ def register(sub) -> None:
     _session_arg(o)
     o.add_argument("--quiet", action="store_true")
     o.add_argument("--sim-fail-after", type=int, help=argparse.SUPPRESS)
+    _record_arg(o)
     o.set_defaults(func=run_observe)
 
     r = sub.add_parser("remeasure", help="drive to one sample's configuration and measure it again")
@@ -315,6 +348,9 @@ def register(sub) -> None:
     b.add_argument("--still-speed", type=float, default=0.01, help="rad/s below which joints are still")
     b.add_argument("--settle", type=float, default=0.5, help="s a still period must last")
     b.add_argument("--seed-error", type=float, default=0.25, help="BallFinder search radius, m")
+    b.add_argument("--ros2-config", metavar="ROBOT.yaml",
+                   help="map the robot's joint names to the model's with this ROBOT.yaml's "
+                        "joints (e.g. for a bag written by collect --record-bag)")
     b.add_argument("--resume", action="store_true")
     _session_arg(b)
     b.add_argument("-o", "--output", required=True, help="calibration set (CSV)")

@@ -147,8 +147,12 @@ def ingest_bag(path: str, model: RobotModel, out: str, *, joint_topic: str | Non
                stereo_topics: tuple[str, str] | None = None, info_topic: str | None = None,
                camera: PinholeCamera | None = None, baseline: float | None = None,
                still_speed: float = 0.01, settle: float = 0.5, seed_error: float = 0.25,
-               resume: bool = False, session: str | None = None) -> IngestReport:
+               resume: bool = False, session: str | None = None,
+               rename: dict[str, str] | None = None) -> IngestReport:
     """Read the bag at ``path`` and write the calibration set ``out`` (see the module doc).
+
+    ``rename``: the robot's joint name -> the model's (e.g. a ROBOT.yaml's ``joints``
+    mapping, for a bag recorded by ``collect --record-bag``); names not in it are kept.
 
     Samples get the session label ``session``; by default the ingestion's start time in
     UTC, or on ``resume`` the label of the file's last sample."""
@@ -160,14 +164,14 @@ def ingest_bag(path: str, model: RobotModel, out: str, *, joint_topic: str | Non
     try:
         return _ingest(reader, path, model, out, joint_topic, depth_topic, cloud_topic,
                        stereo_topics, info_topic, camera, baseline, still_speed, settle,
-                       seed_error, resume, session, start)
+                       seed_error, resume, session, start, rename or {})
     finally:
         reader.close()
 
 
 def _ingest(reader, path, model, out, joint_topic, depth_topic, cloud_topic, stereo_topics,
             info_topic, camera, baseline, still_speed, settle, seed_error, resume, session,
-            start):
+            start, rename):
     by_type: dict[str, list] = {}
     for c in reader.connections:
         by_type.setdefault(c.msgtype, []).append(c)
@@ -187,7 +191,7 @@ def _ingest(reader, path, model, out, joint_topic, depth_topic, cloud_topic, ste
     stamps, rows = [], []
     for conn, t, raw in reader.messages(connections=jconns):
         msg = reader.deserialize(raw, conn.msgtype)
-        where = {n: k for k, n in enumerate(msg.name)}
+        where = {rename.get(n, n): k for k, n in enumerate(msg.name)}
         if not all(n in where for n in names):
             continue  # e.g. a gripper's own JointState
         pos = np.asarray(msg.position, dtype=float)

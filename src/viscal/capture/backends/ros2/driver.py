@@ -45,7 +45,7 @@ POLL = 0.005          # s between polls of the readers while waiting
 class Ros2Robot(RobotDriver):
     """A robot over ROS 2 as described by ``cfg`` (:mod:`.config`); connects at once."""
 
-    def __init__(self, cfg: RobotConfig, *, connect: bool = True):
+    def __init__(self, cfg: RobotConfig, *, connect: bool = True, record_bag: str | None = None):
         self.cfg = cfg
         self.model_name = cfg.robot
         self.joint_names = list(cfg.joint_names)
@@ -61,7 +61,14 @@ class Ros2Robot(RobotDriver):
         self._stamp = 0.0                   # newest header stamp (robot clock)
         self._history: deque = deque(maxlen=2000)  # (rx, stamp, q) of complete readings
         self._move_state: tuple | None = None      # (t0, duration, target) while moving
-        self._frame_msg = None
+        self._last_depth = None             # (receipt ns, message) of the newest depth frame
+        self._last_frame = None             # (message, Frame) converted for the live view
+        self._info_msg = None               # the CameraInfo the camera model came from
+        self.recorder = None                # a BagRecorder (record_bag): raw topics per sample
+        self._raw_joints: deque = deque(maxlen=5000)  # (receipt ns, JointState) if recording
+        if record_bag is not None:
+            from viscal.capture.backends.ros2.record import BagRecorder
+            self.recorder = BagRecorder(record_bag, cfg)
         self._domain = cfg.domain()
         self._dp = dds.participant(self._domain)
         self._joints = dds.reader(self._dp, cfg.joint_states.topic, m.JointState,
@@ -89,6 +96,7 @@ class Ros2Robot(RobotDriver):
                 infos = dds.take(self._info, m.CameraInfo, 4)
                 if infos:
                     self.camera = self._camera(infos[-1])
+                    self._info_msg = infos[-1]
             missing = []
             unseen = [self.cfg.ros_names[k] for k in np.flatnonzero(~np.isfinite(self._q))]
             if unseen:
@@ -125,6 +133,9 @@ class Ros2Robot(RobotDriver):
             if not got:
                 return
             now = time.monotonic()
+            if self.recorder is not None:
+                ns = time.time_ns()
+                self._raw_joints.extend((ns, msg) for msg in got)
             for msg in got:
                 idx = [(self._where[n], k) for k, n in enumerate(msg.name) if n in self._where]
                 if not idx or len(msg.position) < len(msg.name):
@@ -265,13 +276,17 @@ class Ros2Robot(RobotDriver):
         self._pump_joints()
         after = self._stamp
         t_call = time.monotonic()
+        t_call_ns = time.time_ns()
         limit = self.cfg.timeouts["frame"]
         while True:
-            for msg in dds.take(self._depth, self._depth_type, 4):
+            if self._pump_depth():
+                rx_ns, msg = self._last_depth
                 stamp = msg.header.stamp.seconds()
-                if (stamp >= after) if stamp > 0 else (time.monotonic() >= t_call):
-                    return Frame(stamp if stamp > 0 else self._stamp, self._depth_map(msg),
-                                 source=f"ros2 {self.cfg.depth.topic} at {stamp:.3f} s")
+                if (stamp >= after) if stamp > 0 else (rx_ns >= t_call_ns):
+                    frame = self._frame(msg)
+                    if self.recorder is not None:
+                        self._record(msg, rx_ns, frame.stamp)
+                    return frame
             if time.monotonic() - t_call > limit:
                 self._pump_joints()
                 age = self.joint_age()
@@ -280,6 +295,49 @@ class Ros2Robot(RobotDriver):
                     raise RobotError(f"{text}, and {self._stale_text(age)}")
                 raise FrameTimeout(f"{text}; the joint states still arrive")
             time.sleep(POLL)
+
+    def _pump_depth(self) -> bool:
+        """Keep the newest depth message received; True if there is one."""
+        got = dds.take(self._depth, self._depth_type, 8)
+        if got:
+            self._last_depth = (time.time_ns(), got[-1])
+        return self._last_depth is not None
+
+    def _frame(self, msg) -> Frame:
+        if self._last_frame is not None and self._last_frame[0] is msg:
+            return self._last_frame[1]
+        stamp = msg.header.stamp.seconds()
+        frame = Frame(stamp if stamp > 0 else self._stamp, self._depth_map(msg),
+                      source=f"ros2 {self.cfg.depth.topic} at {stamp:.3f} s")
+        self._last_frame = (msg, frame)
+        return frame
+
+    def latest_frame(self) -> Frame | None:
+        """The newest depth frame received, of any age, without waiting (None before the
+        first): what the live view shows. Its ``stamp`` tells how old it is."""
+        return self._frame(self._last_depth[1]) if self._pump_depth() else None
+
+    def moving(self) -> bool:
+        """Whether viscal's last command is still under way (planned time not over, not
+        settled); a robot moved by someone else reads as not moving here."""
+        if self._move_state is None:
+            return False
+        t0, duration, _ = self._move_state
+        return time.monotonic() < t0 + duration or not self._settled(time.monotonic())
+
+    def _record(self, msg, rx_ns: int, stamp: float) -> None:
+        """Write the sample's raw messages into the bag: the joint states of the
+        ``record.BEFORE`` s before the frame and until one stamped after it (up to 1 s
+        more), the CameraInfo, the frame."""
+        from viscal.capture.backends.ros2.record import BEFORE
+
+        end = time.monotonic() + 1.0
+        while self._stamp <= stamp + 0.05 and time.monotonic() < end:
+            time.sleep(POLL)
+            self._pump_joints()
+        first = rx_ns - int(BEFORE * 1e9)
+        joints = [(t, j) for t, j in self._raw_joints if t >= first]
+        self.recorder.sample(joints, self._info_msg, rx_ns - 1, msg, rx_ns)
 
     def _depth_map(self, msg) -> np.ndarray:
         from viscal.capture.ingest import depth_from_cloud, depth_from_image
@@ -311,5 +369,7 @@ class Ros2Robot(RobotDriver):
             if self._move_state is not None:
                 self.hold()
         finally:
+            if self.recorder is not None:
+                self.recorder.close()
             self._ctrl, self._joints, self._depth, self._info = [], None, None, None
             self._dp = None
