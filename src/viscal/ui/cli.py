@@ -26,7 +26,8 @@ def run_serve(args) -> int:
     if not 0.1 <= args.live_scale <= 1.0:
         raise ViscalError(f"--live-scale must be in [0.1, 1], got {args.live_scale}")
     driver = open_robot(args.robot, args.sim_seed, args.day)
-    name = args.robot.partition(":")[2]
+    # a live backend names its model (ros2: the ROBOT.yaml's robot); the simulator's spec is one
+    name = getattr(driver, "model_name", None) or args.robot.partition(":")[2]
     previous = load_model(args.initial) if args.initial else load_robot(name)
     updated = load_model(args.updated) if args.updated else None
     session = Session(driver, previous, data=args.data, updated=updated, configs=args.configs,
@@ -47,9 +48,10 @@ def run_serve(args) -> int:
     url = http_url(args.host, server.port, "/live")
     if args.token:
         url += f"?token={args.token}"
-    print(f"viscal serve: {url}  (pages /live /summary /review; Ctrl-C stops)", flush=True)
     try:
-        with server:
+        with server:  # the address is printed once the server accepts connections
+            print(f"viscal serve: {url}  (pages /live /summary /review; Ctrl-C stops)",
+                  flush=True)
             while server._thread.is_alive():
                 server._thread.join(0.5)
     except KeyboardInterrupt:

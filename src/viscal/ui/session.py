@@ -205,7 +205,8 @@ class Session:
             if tele is not None:
                 return any(mm.t0 <= t <= mm.t1 and not np.allclose(mm.q0, mm.q1) for mm in tele)
             return m is not None and t < m.t1 and not np.allclose(q0, m.q1)
-        return False
+        moving = getattr(d, "moving", None)  # a live robot that knows (ROS 2)
+        return bool(moving()) if callable(moving) else False
 
     def move(self, target: dict | list) -> dict:
         """Command the robot (checked by the driver) to a configuration (rad)."""
@@ -256,9 +257,11 @@ class Session:
                 scene = self.driver.scene()
                 noise = self.driver.noise
             else:
-                frame = self.driver.grab_frame()
+                frame = _live_frame(self.driver)
         if self.simulated:
             depth, _ = render_depth(scene, self.driver.camera, self._new_rng(), noise)
+        elif frame is None:
+            raise RobotError("no camera frame yet")
         else:
             depth = _depth_of(frame)
         seed = self.previous.predict(q[None]).points[0]
@@ -276,8 +279,12 @@ class Session:
             depth, _ = render_depth(scene, self.preview, self._new_rng(), None)
         else:
             with self.lock:
-                frame = self.driver.grab_frame()
-            depth = _depth_of(frame)
+                frame = _live_frame(self.driver)
+            if frame is None:  # a live robot's camera has sent nothing yet: a blank view
+                cam = self.driver.camera
+                depth = np.full((cam.height, cam.width), np.nan, np.float32)
+            else:
+                depth = _depth_of(frame)
         base = depth_to_bgr(depth, float(prev[2]))
         det = self.detection
         measured, stale, reason, age = None, False, "no measurement yet", None
@@ -539,6 +546,13 @@ class Session:
                 "camera": {"width": d.camera.width, "height": d.camera.height},
                 "job": self.job.as_dict(), "set_version": self.set_version,
                 "model_version": self.model_version, "updated_note": self.updated_note}
+
+
+def _live_frame(driver):
+    """A live robot's newest frame without waiting where the driver keeps one (ROS 2:
+    ``latest_frame``, None before the first), else a frame grabbed now."""
+    latest = getattr(driver, "latest_frame", None)
+    return latest() if latest is not None else driver.grab_frame()
 
 
 def _depth_of(frame) -> np.ndarray:
