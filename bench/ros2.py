@@ -10,7 +10,11 @@
   published with its stamp; the reader converts it and runs the BallFinder; time from
   the stamp to the fixture centre (median of 20);
 * with --collect: wall time of the shipped 65-configuration collection over DDS
-  (`viscal sim ros2` + `collect --robot ros2:`) against the in-process simulator's.
+  (`viscal sim ros2` + `collect --robot ros2:`) against the in-process simulator's;
+* with --live: the live page's preview rate through DDS -- the web session's
+  ``live_frame`` (newest DDS frame, overlays, JPEG) called as fast as it goes while its
+  background BallFinder runs, against a camera robot publishing a rendered 640x480 frame at
+  30 Hz with joint states at 50 Hz: views/s and distinct DDS frames shown per second.
 Sets CYCLONEDDS_URI to loopback only and a domain of its own.
 """
 
@@ -142,6 +146,80 @@ def latency(n: int = 20) -> list[float]:
     return out
 
 
+def _camera_robot(seconds: float, fps: float = 30.0) -> None:
+    """A robot that only publishes: the simulator's joint names at a visible pose (50 Hz),
+    CameraInfo (2 Hz), one rendered depth frame re-stamped at ``fps``; it subscribes the
+    command topics so that a driver connects."""
+    from viscal.capture.backends.ros2 import dds, msgs as m
+    from viscal.sim.robot import SimRobot
+    from viscal.sim.ros2node import camera_info, depth_image, sim_config
+    from viscal.sim.scene import render_depth
+    robot = SimRobot("robonaut-a")
+    q = np.clip(np.array([2.0, -1.2, 1.9, -1.5, -1.2, 0.0, 0.0, -0.3, 0.0]), robot.limits[:, 0],
+                robot.limits[:, 1])
+    robot.command(q)
+    robot.wait_settled()
+    depth, _ = render_depth(robot.scene(), robot.camera, np.random.default_rng(0), robot.noise)
+    cfg = sim_config(robot, "robonaut-a")
+    dp = dds.participant(DOMAIN)
+    js = dds.writer(dp, cfg.joint_states.topic, m.JointState, dds.sensor_qos(10))
+    img = dds.writer(dp, cfg.depth.topic, m.Image, dds.sensor_qos(1))
+    info = dds.writer(dp, cfg.info.topic, m.CameraInfo, dds.sensor_qos(1))
+    _cmd = [dds.reader(dp, c.topic, m.JointTrajectory, dds.command_qos()) for c in cfg.controllers]
+    names, pos = list(cfg.ros_names), [float(v) for v in robot.read_joints().positions]
+    end = time.monotonic() + seconds + 30.0
+    t_js = t_img = t_info = time.monotonic()
+    while time.monotonic() < end:
+        now = time.monotonic()
+        if now >= t_js:
+            js.write(m.JointState(m.Header(m.Time.from_seconds(time.time())), names, pos, [], []))
+            t_js += 0.02
+        if now >= t_info:
+            info.write(camera_info(robot.camera, time.time()))
+            t_info += 0.5
+        if now >= t_img:
+            img.write(depth_image(depth, time.time()))
+            t_img += 1.0 / fps
+        time.sleep(max(0.0, min(t_js, t_img, t_info) - time.monotonic()))
+
+
+def live_rate(seconds: float) -> tuple[float, float, int]:
+    """(views/s, distinct frames shown/s, detections) of the live session over DDS."""
+    from viscal.capture.backends.ros2.config import read_robot_config, write_robot_config
+    from viscal.capture.backends.ros2.driver import Ros2Robot
+    from viscal.robots import load_robot
+    from viscal.sim.robot import SimRobot
+    from viscal.sim.ros2node import sim_config
+    from viscal.ui.session import Session
+    p = mp.get_context("spawn").Process(target=_camera_robot, args=(seconds + 30,))
+    p.start()
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            y = os.path.join(tmp, "R.yaml")
+            write_robot_config(y, sim_config(SimRobot("robonaut-a", surroundings=False),
+                                             "robonaut-a"))
+            drv = Ros2Robot(read_robot_config(y))
+            s = Session(drv, load_robot("robonaut-a"))
+            s.live_client(+1)
+            try:
+                while drv.latest_frame() is None:
+                    time.sleep(0.01)
+                t0, n, stamps = time.monotonic(), 0, set()
+                while time.monotonic() - t0 < seconds:
+                    _, info = s.live_frame()
+                    n += 1
+                    stamps.add(drv.latest_frame().stamp)
+                dt = time.monotonic() - t0
+                det = s.detection
+                return n / dt, len(stamps) / dt, int(det is not None and det.result.valid)
+            finally:
+                s.close()
+                drv.close()
+    finally:
+        p.kill()
+        p.join(timeout=30)
+
+
 def collect_times() -> tuple[float, float]:
     viscal = str(Path(sys.executable).parent / "viscal")
     configs = str(Path(__file__).resolve().parents[1] / "src/viscal/data/robonaut-a-65.yaml")
@@ -172,7 +250,19 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--collect", action="store_true")
+    ap.add_argument("--live", action="store_true")
+    ap.add_argument("--only", action="store_true", help="skip the rate and latency benches")
     a = ap.parse_args()
+    if a.live:
+        views, shown, valid = live_rate(a.seconds)
+        print(f"live view over DDS (30 Hz camera): {views:.1f} views/s, {shown:.1f} distinct "
+              f"frames shown/s, background BallFinder valid: {bool(valid)}")
+    if a.only:
+        if a.collect:
+            t_dds, t_local = collect_times()
+            print(f"65-configuration collection: over DDS {t_dds:.0f} s, in-process simulator "
+                  f"{t_local:.0f} s")
+        return
     print(f"depth 640x480 32FC1, per-element encoder: {rate('image', a.seconds, bulk=False):6.1f} frames/s")
     print(f"depth 640x480 32FC1, bulk octet encoder:  {rate('image', a.seconds, bulk=True):6.1f} frames/s")
     print(f"JointState (9 joints):                    {rate('joints', a.seconds):6.0f} messages/s")

@@ -48,7 +48,7 @@ def depth_to_bgr(depth: np.ndarray, around: float | None = None) -> np.ndarray:
         lo, hi = around - 0.35, around + 0.8
     else:
         lo, hi = 0.2, 2.0
-    g = np.clip((z - lo) * (1.0 / (hi - lo)), 0.0, 1.0)
+    g = np.clip((np.where(ok, z, hi) - lo) * (1.0 / (hi - lo)), 0.0, 1.0)  # NaN: none
     g = (45.0 + 200.0 * (1.0 - g)).astype(np.uint8)
     g[~ok] = 0
     import cv2
