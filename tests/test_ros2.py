@@ -414,3 +414,37 @@ def test_record_bag_while_collecting_then_ingest_it(tmp_path, dds_env, procs):
     r = viscal("collect", "--robot", f"ros2:{yaml_path}", "--configs", tmp_path / "c.yaml",
                "-o", tmp_path / "s2.csv", "--quiet", "--record-bag", bag)
     assert r.returncode == 2 and "exists" in r.stderr and str(bag) in r.stderr, r.stderr
+
+
+def test_ctrl_c_mid_move_holds_the_robot_and_keeps_every_sample(tmp_path, dds_env, procs):
+    """SIGINT to collect while the robot moves (a slow simulator, 0.6 rad/s): a hold on
+    every controller reaches the wire, exit code 2, every sample measured so far kept."""
+    yaml_path = tmp_path / "R.yaml"
+    procs.sim(tmp_path, yaml_path, "--max-speed", 0.6)
+    listener = Listener(yaml_path)
+    out = tmp_path / "s.csv"
+    try:
+        col = subprocess.Popen([VISCAL, "collect", "--robot", f"ros2:{yaml_path}", "--configs",
+                                str(configs(tmp_path / "c.yaml", 6)), "-o", str(out), "--quiet"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               env=dict(os.environ))
+        procs.procs.append(col)
+        _wait_rows(out, 1, col)
+        n = len(rows(out))
+        end = time.monotonic() + LONG  # the next move's commands are on the wire: moving
+        while sum(1 for _, msg in listener.got if msg.points) < 2 * (n + 1):
+            assert col.poll() is None and time.monotonic() < end, col.communicate()
+            time.sleep(0.01)
+        moves = len(listener.got)
+        col.send_signal(signal.SIGINT)
+        _, err = col.communicate(timeout=LONG)
+        time.sleep(2.0)  # let anything in flight arrive
+    finally:
+        listener.stop()
+    assert col.returncode == 2, err
+    assert "interrupted" in err and "--resume" in err and "Traceback" not in err, err
+    holds = [t for t, msg in listener.got[moves:] if not msg.points]
+    assert sorted(holds) == sorted(c.topic for c in listener.cfg.controllers), listener.got
+    kept = rows(out)
+    assert len(kept) >= n and f"the {len(kept)} samples" in err, err
+    assert [int(x["source"].split(";")[0].split()[1]) for x in kept] == list(range(len(kept)))
