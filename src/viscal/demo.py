@@ -10,6 +10,9 @@
    full calibration, then a daily calibration started from it (Table III's counterpart).
 4. IV-C: as in the paper, IV-B's 150 configurations in halves: a daily calibration on the
    first half (Table IV's counterpart), errors on both halves.
+5. IV-D, the paper's future work (:mod:`viscal.demo_both`): both arms and the stereo
+   head's rig calibrated together, against each arm alone with the rig at its factory
+   calibration.
 
 With ``--kinematic`` the measurements come from the kinematic simulator instead (true
 fixture centre plus Gaussian noise of ``--noise`` m per axis): seconds instead of a
@@ -73,15 +76,18 @@ class _Kinematic:
 class _Visual:
     """Sets from active collection on the simulated robot (rendered depth + BallFinder)."""
 
-    def __init__(self, seed: int, quiet: bool):
+    def __init__(self, seed: int, quiet: bool, ideal_head: bool = False):
         from viscal.sim.robot import SimRobot
         from viscal.vision.ballfinder import BallFinder
-        self.robot = SimRobot("robonaut-a", seed=seed, day=0)
+        self.robot = SimRobot("robonaut-a", seed=seed, day=0, ideal_head=ideal_head)
         self.finder = BallFinder(self.robot.camera, self.robot.nominal.fixture.radius,
-                                 seed_error=0.25)
+                                 seed_error=0.25, noise=self.robot.depth_noise)
         self.seed, self.quiet = seed, quiet
         self.seconds: dict[str, float] = {}
-        self.note = "rendered depth (stereo noise model) + BallFinder"
+        self.note = ("rendered depth + BallFinder; ideal stereo head (exact rig, 0.1 px white "
+                     "disparity noise)" if ideal_head else
+                     "rendered depth + BallFinder; as-built stereo head (rig errors of a "
+                     "factory calibration, SGBM-like matcher)")
         self.floor = None
 
     def set(self, day: int, n: int | None, sample_seed: int, path: Path, model, label: str):
@@ -111,6 +117,28 @@ class _Visual:
 
     def breakdown(self) -> str:
         return "; ".join(f"{k} {v:.1f} s" for k, v in self.seconds.items())
+
+    def head_note(self) -> str:
+        """What the simulated head adds to every measurement (docs/vision.md)."""
+        r = self.robot
+        if r.ideal_head:
+            return ("  The head is ideal (--ideal-head): its rig is exactly the nominal one and "
+                    "its\n"
+                    "  disparity noise 0.1 px, white: the visual errors are sub-millimetre.")
+        e = r.head.error
+        rot = math.degrees(float(np.linalg.norm(e.right_rotation)))
+        return ("  The stereo head is as built: its true rig differs from the nominal calibration\n"
+                f"  viscal uses (focal {100 * e.focal:+.2f} %, principal point "
+                f"({e.principal[0]:+.1f}, {e.principal[1]:+.1f}) px, baseline "
+                f"{100 * e.baseline:+.2f} %, right camera\n"
+                f"  ({e.right_principal[0]:+.2f}, {e.right_principal[1]:+.2f}) px and rotated "
+                f"{rot:.3f} deg), so every point carries a systematic error, mostly in\n"
+                "  depth and growing as z^2 (millimetres at 0.3-0.9 m); its matcher adds 0.17 px "
+                "of\n  correlated disparity noise, window bias and pixel-locking (~1 mm per "
+                "axis). The first\n  sets the error against the truth after calibration, the "
+                "second the residuals;\n  --ideal-head removes both. What else makes the "
+                "paper's 1.85 cm (grasp, compliance,\n  the era's matcher) is not simulated "
+                "here: docs/vision.md.")
 
 
 def _err(model, cs) -> dict:
@@ -146,7 +174,8 @@ def run_demo(args) -> int:
     t0 = time.perf_counter()
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    src = _Kinematic(args.seed, args.noise) if args.kinematic else _Visual(args.seed, args.quiet)
+    src = (_Kinematic(args.seed, args.noise) if args.kinematic
+           else _Visual(args.seed, args.quiet, getattr(args, "ideal_head", False)))
     nominal = load_robot("robonaut-a")
     print(f"viscal demo: simulated Robonaut Unit A (as-built seed {args.seed}); measurements: "
           f"{src.note}." + (f" Noise floor of the mean distance √(8/π)·σ = {src.floor * 100:.2f} cm."
@@ -195,30 +224,42 @@ def run_demo(args) -> int:
                    ("report-IV-B-daily", daily, day1, None),
                    ("report-IV-C-daily", split, first, (_err(full.model, second),
                                                           _err(split.model, second)))])
+    from viscal import demo_both
+    iv_d_rows, iv_d = demo_both.run(out, args.seed, args.kinematic, args.noise, args.quiet,
+                                    getattr(args, "ideal_head", False))
+    results.update(iv_d)
     complete = calibrate_set(nominal, train, "complete")
     rows = [("IV-A nominal, training", full.before["mean"], PAPER["IV-A before"]),
             ("IV-A full, training", full.after["mean"], PAPER["IV-A after"]),
             ("IV-A full, held-out", _err(full.model, test0)["mean"], None),
             ("IV-A complete, held-out", _err(complete.model, test0)["mean"], None),
             ("IV-A true model, held-out (floor)", _err(src.truth(0), test0)["mean"], None),
+            ("IV-A full vs truth, held-out",
+             _truth_err(full.model, src.truth(0), test0)["mean"], None),
             ("IV-B before daily, training", daily.before["mean"], PAPER["IV-B before"]),
             ("IV-B daily, training", daily.after["mean"], PAPER["IV-B after"]),
             ("IV-C daily, training", split.after["mean"], PAPER["IV-C train"]),
             ("IV-C daily, held-out", _err(split.model, second)["mean"], PAPER["IV-C test"]),
-            ("IV-C true model, held-out (floor)", _err(src.truth(1), second)["mean"], None)]
+            ("IV-C true model, held-out (floor)", _err(src.truth(1), second)["mean"], None),
+            *iv_d_rows]
     lines = [f"=== Summary (mean distance error, cm; {src.note}) ===",
-             f"  {'experiment':<36}{'viscal':>8}{'paper':>8}"]
-    lines += [f"  {label:<36}{v * 100:8.2f}{'' if p is None else f'{p:8.2f}'}" for label, v, p in rows]
+             f"  {'experiment':<48}{'viscal':>8}{'paper':>8}"]
+    lines += [f"  {label:<48}{v * 100:8.2f}{'' if p is None else f'{p:8.2f}'}" for label, v, p in rows]
     ratio = lambda m, ref, cs: _err(m, cs)["mean"] / _err(ref, cs)["mean"]  # noqa: E731
     lines.append(
         "  floor: the simulated truth's own error on the same measurements (the measurement\n"
-        "  noise). The simulated robot also has as-built errors (1 mm, 0.1 deg in the DH alphas,\n"
+        "  error; with the as-built head it holds the rig's systematic error, which a\n"
+        "  calibration partly absorbs: then the calibrated model agrees with the eyes better\n"
+        "  than the true robot does, and is off the truth by the 'vs truth' row).\n"
+        "  The simulated robot also has as-built errors (1 mm, 0.1 deg in the DH alphas,\n"
         "  base transforms and camera mounting) that a full or daily calibration, as the paper\n"
         "  defines them, cannot absorb; a complete calibration can, at the price of more\n"
         "  parameters (39 for 67 samples: with noisy samples it pays in variance instead).\n"
         f"  held-out / floor: full {ratio(full.model, src.truth(0), test0):.3f}, complete "
         f"{ratio(complete.model, src.truth(0), test0):.3f}, daily (IV-C) "
         f"{ratio(split.model, src.truth(1), second):.3f}")
+    if hasattr(src, "head_note"):
+        lines.append(src.head_note())
     seconds = time.perf_counter() - t0
     if src.breakdown():
         lines.append(f"\nCollection time: {src.breakdown()}")
@@ -227,6 +268,8 @@ def run_demo(args) -> int:
     atomic_write_text(out / "summary.txt", "\n".join(lines) + "\n")
     atomic_write_text(out / "results.json", json.dumps(
         {"measurements": src.note, "seed": args.seed, "experiments": results,
+         "head": (None if not hasattr(src, "robot") else
+                  {"ideal": src.robot.ideal_head, "rig_error": src.robot.head.error.as_dict()}),
          "summary": [{"experiment": l, "viscal_m": v, "paper_cm": p} for l, v, p in rows],
          "seconds": seconds}, indent=2))
     return 0
