@@ -152,7 +152,7 @@ def test_report_opens_without_console_errors(page, tmp_path, kinematic_set):
     page.goto(path.as_uri())
     page.wait_for_load_state("load")
     widths = page.eval_on_selector_all("figure img", "els => els.map(e => e.naturalWidth)")
-    assert len(widths) == 4 and min(widths) > 300
+    assert len(widths) == 5 and min(widths) > 300  # the four error figures and the correlation matrix
     assert page.locator("table.dh").count() == 2
     shot(page, "report")
     assert not page.errors, page.errors
