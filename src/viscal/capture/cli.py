@@ -53,6 +53,22 @@ def _interrupted(path: str, n: int, why: str) -> int:
     return 2
 
 
+def configs_target(path: str, meta: dict, given: str | None) -> str | None:
+    """The target a configuration file is for: its ``target`` key (written by ``viscal plan``
+    and ``configs generate --target`` for a model with several arms), which ``--target``
+    may repeat but not contradict."""
+    from viscal.errors import DataError
+
+    named = meta.get("target")
+    if named is not None and not isinstance(named, str):
+        raise DataError(f"'target' must be a fixture name, got {named!r}", path=path,
+                        column="target")
+    if given is not None and named is not None and given != named:
+        raise DataError(f"the configurations are for target {named!r}, not --target {given!r}",
+                        path=path, column="target")
+    return given if given is not None else named
+
+
 def run_collect(args) -> int:
     from viscal.capture.active import collect, terminal_progress
     from viscal.capture.configs import read_configs
@@ -67,6 +83,7 @@ def run_collect(args) -> int:
 def _collect(args, driver, collect, terminal_progress, read_configs) -> int:
     model = _seed_model(args, driver)
     q_model, meta = read_configs(args.configs, driver.joint_names)
+    target = configs_target(args.configs, meta, args.target)
     done = {"n": 0}
 
     def show(p):
@@ -76,7 +93,7 @@ def _collect(args, driver, collect, terminal_progress, read_configs) -> int:
     try:
         prog = collect(driver, model, q_model, args.output, _finder(driver, model, args),
                        resume=args.resume, meta={"configs": args.configs, "backend": args.robot},
-                       on_sample=show, session=args.session, target=args.target)
+                       on_sample=show, session=args.session, target=target)
     except KeyboardInterrupt:
         return _interrupted(args.output, done["n"], "interrupted")
     except RobotError as exc:
@@ -168,7 +185,8 @@ def run_generate(args) -> int:
     q = generate_configs(model, args.n, np.random.default_rng(args.seed), target=target)
     write_configs(args.output, model.joint_names, q,
                   {"robot": model.name, "generator": f"viscal configs generate -n {args.n} "
-                                                     f"--seed {args.seed}"})
+                                                     f"--seed {args.seed}",
+                   **({} if args.target is None else {"target": args.target})})
     print(f"{len(q)} configurations for {model.name} -> {args.output}")
     return 0
 

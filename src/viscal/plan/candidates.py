@@ -28,6 +28,11 @@ front of the ball, not a substitute for the robot's own collision checker. Self-
 between neighbouring arm links (the elbow folding) is left to the joint limits; the lower
 body, the other arm and the environment are not modelled.
 
+Several arms (:attr:`RobotModel.fixtures`): the checks are of one ``target`` -- its arm's
+links, its fixture -- and candidates for a target are drawn with every other arm parked
+(:func:`viscal.capture.generate.park`: straight out to the side, out of view), as they are
+collected; the parked arms are not modelled in the checks.
+
 Units: m, rad.
 """
 
@@ -40,10 +45,17 @@ import numpy as np
 
 from viscal.errors import CalibrationError
 from viscal.kinematics.model import RobotModel
-from viscal.plan.geometry import Capsule, chain_points, segment_distance
+from viscal.plan.geometry import Capsule, chain_frames_of, chain_points, segment_distance
 from viscal.sim.truth import View
 
 CHECKS = ("view", "facing", "occlusion", "collision")
+
+
+def park(model: RobotModel, q: np.ndarray, target: int) -> np.ndarray:
+    """Every arm but ``target``'s parked (:func:`viscal.capture.generate.park`)."""
+    from viscal.capture.generate import park as _park  # the capture stage's parking pose
+
+    return _park(model, q, target)
 
 
 def _torso() -> tuple[Capsule, ...]:
@@ -79,21 +91,36 @@ class Workspace:
 @dataclass
 class CandidateSet:
     """Usable configurations ``q`` (N, J) rad and the check statistics of the draw:
-    ``drawn`` configurations, ``rejected[check]`` how many each check removed (in order)."""
+    ``drawn`` configurations, ``rejected[check]`` how many each check removed (in order);
+    ``target`` (N,) the target index each candidate is for (None: all the primary)."""
 
     q: np.ndarray
     drawn: int
     rejected: dict[str, int]
+    target: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.q)
 
+    @property
+    def targets(self) -> np.ndarray:
+        """(N,) target index of every candidate (0 without several targets)."""
+        return np.zeros(len(self.q), dtype=int) if self.target is None else self.target
+
+    @staticmethod
+    def join(sets: list["CandidateSet"]) -> "CandidateSet":
+        """The candidates of several targets together (draw statistics summed)."""
+        rej = {k: sum(c.rejected.get(k, 0) for c in sets) for k in CHECKS}
+        return CandidateSet(np.concatenate([c.q for c in sets]), sum(c.drawn for c in sets), rej,
+                            np.concatenate([c.targets for c in sets]))
+
 
 def check(model: RobotModel, q: np.ndarray, ws: Workspace | None = None,
-          params: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """Each check's pass mask (N,) for configurations ``q`` (N, J): keys ``CHECKS`` and
-    ``limits``. The ``view`` mask is computed for every configuration; the other checks
-    are only meaningful (and only evaluated) where the fixture is in view."""
+          params: np.ndarray | None = None, target: int = 0) -> dict[str, np.ndarray]:
+    """Each check's pass mask (N,) for configurations ``q`` (N, J) of target ``target``
+    (its arm, its fixture): keys ``CHECKS`` and ``limits``. The ``view`` mask is computed
+    for every configuration; the other checks are only meaningful (and only evaluated)
+    where the fixture is in view."""
     ws = ws or Workspace()
     p = model.values if params is None else np.asarray(params, float)
     q = model.check_joints(q)
@@ -101,11 +128,11 @@ def check(model: RobotModel, q: np.ndarray, ws: Workspace | None = None,
     lo = model.joint_limits[:, 0] + ws.margin
     hi = model.joint_limits[:, 1] - ws.margin
     out = {"limits": np.all((q >= lo) & (q <= hi), axis=1)}
-    arm_f, head_f = model.chain_frames(q, p, keep=False)
-    fx = p[model.index[f"{model.fixture.name}.x"]:][:3]
-    base_pts = arm_f.pos + arm_f.rot @ fx
+    arm = model.arms[target]
+    head_f = chain_frames_of(model, q, model.head, p, keep=False)
+    base_pts = model.hand_point_base(q, p, target=target)
     eye_pts = np.einsum("nji,nj->ni", head_f.rot, base_pts - head_f.pos)
-    radius = float(model.fixture.radius)
+    radius = float(model.fixtures[target].radius)
     v = ws.view
     x, y, z = eye_pts.T
     dist = np.linalg.norm(eye_pts, axis=1)
@@ -123,7 +150,7 @@ def check(model: RobotModel, q: np.ndarray, ws: Workspace | None = None,
         return out
     qv = q[idx]
     ball = base_pts[idx]
-    arm_pts, arm_el = chain_points(model, qv, model.arm, p)
+    arm_pts, arm_el = chain_points(model, qv, arm, p)
     head_pts, head_el = chain_points(model, qv, model.head, p)
     eye = head_pts[:, -1]
     hand = arm_pts[:, -1]
@@ -136,7 +163,7 @@ def check(model: RobotModel, q: np.ndarray, ws: Workspace | None = None,
     facing = np.where(np.linalg.norm(off, axis=1) > 1e-9, cosang >= math.cos(ws.max_facing), True)
     # arm segments and their radii
     a0, a1 = arm_pts[:, :-1], arm_pts[:, 1:]
-    n_el = len(model.chains[model.arm].elements)
+    n_el = len(model.chains[arm].elements)
     hand_el = ws.hand_from % n_el
     rad = np.where(arm_el >= hand_el, ws.hand_radius, ws.link_radius)
     # occlusion: the line of sight, stopped one ball radius short of the centre
@@ -177,15 +204,26 @@ def check(model: RobotModel, q: np.ndarray, ws: Workspace | None = None,
 
 
 def usable(model: RobotModel, q: np.ndarray, ws: Workspace | None = None,
-           params: np.ndarray | None = None) -> np.ndarray:
+           params: np.ndarray | None = None, target: int = 0) -> np.ndarray:
     """Mask (N,) of configurations that pass every check and the joint limits."""
-    c = check(model, q, ws, params)
+    c = check(model, q, ws, params, target)
     return c["limits"] & c["view"] & c["facing"] & c["occlusion"] & c["collision"]
 
 
 def generate(model: RobotModel, n: int, rng: np.random.Generator, ws: Workspace | None = None,
-             max_draws: int = 5_000_000, batch: int = 20_000) -> CandidateSet:
-    """``n`` usable configurations drawn uniformly within the joint limits less the margin."""
+             max_draws: int = 5_000_000, batch: int = 20_000,
+             target: int | None = None) -> CandidateSet:
+    """``n`` usable configurations drawn uniformly within the joint limits less the margin.
+
+    With several targets: ``target`` (an index) draws for that target only, with the other
+    arms parked; None draws ``n`` for every target (``n`` x targets candidates, in target
+    order, :attr:`CandidateSet.target` saying which)."""
+    if target is None:
+        if len(model.fixtures) == 1:
+            return generate(model, n, rng, ws, max_draws, batch, 0)
+        return CandidateSet.join([generate(model, n, rng, ws, max_draws, batch, k)
+                                  for k in range(len(model.fixtures))])
+    several = len(model.fixtures) > 1
     ws = ws or Workspace()
     if n < 1:
         raise CalibrationError(f"the number of candidates must be at least 1, got {n}")
@@ -202,8 +240,10 @@ def generate(model: RobotModel, n: int, rng: np.random.Generator, ws: Workspace 
             raise CalibrationError(f"found only {count} of {n} usable configurations after {drawn} "
                                    "random draws: check the joint limits, camera and workspace")
         qb = rng.uniform(lo, hi, size=(batch, len(lo)))
+        if several:
+            qb = park(model, qb, target)
         drawn += batch
-        c = check(model, qb, ws)
+        c = check(model, qb, ws, target=target)
         alive = np.ones(batch, dtype=bool)
         for k in CHECKS:
             rejected[k] += int((alive & ~c[k]).sum())
@@ -214,4 +254,5 @@ def generate(model: RobotModel, n: int, rng: np.random.Generator, ws: Workspace 
     extra = len(q) - n
     if extra:  # do not count the surplus of the last batch as drawn
         q = q[:n]
-    return CandidateSet(q=q, drawn=drawn, rejected=rejected)
+    return CandidateSet(q=q, drawn=drawn, rejected=rejected,
+                        target=np.full(len(q), target, dtype=int) if several else None)

@@ -32,7 +32,6 @@ def _sigma_scale(model, name: str) -> float:
 
 def run_plan(args) -> int:
     from viscal.calibrate.selection import select
-    from viscal.capture.configs import write_configs
     from viscal.plan.candidates import Workspace
     from viscal.plan.planner import PlanOptions, plan
     from viscal.robots import load_robot
@@ -56,25 +55,37 @@ def run_plan(args) -> int:
         raise CalibrationError(f"--max-facing must be an angle in (0, pi] rad, got "
                                f"{args.max_facing:g}{hint}")
     ws = Workspace(margin=args.margin, max_facing=args.max_facing)
+    targets = None
+    if args.target:
+        targets = tuple(sorted({int(k) for k in model.target_index(args.target)}))
     opts = PlanOptions(criterion=args.criterion, n_candidates=args.candidates, seed=args.seed,
                        noise=args.noise, max_excursion=args.excursion, order=not args.no_order,
-                       speeds=speeds, workspace=ws)
+                       speeds=speeds, workspace=ws, targets=targets)
     sel = select(model, args.mode)
-    given = None
+    given = given_targets = None
     if args.given:
         from viscal.dataset import read_set
+        from viscal.errors import DataError, ModelError
         cs = read_set(args.given)
         given = cs.joint_matrix(model.joint_names)[cs.valid]
+        if cs.targets is not None:
+            try:
+                given_targets = model.target_index(cs.targets[cs.valid])
+            except ModelError as exc:
+                raise DataError(exc.detail, path=str(args.given), column="target") from None
         if not len(given):
             raise CalibrationError(f"{args.given}: no valid sample to add the plan to")
-    p = plan(model, args.mode, args.n, opts, selection=sel, given=given)
+    p = plan(model, args.mode, args.n, opts, selection=sel, given=given,
+             given_targets=given_targets)
     meta = p.meta()
     meta["robot"] = args.robot
     if given is not None:
         meta["planner"]["given"] = {"set": str(args.given), "valid_samples": int(len(given))}
-    write_configs(args.output, model.joint_names, p.q, meta)
+    outputs = write_plan(args.output, model, p, meta)
     if args.json:
-        json.dump({**meta, "output": args.output, "n": len(p.q)}, sys.stdout, indent=2)
+        json.dump({**meta, "output": args.output, "n": len(p.q),
+                   **({} if len(model.fixtures) == 1 else {"outputs": outputs})},
+                  sys.stdout, indent=2)
         sys.stdout.write("\n")
         return 0
     pr, rp = p.predicted, p.random_predicted
@@ -92,6 +103,13 @@ def run_plan(args) -> int:
     print(f"  predicted at noise {opts.noise * 100:g} cm per axis: error vs truth {pr.rms_error * 100:.2f} cm "
           f"RMS, held-out mean distance {pr.heldout_mean * 100:.2f} cm "
           f"(random {len(p.q)} of the same candidates: {rp.rms_error * 100:.2f} / {rp.heldout_mean * 100:.2f} cm)")
+    if len(model.fixtures) > 1:
+        by = pr.rms_by_target
+        for name, path in outputs.items():
+            k = int(model.target_index([name])[0])
+            print(f"  target {name}: {int(sum(p.targets == k))} configurations -> {path}; "
+                  f"predicted error vs truth {by[k] * 100:.2f} cm RMS (random "
+                  f"{rp.rms_by_target[k] * 100:.2f} cm)")
     lim = p.limits
     if lim is not None:
         eff = "" if lim.efficiency is None else (f"this plan reaches {lim.efficiency:.1%} of the "
@@ -107,6 +125,38 @@ def run_plan(args) -> int:
     print(f"  motion: {p.motion_selected:.1f} -> {p.motion_ordered:.1f} rad of largest-joint travel "
           f"after ordering; {p.seconds['total']:.2f} s")
     return 0
+
+
+def target_path(output: str, name: str) -> str:
+    """The configuration file of target ``name`` for ``-o output``: ``{target}`` in it is
+    replaced by the name, else the name goes before the suffix (``plan.yaml`` ->
+    ``plan.left_fixture.yaml``)."""
+    from pathlib import Path
+
+    if "{target}" in output:
+        return output.replace("{target}", name)
+    path = Path(output)
+    return str(path.with_name(f"{path.stem}.{name}{path.suffix or '.yaml'}"))
+
+
+def write_plan(output: str, model, p, meta: dict) -> dict[str, str]:
+    """Write the plan's configuration file(s): one file for a model with one target; with
+    several, one file per target measured (:func:`target_path`), each naming its ``target``
+    (what ``viscal collect`` then measures). Returns target name -> file written."""
+    import numpy as np
+
+    from viscal.capture.configs import write_configs
+
+    if len(model.fixtures) == 1:
+        write_configs(output, model.joint_names, p.q, meta)
+        return {model.fixture.name: output}
+    out = {}
+    for k in np.unique(p.targets):
+        name = model.fixtures[int(k)].name
+        path = target_path(output, name)
+        write_configs(path, model.joint_names, p.q[p.targets == k], {**meta, "target": name})
+        out[name] = path
+    return out
 
 
 def register(sub) -> None:
@@ -132,9 +182,14 @@ def register(sub) -> None:
                    help="a calibration set already collected: plan configurations to add to its "
                         "valid samples (e.g. after a first calibration, with --robot the "
                         "calibrated model)")
+    p.add_argument("--target", action="append", metavar="NAME",
+                   help="several arms: plan for this target only (repeatable; default every "
+                        "target, the n configurations split between them by the design)")
     p.add_argument("--excursion", type=int, default=3, help="largest DETMAX excursion")
     p.add_argument("--speeds", help="joint speeds for ordering, rad/s, comma-separated")
     p.add_argument("--no-order", action="store_true", help="keep the selection order")
     p.add_argument("--json", action="store_true", help="print the plan's metadata as JSON")
-    p.add_argument("-o", "--output", required=True, help="configuration file to write (YAML)")
+    p.add_argument("-o", "--output", required=True,
+                   help="configuration file to write (YAML); several targets: one file per "
+                        "target, OUTPUT with {target} replaced or .TARGET before the suffix")
     p.set_defaults(func=run_plan)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from viscal.kinematics.chain import forward
 from viscal.kinematics.model import RobotModel
 
 _EPS = 1e-12  # relative threshold below which two segments count as parallel
@@ -73,13 +74,21 @@ class Capsule:
     radius: float
 
 
+def chain_frames_of(model: RobotModel, q: np.ndarray, chain: str, params: np.ndarray | None = None,
+                    keep: bool = True):
+    """Frames of any chain of ``model`` (an arm of several, or the head) at ``q`` (N, J) rad,
+    with the joints deflected by compliance as the model's prediction sees them."""
+    p = model.values if params is None else params
+    q, _ = model._deflected(model.check_joints(q), p)
+    return forward(model.ops(chain), p, q, keep=keep)
+
+
 def chain_points(model: RobotModel, q: np.ndarray, chain: str, params: np.ndarray | None = None):
     """Link polyline of ``chain`` for configurations ``q`` (N, J): points (N, K+1, 3) in the
     base frame -- the base origin, then the frame origin after every translation operation
     -- and, for each of the K segments, the index of the chain element it belongs to."""
     p = model.values if params is None else params
-    arm, head = model.chain_frames(q, p, keep=True)
-    frames = arm if chain == model.arm else head
+    frames = chain_frames_of(model, q, chain, p, keep=True)
     ops = model.ops(chain)
     elem_of_op = []
     for k, el in enumerate(model.chains[chain].elements):

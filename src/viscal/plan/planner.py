@@ -21,6 +21,14 @@
    ``n`` configurations drawn at random from the same candidates. The prediction is
    linear (first order at the model's values) and ignores errors the mode does not model.
 
+Several arms (``model.fixtures``): candidates are drawn for every target (``n_candidates``
+each, the other arms parked), each candidate's block is its own target's prediction
+Jacobian, and the design criterion is of the information of all targets together -- the
+shared neck and camera parameters are determined by every arm's samples, so the design
+splits the ``n`` configurations between the arms as the criterion prefers (reported as
+``Plan.targets``); each target's configurations are ordered as one path (an arm is
+collected at a time). ``PlanOptions.targets`` restricts the plan to some targets.
+
 Units: m, rad.
 """
 
@@ -58,6 +66,7 @@ class PlanOptions:
     speeds: tuple[float, ...] | None = None
     workspace: Workspace = field(default_factory=Workspace)
     bound: bool = True   # compute the best approximate designs (efficiency, error floor)
+    targets: tuple[int, ...] | None = None  # target indices to plan for (None: every target)
 
     def __post_init__(self):
         self.criterion = design.criterion_name(self.criterion)
@@ -75,14 +84,17 @@ class Blocks:
     held: dict[str, str]           # not identifiable from the pool: name -> reason
 
 
-def jacobian_blocks(model: RobotModel, sel: Selection, q: np.ndarray) -> np.ndarray:
-    """(N, 3, F) derivatives of the eye-frame fixture centre w.r.t. the selection's leaders."""
-    pred = model.predict(q, jacobian=True, wrt=sel.moving)
+def jacobian_blocks(model: RobotModel, sel: Selection, q: np.ndarray,
+                    target: np.ndarray | None = None) -> np.ndarray:
+    """(N, 3, F) derivatives of the eye-frame fixture centre (of each configuration's
+    target, ``target`` (N,) indices) w.r.t. the selection's leaders."""
+    pred = model.predict(q, jacobian=True, wrt=sel.moving, target=target)
     return pred.d_params @ sel.matrix[sel.moving]
 
 
-def identifiable_blocks(model: RobotModel, sel: Selection, q: np.ndarray) -> Blocks:
-    jac = jacobian_blocks(model, sel, q)
+def identifiable_blocks(model: RobotModel, sel: Selection, q: np.ndarray,
+                        target: np.ndarray | None = None) -> Blocks:
+    jac = jacobian_blocks(model, sel, q, target)
     kept, dep = identify.identifiable(jac.reshape(-1, len(sel)), sel.free, sel.priority())
     held = {d.name: d.reason() for d in dep}
     cur = sel.restrict([sel.free[k] for k in kept])
@@ -103,17 +115,21 @@ class Prediction:
     rms_error: float          # calibrated model vs truth, RMS over the reference configurations
     heldout_mean: float       # expected held-out mean distance, measurement noise included
     noise: float
+    rms_by_target: dict[int, float] = field(default_factory=dict)  # several targets: each one's
 
 
 def predict(blocks_set: np.ndarray, blocks_ref: np.ndarray, sel: Selection,
-            noise: float) -> Prediction:
-    """Linear prediction of a calibration on configurations with blocks ``blocks_set``."""
+            noise: float, ref_target: np.ndarray | None = None) -> Prediction:
+    """Linear prediction of a calibration on configurations with blocks ``blocks_set``;
+    with ``ref_target`` (the reference configurations' target indices) also each target's
+    RMS error against the truth over its own reference configurations."""
     f = blocks_set.shape[-1]
     m = design.information(blocks_set)
     s = np.linalg.svd(m, compute_uv=False)
     if s.size == 0 or s[-1] <= s[0] * 1e-13:
         nan = float("nan")
-        return Prediction({n: nan for n in sel.free}, nan, nan, noise)
+        by = {} if ref_target is None else {int(k): nan for k in np.unique(ref_target)}
+        return Prediction({n: nan for n in sel.free}, nan, nan, noise, by)
     cov = noise ** 2 * np.linalg.inv(m)
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))
     sigma = {n: float(v) for n, v in zip(sel.free, sd)}
@@ -123,7 +139,9 @@ def predict(blocks_set: np.ndarray, blocks_ref: np.ndarray, sel: Selection,
     e2 = np.sum(jc.reshape(blocks_ref.shape) * blocks_ref, axis=(1, 2))
     rms = float(np.sqrt(np.mean(e2)))
     heldout = MEAN_OVER_RMS * math.sqrt(3 * noise ** 2 + rms ** 2)
-    return Prediction(sigma, rms, heldout, noise)
+    by = {} if ref_target is None else {int(k): float(np.sqrt(np.mean(e2[ref_target == k])))
+                                        for k in np.unique(ref_target)}
+    return Prediction(sigma, rms, heldout, noise, by)
 
 
 @dataclass
@@ -172,7 +190,7 @@ class Plan:
 
     model: RobotModel
     mode: str
-    q: np.ndarray                 # (n, J) rad, in visiting order
+    q: np.ndarray                 # (n, J) rad, in visiting order (target by target)
     candidate_index: np.ndarray   # (n,) rows of candidates.q, in visiting order
     candidates: CandidateSet
     selection: Selection
@@ -187,6 +205,15 @@ class Plan:
     options: PlanOptions
     limits: Limits | None = None
 
+    @property
+    def targets(self) -> np.ndarray:
+        """(n,) the target index each configuration measures (visiting order)."""
+        return self.candidates.targets[self.candidate_index]
+
+    def target_names(self) -> list[str]:
+        """The fixture names of the targets this plan measures, in index order."""
+        return [self.model.fixtures[k].name for k in np.unique(self.targets)]
+
     def meta(self) -> dict:
         """Metadata for the configuration file (plain YAML types, SI units)."""
         info = {i.name: i for i in self.model.infos}
@@ -199,6 +226,10 @@ class Plan:
                         "rejected": {k: int(v) for k, v in self.candidates.rejected.items()},
                         "seed": int(o.seed), "max_excursion": int(o.max_excursion),
                         "exchanges": int(self.result.exchanges),
+                        **({} if len(self.model.fixtures) == 1 else {
+                            "configurations_by_target": {
+                                self.model.fixtures[k].name: int(np.sum(self.targets == k))
+                                for k in range(len(self.model.fixtures))}}),
                         "seconds": {k: round(float(v), 4) for k, v in self.seconds.items()}},
             "criterion": {"name": o.criterion, "greedy": float(self.result.greedy_value),
                           "final": float(self.result.value),
@@ -211,6 +242,10 @@ class Plan:
                 "heldout_mean_distance": float(self.predicted.heldout_mean),
                 "random_rms_error_vs_truth": float(self.random_predicted.rms_error),
                 "random_heldout_mean_distance": float(self.random_predicted.heldout_mean),
+                **({} if len(self.model.fixtures) == 1 else {
+                    "rms_error_vs_truth_by_target": {
+                        self.model.fixtures[k].name: float(v)
+                        for k, v in self.predicted.rms_by_target.items()}}),
                 **({} if self.limits is None else {
                     "best_possible_rms_error_vs_truth": float(self.limits.best_rms_error),
                     "random_ratio_ceiling": float(self.limits.ceiling),
@@ -233,24 +268,36 @@ class Plan:
         }
 
 
+def _motion(q: np.ndarray, target: np.ndarray, home: np.ndarray, speeds) -> float:
+    """Motion of visiting ``q`` in order, each target's run starting from ``home``."""
+    return float(sum(path_cost(q[target == k], np.arange(int(np.sum(target == k))), home, speeds)
+                     for k in np.unique(target)))
+
+
 def plan(model: RobotModel, mode: str, n: int, options: PlanOptions | None = None,
          candidates: CandidateSet | None = None, selection: Selection | None = None,
-         blocks: Blocks | None = None, given: np.ndarray | None = None) -> Plan:
+         blocks: Blocks | None = None, given: np.ndarray | None = None,
+         given_targets: np.ndarray | None = None) -> Plan:
     """Plan ``n`` configurations for a ``mode`` calibration of ``model``. ``candidates``
     and their ``blocks`` (:func:`identifiable_blocks`) may be given to reuse them.
     ``given`` (G, J) rad: configurations already measured (a first calibration set); the
     plan adds ``n`` to them, and the prediction is for all G + n together (no limits are
-    computed then: they bound designs of n configurations alone)."""
+    computed then: they bound designs of n configurations alone); ``given_targets`` (G,)
+    their target indices (default the primary)."""
     o = options or PlanOptions()
     times: dict[str, float] = {}
     t0 = time.perf_counter()
     rng = np.random.default_rng([o.seed, 0x91A4])
     if candidates is None:
-        candidates = generate(model, o.n_candidates, rng, o.workspace)
+        wanted = range(len(model.fixtures)) if o.targets is None else o.targets
+        parts = [generate(model, o.n_candidates, rng, o.workspace, target=int(k)) for k in wanted]
+        candidates = parts[0] if len(parts) == 1 else CandidateSet.join(parts)
     times["candidates"] = time.perf_counter() - t0
     t = time.perf_counter()
     sel = selection or select(model, mode)
-    bl = blocks if blocks is not None else identifiable_blocks(model, sel, candidates.q)
+    several = candidates.target is not None
+    ctarget = candidates.target
+    bl = blocks if blocks is not None else identifiable_blocks(model, sel, candidates.q, ctarget)
     f = len(bl.selection)
     if f == 0:
         raise CalibrationError(f"no parameter of a {mode} calibration is identifiable from "
@@ -267,7 +314,8 @@ def plan(model: RobotModel, mode: str, n: int, options: PlanOptions | None = Non
     given_blocks = np.zeros((0, 3, f))
     base = None
     if n_given:
-        given_blocks = jacobian_blocks(model, bl.selection, model.check_joints(given))
+        given_blocks = jacobian_blocks(model, bl.selection, model.check_joints(given),
+                                       given_targets)
         base = design.information(given_blocks / bl.scale)
     times["jacobian"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -285,19 +333,24 @@ def plan(model: RobotModel, mode: str, n: int, options: PlanOptions | None = Non
     chosen = np.array(res.chosen, dtype=int)
     speeds = None if o.speeds is None else np.asarray(o.speeds, float)
     home = model.joint_limits.mean(axis=1)
+    if several:  # one path per target (an arm at a time), targets in index order
+        chosen = chosen[np.argsort(ctarget[chosen], kind="stable")]
     q_sel = candidates.q[chosen]
-    moved_sel = path_cost(q_sel, np.arange(len(chosen)), home, speeds)
+    moved_sel = _motion(q_sel, candidates.targets[chosen], home, speeds)
     if o.order:
-        perm = order_path(q_sel, home, speeds)
-        chosen = chosen[perm]
+        tc = candidates.targets[chosen]
+        for k in np.unique(tc):
+            idx = np.flatnonzero(tc == k)
+            chosen[idx] = chosen[idx][order_path(q_sel[idx], home, speeds)]
     q = candidates.q[chosen]
-    moved = path_cost(q, np.arange(len(chosen)), home, speeds)
+    moved = _motion(q, candidates.targets[chosen], home, speeds)
     times["order"] = time.perf_counter() - t
     mine = np.concatenate([given_blocks, bl.blocks[chosen]])
     obs = identify.observability(mine.reshape(-1, f))
-    pred = predict(mine, bl.blocks, bl.selection, o.noise)
+    pred = predict(mine, bl.blocks, bl.selection, o.noise, ctarget)
     rnd = np.random.default_rng([o.seed, 0xA11]).choice(len(candidates), n, replace=False)
-    rpred = predict(np.concatenate([given_blocks, bl.blocks[rnd]]), bl.blocks, bl.selection, o.noise)
+    rpred = predict(np.concatenate([given_blocks, bl.blocks[rnd]]), bl.blocks, bl.selection,
+                    o.noise, ctarget)
     times["total"] = time.perf_counter() - t0
     return Plan(model=model, mode=mode, q=q, candidate_index=chosen, candidates=candidates,
                 selection=bl.selection, held=bl.held, result=res, observability=obs,

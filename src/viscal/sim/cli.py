@@ -13,12 +13,17 @@ from viscal.errors import CalibrationError
 
 
 def simulate_set(robot: str, n: int, noise: float, seed: int, day: int, sample_seed: int,
-                 outliers: float = 0.0):
+                 outliers: float = 0.0, targets: list[str] | None = None):
     """(nominal model, true model for that day, CalibrationSet) of ``n`` samples.
 
     ``seed`` fixes the as-built errors, ``day`` the joint offsets (a power cycle),
     ``sample_seed`` the configurations and noise. A fraction ``outliers`` of the samples
-    get a gross error of 10-40 cm in a random direction (a wrong detection)."""
+    get a gross error of 10-40 cm in a random direction (a wrong detection).
+
+    A model with several arms: ``n`` samples of each of ``targets`` (fixture names;
+    default every target), the other arms parked as in a collection
+    (:func:`viscal.capture.generate.park`), and the set's ``target`` column says which
+    fixture each sample measures."""
     import numpy as np
 
     from viscal.dataset import CalibrationSet
@@ -32,10 +37,25 @@ def simulate_set(robot: str, n: int, noise: float, seed: int, day: int, sample_s
     if not 0 <= outliers < 1:
         raise CalibrationError(f"--outliers must be a fraction in [0, 1), got {outliers}")
     nominal = load_robot(robot)
+    several = len(nominal.fixtures) > 1
+    if targets and not several:
+        raise CalibrationError(f"--target: {robot} has one target ({nominal.fixture.name}); "
+                               "--target is for a model with several arms")
+    names = list(dict.fromkeys(targets or [f.name for f in nominal.fixtures]))
+    t_index = nominal.target_index(names)  # an unknown name is a ModelError naming the targets
     truth = drift_offsets(as_built(nominal, seed), seed, day)
     rng = np.random.default_rng([sample_seed, 0xC0F])
-    q = sample_configurations(truth, n, rng)
-    y = measure(truth, q, noise, rng)
+    if several:
+        from viscal.capture.generate import park
+
+        q = np.concatenate([park(truth, sample_configurations(truth, n, rng, target=int(k)), int(k))
+                            for k in t_index])
+        t = np.repeat(t_index, n)
+        y = truth.predict(q, target=t).points + rng.normal(0.0, noise, size=(len(q), 3))
+        n = len(q)
+    else:
+        q = sample_configurations(truth, n, rng)
+        y = measure(truth, q, noise, rng)
     k = int(round(outliers * n))
     if k:
         bad = rng.choice(n, k, replace=False)
@@ -46,7 +66,10 @@ def simulate_set(robot: str, n: int, noise: float, seed: int, day: int, sample_s
             "day": str(day), "sample-seed": str(sample_seed), "noise": f"{noise:g} m per axis",
             "outliers": f"{outliers:g}"}
     cs = CalibrationSet.from_arrays(nominal.joint_names, q, y, meta=meta,
-                                    source=[f"sim:{seed}:{day}:{sample_seed}:{i}" for i in range(n)])
+                                    source=[f"sim:{seed}:{day}:{sample_seed}:{i}" for i in range(n)],
+                                    targets=np.array(names, dtype=object)[np.repeat(
+                                        np.arange(len(names)), len(q) // len(names))]
+                                    if several else None)
     return nominal, truth, cs
 
 
@@ -56,15 +79,25 @@ def run_simulate(args) -> int:
     from viscal.report.tables import error_line
     from viscal.robots import save_model
 
+    import numpy as np
+
     nominal, truth, cs = simulate_set(args.robot, args.n, args.noise, args.seed, args.day,
-                                      args.sample_seed, args.outliers)
+                                      args.sample_seed, args.outliers, args.target)
     write_set(args.output, cs)
     if args.truth:
         save_model(truth, args.truth)
     q = cs.joints
     print(f"{len(cs)} samples of simulated {args.robot} (seed {args.seed}, day {args.day}, "
           f"sample seed {args.sample_seed}, noise {args.noise * 100:g} cm per axis) -> {args.output}")
-    print(error_line("  nominal model error", stats(distances(nominal, q, cs.measured))))
+    if cs.targets is None:
+        print(error_line("  nominal model error", stats(distances(nominal, q, cs.measured))))
+        return 0
+    t = nominal.target_index(cs.targets)
+    for k in dict.fromkeys(t.tolist()):
+        rows = t == k
+        pred = nominal.predict(q[rows], target=k).points
+        d = np.linalg.norm(pred - cs.measured[rows], axis=1)
+        print(error_line(f"  nominal model error, {nominal.fixtures[k].name}", stats(d)))
     return 0
 
 
@@ -79,6 +112,9 @@ def register(sub) -> None:
     p.add_argument("--day", type=int, default=0, help="power cycle: re-draws the joint offsets")
     p.add_argument("--sample-seed", type=int, default=0, help="configurations and noise")
     p.add_argument("--outliers", type=float, default=0.0, help="fraction of gross outliers")
+    p.add_argument("--target", action="append", metavar="NAME",
+                   help="several arms: simulate this target's fixture (repeatable; default "
+                        "every target, -n samples each, the other arms parked)")
     p.add_argument("-o", "--output", required=True, help="calibration set to write (CSV)")
     p.add_argument("--truth", help="also write the true model (YAML)")
     p.set_defaults(func=run_simulate)

@@ -87,7 +87,7 @@ def drift_offsets(truth: RobotModel, seed: int, day: int) -> RobotModel:
         return truth
     rng = np.random.default_rng([seed, day, 0xDA7])
     values = truth.values.copy()
-    active = {op.param for chain in (truth.arm, truth.head) for op in truth.ops(chain)
+    active = {op.param for chain in (*truth.arms, truth.head) for op in truth.ops(chain)
               if op.joint is not None and op.kind == "r"}
     for i in sorted(active):
         values[i] += rng.choice([-1.0, 1.0]) * rng.uniform(1 * DEG, 4 * DEG)
