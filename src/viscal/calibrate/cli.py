@@ -182,6 +182,8 @@ def run_calibrate(args) -> int:
     if test is not None:
         tb, ta = _test_stats(model, res, test)
     check = closed_form_check(res, data)
+    from viscal.report.targets import target_errors
+    by_target = target_errors(res, data, test)  # several arms: each target's errors
     if args.output:
         save_model(res.model, args.output)
     if args.tf_yaml:
@@ -191,7 +193,7 @@ def run_calibrate(args) -> int:
         write_report(res, data, args.report, data_path=data_path,
                      test=None if test is None else (tb, ta), test_set=test, closed_form=check)
     if args.json:
-        out = result_dict(res, tb, ta, closed_form=check)
+        out = result_dict(res, tb, ta, closed_form=check, by_target=by_target)
         out["output"] = args.output
         out["tf_yaml"] = args.tf_yaml
         json.dump(out, sys.stdout, indent=2)
@@ -200,7 +202,7 @@ def run_calibrate(args) -> int:
         title = {"daily": "D-H PARAMETERS AFTER DAILY CALIBRATION",
                  "full": "D-H PARAMETERS AFTER FULL CALIBRATION"}.get(
             args.mode, f"PARAMETERS AFTER {args.mode.upper()} CALIBRATION")
-        print(result_text(res, title, tb, ta, closed_form=check))
+        print(result_text(res, title, tb, ta, closed_form=check, by_target=by_target))
         if args.output:
             print(f"\nCalibrated model written to {args.output}")
         if args.tf_yaml:

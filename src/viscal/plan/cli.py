@@ -76,7 +76,7 @@ def run_plan(args) -> int:
         if not len(given):
             raise CalibrationError(f"{args.given}: no valid sample to add the plan to")
     p = plan(model, args.mode, args.n, opts, selection=sel, given=given,
-             given_targets=given_targets)
+             **({} if given_targets is None else {"given_targets": given_targets}))
     meta = p.meta()
     meta["robot"] = args.robot
     if given is not None:

@@ -159,3 +159,36 @@ def correlation_matrix(names: list[str], corr: np.ndarray) -> bytes:
     fig.colorbar(im, ax=ax, fraction=0.04, pad=0.02)
     fig.tight_layout()
     return _png(fig)
+
+
+def errors_by_target(by_target: dict) -> bytes:
+    """Mean distance error (cm) of each target before (blue) and after (green), training
+    samples filled and held-out ones hatched, with the RMS as a black tick: one arm's
+    error is not hidden in the mean over all (``by_target``:
+    :func:`viscal.report.targets.target_errors`, SI)."""
+    names = list(by_target)
+    parts = [p for p in ("train", "test") if any(p in by_target[n]["after"] for n in names)]
+    fig = _figure(max(4.5, 1.6 + 1.6 * len(names) * len(parts)), 3.2)
+    ax = fig.add_subplot()
+    width = 0.8 / (2 * len(parts))
+    x = np.arange(len(names))
+    k = 0
+    for part in parts:
+        for when, colour in (("before", BLUE), ("after", GREEN)):
+            st = [by_target[n][when].get(part) or {} for n in names]
+            mean = np.array([s.get("mean", np.nan) if s.get("n") else np.nan for s in st]) * 100
+            rms = np.array([s.get("rms", np.nan) if s.get("n") else np.nan for s in st]) * 100
+            pos = x - 0.4 + width * (k + 0.5)
+            label = f"{when}, {'training' if part == 'train' else 'held-out'}"
+            ax.bar(pos, mean, width, color=colour, alpha=0.85 if part == "train" else 0.45,
+                   hatch=None if part == "train" else "//", edgecolor="k", lw=0.4, label=label)
+            ax.plot(pos, rms, "_", color="k", ms=10)
+            k += 1
+    ax.set_xticks(x, names)
+    ax.set_yscale("log")  # before (centimetres) and after (millimetres) both readable
+    ax.set_ylabel("mean distance error (cm, log); tick: rms")
+    ax.set_title("Error by target")
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _png(fig)

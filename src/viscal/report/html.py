@@ -10,7 +10,8 @@ the identifiability table (what was held and why, condition number, O1–O5, str
 correlated pairs); the rejected samples and the samples the set marks invalid; figures:
 error per sample before/after (held-out samples after the training ones), rotation error
 per sample, error histogram, measured vs predicted points in 3-D, residuals against each
-joint, the correlation matrix of the estimates. Every number in the API is SI; the
+joint, the correlation matrix of the estimates. A set measuring several targets (a model
+with several arms) adds each target's errors: rows in the errors table and a figure. Every number in the API is SI; the
 report's tables are in cm and degrees and say so.
 """
 
@@ -36,9 +37,11 @@ from viscal.report.tables import DH_ROWS, dh_columns
 FIGURES = ("errors", "histogram", "points3d", "residuals")  # in every report
 # the figures of some reports: rotation errors (pose measurements), the correlation matrix
 # (more than one estimated parameter); ORDER is how the report shows them all
-OPTIONAL_FIGURES = ("rotation", "correlation")
-ORDER = ("errors", "rotation", "histogram", "points3d", "residuals", "correlation")
+OPTIONAL_FIGURES = ("rotation", "correlation", "targets")
+ORDER = ("errors", "targets", "rotation", "histogram", "points3d", "residuals", "correlation")
 CAPTIONS = {
+    "targets": "Mean distance error of each target (arm) before (blue) and after (green), "
+               "training samples filled, held-out hatched; the black tick is the rms.",
     "rotation": "Rotation error (angle between the predicted and the measured target "
                 "orientation, degrees) of every sample before (blue) and after (green).",
     "correlation": "Posterior correlation of the estimated parameters (−1 blue, +1 red): "
@@ -185,11 +188,12 @@ def _samples(res: CalibrationResult, cs):
 def _test_errors(res: CalibrationResult, test_set):
     """Held-out (distances before, after; rotation angles before, after or None) of
     ``test_set``'s valid samples."""
-    from viscal.calibrate.evaluate import distances, rotation_angles
+    from viscal.calibrate.evaluate import distances, rotation_angles, set_targets
     idx = np.flatnonzero(test_set.valid)
     q = test_set.joint_matrix(res.initial.joint_names)[idx]
     y = test_set.measured[idx]
-    d = (distances(res.initial, q, y), distances(res.model, q, y))
+    t = set_targets(res.initial, test_set, idx)
+    d = (distances(res.initial, q, y, target=t), distances(res.model, q, y, target=t))
     rv = test_set.rotations() if res.initial.fixture.oriented else None
     a = None if rv is None else (rotation_angles(res.initial, q, rv[idx]),
                                  rotation_angles(res.model, q, rv[idx]))
@@ -203,9 +207,12 @@ def build_report(res: CalibrationResult, cs, *, title: str | None = None,
     ``test``: the held-out statistics (before, after), ``test_set``: the held-out set
     itself (its samples join the figures); ``closed_form``: the closed-form cross-check."""
     t0 = time.perf_counter()
+    from viscal.report.targets import target_errors, training_targets
     ids, q, measured = _samples(res, cs)
-    before = res.initial.predict(q).points
-    after = res.model.predict(q).points
+    t_train = training_targets(res, cs)
+    before = res.initial.predict(q, target=t_train).points
+    after = res.model.predict(q, target=t_train).points
+    by_target = target_errors(res, cs, test_set)
     inl = np.asarray(res.inliers, bool)
     t_dist, t_ang = _test_errors(res, test_set) if test_set is not None and not res.sessions \
         else (None, None)
@@ -221,6 +228,8 @@ def build_report(res: CalibrationResult, cs, *, title: str | None = None,
         figs["rotation"] = figures.error_per_sample(
             ids, res.rotation["angles_before"], res.rotation["angles_after"], inl, test=t_ang,
             scale=180.0 / np.pi, unit="rotation error (deg)", title="Rotation error per sample")
+    if by_target:
+        figs["targets"] = figures.errors_by_target(by_target)
     if res.correlation is not None and len(res.correlation[0]) > 1:
         figs["correlation"] = figures.correlation_matrix(*res.correlation)
     title = title or f"viscal {res.mode} calibration of {res.initial.name}"
@@ -248,6 +257,16 @@ def build_report(res: CalibrationResult, cs, *, title: str | None = None,
         parts += [_stats_row("before, held-out samples", test[0]),
                   _stats_row("after, held-out samples", test[1])]
     parts.append("</table>")
+    if by_target:
+        parts.append("<table class='num' id='errors-by-target'><caption>Errors by target "
+                     "(each arm's fixture)</caption><tr><th>distance error (cm)</th><th>mean"
+                     "</th><th>median</th><th>rms</th><th>max</th><th>n</th></tr>")
+        for name, row in by_target.items():
+            for when in ("before", "after"):
+                for part, label in (("train", "calibration samples"), ("test", "held-out samples")):
+                    if part in row[when]:
+                        parts.append(_stats_row(f"{name}: {when}, {label}", row[when][part]))
+        parts.append("</table>")
     if res.rotation:
         rot = res.rotation
         parts += ["<table class='num' id='rotation-errors'><tr><th>rotation error (deg)</th>"

@@ -9,6 +9,7 @@ import numpy as np
 from viscal.calibrate.engine import CalibrationResult
 from viscal.calibrate.evaluate import stats
 from viscal.kinematics.elements import DISPLAY, SI_UNIT, DHJoint
+from viscal.report.targets import target_lines
 from viscal.report.tables import dh_table, error_line, other_parameters, rotation_line, urdf_table
 
 
@@ -47,13 +48,16 @@ def error_blocks(res: CalibrationResult, test_before: dict | None = None,
 
 
 def result_dict(res: CalibrationResult, test_before: dict | None = None,
-                test_after: dict | None = None, closed_form: dict | None = None) -> dict:
+                test_after: dict | None = None, closed_form: dict | None = None,
+                by_target: dict | None = None) -> dict:
     """The JSON contract of ``viscal calibrate --json``: errors in metres (rotation
     errors in rad, under ``rotation`` beside the position statistics), parameters in SI
     units, sigma null where a parameter was not estimated; ``mounts``: the calibrated
     camera and target mounts as transforms in their parent frames
     (:mod:`viscal.calibrate.mounts`); ``closed_form``: the closed-form cross-check
-    (:func:`viscal.calibrate.closedform.cross_check`) or null."""
+    (:func:`viscal.calibrate.closedform.cross_check`) or null; ``errors_by_target``: for
+    a set measuring several targets, each target's errors
+    (:func:`viscal.report.targets.target_errors`) or null."""
     from viscal.calibrate.mounts import mounts_dict
 
     errors = error_blocks(res, test_before, test_after)
@@ -63,6 +67,9 @@ def result_dict(res: CalibrationResult, test_before: dict | None = None,
         "solver": res.solver,
         "loss": res.loss,
         "errors": errors,
+        "errors_by_target": None if by_target is None else {
+            name: {w: {s: _clean_stats(d) for s, d in parts.items()} for w, parts in row.items()}
+            for name, row in by_target.items()},
         "parameters": [{"name": p.name, "value": p.value, "prior": p.prior,
                         "sigma": _clean(p.sigma), "free": p.free, "status": p.status,
                         "tied_to": p.tied_to, "unit": SI_UNIT[p.kind],
@@ -125,7 +132,7 @@ def _held_out_lines(res: CalibrationResult) -> list[str]:
 
 def result_text(res: CalibrationResult, title: str, test_before: dict | None = None,
                 test_after: dict | None = None, noise_note: str = "",
-                closed_form: dict | None = None) -> str:
+                closed_form: dict | None = None, by_target: dict | None = None) -> str:
     """Human-readable report: errors before/after, the DH table with σ, other estimated
     parameters, what could not be identified, rejected samples."""
     sig = {p.name: p.sigma for p in res.parameters if p.free}
@@ -151,6 +158,7 @@ def result_text(res: CalibrationResult, title: str, test_before: dict | None = N
             out.append(f"  (held-out session {lab!r}: its mount refitted on its first {n} "
                        "samples, tested on the rest)")
     out += _held_out_lines(res)
+    out += target_lines(by_target, error_line)
     rot = res.rotation
     if rot:
         out += ["", "Rotation errors (angle between predicted and measured target orientation, "
