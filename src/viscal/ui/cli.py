@@ -30,7 +30,7 @@ def run_serve(args) -> int:
     previous = load_model(args.initial) if args.initial else load_robot(name)
     updated = load_model(args.updated) if args.updated else None
     session = Session(driver, previous, data=args.data, updated=updated, configs=args.configs,
-                      live_scale=args.live_scale)
+                      live_scale=args.live_scale, target=args.target)
     if args.teleop and hasattr(driver, "start_teleop"):
         import numpy as np
 
@@ -83,4 +83,6 @@ def register(sub) -> None:
                    help="live view frame-rate cap, frames/s (> 0, default 20)")
     p.add_argument("--live-scale", type=float, default=0.375,
                    help="live view render resolution, fraction of the camera's (default 0.375)")
+    p.add_argument("--target", help="several arms: the fixture the live view measures and logs "
+                                    "(default the primary; the live page can switch)")
     p.set_defaults(func=run_serve)

@@ -5,6 +5,10 @@ predictions with the *previous* calibration in **blue**, in the left image of a 
 display; predictions with the *updated* calibration in **green**, in the right image.
 :func:`split_view` draws exactly that from one camera image. Everything passed in is SI
 (eye-frame points in m); only the labels drawn on the image are in cm.
+
+With several arms, every hand's fixture is predicted: the measured target's predictions as
+above, labelled with its name, and the other targets' (``Overlay.others``) in the same
+colours, thinner and labelled, without a measurement.
 """
 
 from __future__ import annotations
@@ -34,6 +38,9 @@ class Overlay:
     updated: np.ndarray | None = None      # prediction with the updated calibration (green)
     radius: float = 0.0                    # fixture radius, m (outline size)
     stale: bool = False                    # the measurement is older than the image
+    label: str = ""                        # several arms: the measured target's name
+    # several arms: the other targets' (name, previous, updated) predictions, eye frame, m
+    others: tuple = ()
 
 
 def depth_to_bgr(depth: np.ndarray, around: float | None = None) -> np.ndarray:
@@ -93,12 +100,21 @@ def draw_overlay(img: np.ndarray, camera: PinholeCamera, ov: Overlay, which: str
     colour = BLUE if which == "previous" else GREEN
     m_px = _pixel(camera, ov.measured, scale)
     p_px = _pixel(camera, pred, scale)
+    for name, o_prev, o_upd in ov.others:
+        o = o_prev if which == "previous" else o_upd
+        o_px = _pixel(camera, o, scale)
+        if o_px is not None:
+            cv2.circle(img, o_px, _radius_px(camera, o, ov.radius, scale), colour, 1, cv2.LINE_AA)
+            cv2.drawMarker(img, o_px, colour, cv2.MARKER_TILTED_CROSS, 8, 1, cv2.LINE_AA)
+            text(img, name, (o_px[0] + 8, o_px[1] - 8), colour, 0.38)
     if m_px is not None and p_px is not None:
         cv2.line(img, m_px, p_px, WHITE, 1, cv2.LINE_AA)
     if p_px is not None:
         r = _radius_px(camera, pred, ov.radius, scale)
         cv2.circle(img, p_px, r, colour, 2, cv2.LINE_AA)
         cv2.drawMarker(img, p_px, colour, cv2.MARKER_TILTED_CROSS, 12, 2, cv2.LINE_AA)
+        if ov.label:
+            text(img, f"{ov.label} (measured)", (p_px[0] + 10, p_px[1] + 18), colour, 0.38)
     if m_px is not None:
         r = _radius_px(camera, ov.measured, ov.radius, scale)
         c = tuple(int(0.55 * x) for x in RED) if ov.stale else RED

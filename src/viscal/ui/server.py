@@ -18,6 +18,7 @@ API (SI units throughout):
 * ``POST /api/set/{i}/remeasure``           drive there and measure again (moves the robot)
 * ``POST /api/collect``                     ``{"resume": false}`` active collection (moves the robot)
 * ``POST /api/calibrate``                   ``{"mode": "daily"}``
+* ``POST /api/live/target``                 ``{"target": "left_fixture"}`` (several arms: the one measured)
 
 Safety: the server binds 127.0.0.1 unless told otherwise, and binding any other address
 needs a token. With a token, every state-changing request must carry it in the
@@ -338,6 +339,10 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
                                        _boolean(data, "resume", False))
 
     @post
+    async def live_target(request, data):
+        return await run_in_threadpool(session.set_target, _string(data, "target", ""))
+
+    @post
     async def calibrate(request, data):
         mode = _string(data, "mode", "daily")
         if mode not in ("daily", "full", "complete"):
@@ -361,6 +366,7 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
         Route("/api/set/{i}/remeasure", remeasure, methods=["POST"]),
         Route("/api/collect", start_collect, methods=["POST"]),
         Route("/api/calibrate", calibrate, methods=["POST"]),
+        Route("/api/live/target", live_target, methods=["POST"]),
     ]
     app = Starlette(routes=routes)
     app.state.closing = closing

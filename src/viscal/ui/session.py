@@ -10,6 +10,11 @@ Live frames: the simulator is rendered at a reduced *preview* resolution without
 (the image a person looks at), while the visual measurement (red) comes from full-resolution
 noisy frames searched by the BallFinder in a background worker, as fast as a share of one
 core allows; a measurement taken before the robot last moved is marked stale.
+
+Several arms (:mod:`viscal.ui.targets`): one target is measured at a time
+(:meth:`Session.set_target`, ``viscal serve --target``): the live view's red measurement,
+logged samples and the simulator's frames are of it, while every hand's prediction is drawn;
+the summary and review use each sample's own target.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from viscal.capture.driver import RobotDriver
 from viscal.dataset import SetWriter, read_set, utc_session_label, write_set
 from viscal.errors import DataError, RobotError, ViscalError
 from viscal.kinematics.model import RobotModel
+from viscal.ui import targets
 from viscal.ui.render import Overlay, depth_to_bgr, encode_jpeg, preview_camera, split_view
 from viscal.vision.ballfinder import BallFinder, BallResult
 
@@ -44,7 +50,12 @@ class _Locked:
     """A driver proxy that takes the session's robot lock around every call."""
 
     def __init__(self, driver: RobotDriver, lock: threading.RLock):
-        self._driver, self._lock = driver, lock
+        object.__setattr__(self, "_driver", driver)
+        object.__setattr__(self, "_lock", lock)
+
+    def __setattr__(self, name, value):  # e.g. collect() setting the simulator's target
+        with self._lock:
+            setattr(self._driver, name, value)
 
     def __getattr__(self, name):
         attr = getattr(self._driver, name)
@@ -97,7 +108,7 @@ def _vec(p) -> list | None:
 
 
 @dataclass
-class Session:
+class Session(targets.MeasuredTarget):
     """A robot, two calibrations (previous = blue, updated = green) and a set file."""
 
     driver: RobotDriver
@@ -110,6 +121,7 @@ class Session:
     detect_share: float = 0.25       # at most this fraction of wall time in the live BallFinder
     realtime: bool = True            # the simulator's clock follows the wall clock
     seed_error: float = 0.25
+    target: str | None = None        # several arms: the fixture measured (default the primary)
     lock: threading.RLock = field(default_factory=threading.RLock)
 
     def __post_init__(self):
@@ -117,8 +129,8 @@ class Session:
             self.updated = self.previous
         self.updated_note = "no calibration in this session yet: the updated calibration is the previous one"
         self.robot = _Locked(self.driver, self.lock)
-        self.finder = BallFinder(self.driver.camera, self.previous.fixture.radius,
-                                 seed_error=self.seed_error)
+        self.t_index = int(self.previous.target_index([self.target])[0])
+        self._target_changed()
         self.preview = preview_camera(self.driver.camera, self.live_scale)
         self.simulated = hasattr(self.driver, "scene") and hasattr(self.driver, "noise")
         self.detection: Detection | None = None
@@ -261,7 +273,7 @@ class Session:
             depth, _ = render_depth(scene, self.driver.camera, self._new_rng(), noise)
         else:
             depth = _depth_of(frame)
-        seed = self.previous.predict(q[None]).points[0]
+        seed = self.previous.predict(q[None], target=self.t_index).points[0]
         res = self.finder.find(depth, seed)
         return Detection(res, q, time.monotonic(), time.perf_counter() - t0)
 
@@ -269,8 +281,10 @@ class Session:
         """The split view now (JPEG) and the numbers shown beside it (SI)."""
         t0 = time.perf_counter()
         q, stamp, scene, moving = self._snapshot()
-        prev = self.previous.predict(q[None]).points[0]
-        upd = self.updated.predict(q[None]).points[0]
+        k = self.t_index
+        prev = self.previous.predict(q[None], target=k).points[0]
+        upd = self.updated.predict(q[None], target=k).points[0]
+        others = targets.others(self.previous, self.updated, q, k) if self.several else ()
         if self.simulated:
             from viscal.sim.scene import render_depth
             depth, _ = render_depth(scene, self.preview, self._new_rng(), None)
@@ -288,7 +302,8 @@ class Session:
                 measured, reason = det.result.center, ""
             else:
                 reason = f"{det.result.reason}: {det.result.detail}"
-        ov = Overlay(measured, prev, upd, self.previous.fixture.radius, stale)
+        ov = Overlay(measured, prev, upd, self.previous.fixtures[k].radius, stale,
+                     self.target_name if self.several else "", others)
         img = split_view(base, self.driver.camera, ov, scale=self.display_scale,
                          caption=f"t = {stamp:.2f} s" + ("  moving" if moving else ""))
         jpeg = encode_jpeg(img)
@@ -304,6 +319,7 @@ class Session:
             "render_seconds": time.perf_counter() - t0,
             "set_version": self.set_version, "model_version": self.model_version,
         }
+        info.update(self._live_targets(prev, upd, others, _vec))
         return jpeg, info
 
     def log_sample(self) -> dict:
@@ -312,10 +328,11 @@ class Session:
         with self.lock:
             self._no_job()
             self._tick()
-            q, stamp, frame, res = measure(self.robot, self.previous, self.finder)
+            q, stamp, frame, res = measure(self.robot, self.previous, self.finder,
+                                           target=self.t_index)
             with SetWriter(path, self.previous.joint_names, {"robot": self.previous.name},
-                           quality_names=QUALITY, resume=True,
-                           default_session=utc_session_label()) as w:
+                           quality_names=QUALITY, resume=True, default_session=utc_session_label(),
+                           target=self.target_name if self.several else None) as w:
                 w.append(q, res.center if res.valid else None, valid=bool(res.valid),
                          reason="" if res.valid else f"{res.reason}: {res.detail}",
                          stamp=stamp, source=f"logged live; {frame.source}",
@@ -359,12 +376,13 @@ class Session:
             return info
         cs = self.read()
         q = cs.joint_matrix(self.previous.joint_names)
+        t = targets.of_set(self.previous, cs, self.data)
         ok = np.all(np.isfinite(q), axis=1)
         prev = np.full((len(cs), 3), np.nan)
         upd = np.full((len(cs), 3), np.nan)
         if ok.any():
-            prev[ok] = self.previous.predict(q[ok]).points
-            upd[ok] = self.updated.predict(q[ok]).points
+            prev[ok] = targets.predict_each(self.previous, q[ok], t[ok])
+            upd[ok] = targets.predict_each(self.updated, q[ok], t[ok])
         e_prev = np.linalg.norm(prev - cs.measured, axis=1)
         e_upd = np.linalg.norm(upd - cs.measured, axis=1)
         m_px, p_px, u_px = (_pixels(cam, p) for p in (cs.measured, prev, upd))
@@ -373,7 +391,10 @@ class Session:
                 "index": i, "valid": bool(cs.valid[i]), "reason": cs.reason[i],
                 "measured_px": m_px[i], "previous_px": p_px[i],
                 "updated_px": u_px[i], "error_previous": _num(e_prev[i]),
-                "error_updated": _num(e_upd[i])})
+                "error_updated": _num(e_upd[i]),
+                **({"target": self.previous.fixtures[t[i]].name} if self.several else {})})
+        info["by_target"] = targets.means(self.previous, t, cs.valid, e_prev, e_upd,
+                                          lambda e: _num(e.mean()))
         v = cs.valid & np.isfinite(e_prev)
         info.update(n=len(cs), n_valid=int(cs.valid.sum()),
                     mean_previous=_num(e_prev[v].mean()) if v.any() else None,
@@ -385,9 +406,10 @@ class Session:
         cs = self.read()
         self._check_index(cs, index)
         q = cs.joint_matrix(self.previous.joint_names)[index]
+        k = int(targets.of_set(self.previous, cs.subset(np.array([index])), self.data)[0])
         has_q = bool(np.all(np.isfinite(q)))
-        prev = self.previous.predict(q[None]).points[0] if has_q else np.full(3, np.nan)
-        upd = self.updated.predict(q[None]).points[0] if has_q else np.full(3, np.nan)
+        prev = self.previous.predict(q[None], target=k).points[0] if has_q else np.full(3, np.nan)
+        upd = self.updated.predict(q[None], target=k).points[0] if has_q else np.full(3, np.nan)
         m = cs.measured[index]
         return {"index": index, "n": len(cs), "valid": bool(cs.valid[index]),
                 "reason": cs.reason[index], "source": cs.source[index],
@@ -396,8 +418,10 @@ class Session:
                 "measured": _vec(m), "previous": _vec(prev), "updated": _vec(upd),
                 "error_previous": _num(np.linalg.norm(prev - m)),
                 "error_updated": _num(np.linalg.norm(upd - m)),
-                "quality": {k: _num(v[index]) for k, v in cs.quality.items()},
-                "set_version": self.set_version}
+                "quality": {n: _num(v[index]) for n, v in cs.quality.items()},
+                "set_version": self.set_version,
+                **({"target": self.previous.fixtures[k].name, "target_index": k}
+                   if self.several else {})}
 
     def sample_image(self, index: int) -> bytes:
         """The split view of a stored sample: the simulator re-renders what the camera saw
@@ -414,7 +438,7 @@ class Session:
             where = {n: k for k, n in enumerate(self.previous.joint_names)}
             qd = np.array([q[where[n]] for n in self.driver.joint_names])
             with self.lock:
-                scene = self.driver.scene(qd)
+                scene = self.driver.scene(qd)  # the other arms too (occluders)
             depth, _ = render_depth(scene, self.preview, self._new_rng(), None)
             base = depth_to_bgr(depth, s["previous"][2] if s["previous"] else None)
             note = "image re-rendered by the simulator at this sample's joint angles"
@@ -423,8 +447,12 @@ class Session:
             note = "no image stored with the set"
         nan3 = np.full(3, np.nan)
         arr = lambda v: np.asarray(v, float) if v is not None else nan3  # noqa: E731
+        k = s.get("target_index", 0)
         ov = Overlay(arr(s["measured"]) if s["measured"] else None, arr(s["previous"]),
-                     arr(s["updated"]), self.previous.fixture.radius)
+                     arr(s["updated"]), self.previous.fixtures[k].radius,
+                     label=s.get("target", ""), others=targets.others(
+                         self.previous, self.updated, q, k) if self.several and np.all(
+                         np.isfinite(q)) else ())
         state = "valid" if s["valid"] else f"INVALID: {s['reason']}"
         img = split_view(base, cam, ov, scale=self.display_scale,
                          caption=f"sample {index} of {s['n']}  {state}  ({note})")
@@ -477,7 +505,8 @@ class Session:
         path = self._need_data()
         from viscal.demo import shipped_configs_path
         cfg = self.configs or str(shipped_configs_path())
-        configs, _ = read_configs(cfg, self.driver.joint_names)
+        configs, cmeta = read_configs(cfg, self.driver.joint_names)
+        target = self._collection_target(cfg, cmeta)
         with self.lock:
             self._no_job()
             msg = ""
@@ -496,12 +525,14 @@ class Session:
             try:
                 prog = collect(self.robot, self.previous, configs, path, self.finder,
                                resume=resume, meta={"configs": cfg, "source": "viscal serve"},
-                               on_sample=on_sample)
+                               on_sample=on_sample, target=target)
                 self.job.done = prog.done
             except (ViscalError, OSError) as exc:
                 self.job.error = str(exc)
             finally:
                 with self.lock:  # the set writer is closed: others may touch the set again
+                    if hasattr(self.driver, "target"):  # the live view's target again
+                        self.robot.target = self.t_index
                     self.job.running = False
                     self.job.finished = time.time()
                     self._changed()
@@ -524,8 +555,10 @@ class Session:
         self.model_version += 1
         self._img_cache.clear()
         self._changed()
+        from viscal.report.targets import target_errors
         out = result_dict(res)
-        return {"mode": mode, "errors": out["errors"], "n_free": out["n_free"],
+        return {"mode": mode, "errors": out["errors"], "by_target": target_errors(res, cs),
+                "n_free": out["n_free"],
                 "rejected": out["rejected"], "unidentifiable": out["unidentifiable"],
                 "seconds": out["seconds"], "note": self.updated_note}
 
@@ -538,7 +571,9 @@ class Session:
                            in zip(d.joint_names, np.asarray(d.limits))},
                 "camera": {"width": d.camera.width, "height": d.camera.height},
                 "job": self.job.as_dict(), "set_version": self.set_version,
-                "model_version": self.model_version, "updated_note": self.updated_note}
+                "model_version": self.model_version, "updated_note": self.updated_note,
+                **({"targets": targets.names(self.previous), "target": self.target_name}
+                   if self.several else {})}
 
 
 def _depth_of(frame) -> np.ndarray:
