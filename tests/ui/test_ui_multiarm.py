@@ -125,6 +125,11 @@ def test_session_summary_and_calibration_per_target(tmp_path, both_set, left_pos
         one = s.sample(25)
         assert one["target"] == "left_fixture" and one["error_previous"] < 0.3
         assert s.sample_image(25)[:2] == b"\xff\xd8"
+        # re-measuring a left-arm sample measures the left fixture, then the live view's
+        # target (the primary) is the simulator's again
+        r = s.driver
+        s.remeasure(25)
+        assert r.target == 0 and s.sample(25)["target"] == "left_fixture"
         res = s.calibrate("daily")
         by = res["by_target"]
         for t in ("fixture", "left_fixture"):

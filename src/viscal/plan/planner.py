@@ -46,7 +46,7 @@ from viscal.errors import CalibrationError
 from viscal.kinematics.elements import ANGLE
 from viscal.kinematics.model import RobotModel
 from viscal.plan import design
-from viscal.plan.candidates import CandidateSet, Workspace, generate
+from viscal.plan.candidates import CandidateSet, Workspace, generate, park
 from viscal.plan.order import order_path, path_cost
 
 # mean distance of an isotropic 3-D Gaussian error over its RMS: sqrt(8/pi)/sqrt(3)
@@ -268,9 +268,16 @@ class Plan:
         }
 
 
-def _motion(q: np.ndarray, target: np.ndarray, home: np.ndarray, speeds) -> float:
-    """Motion of visiting ``q`` in order, each target's run starting from ``home``."""
-    return float(sum(path_cost(q[target == k], np.arange(int(np.sum(target == k))), home, speeds)
+def _home(model: RobotModel, home: np.ndarray, target: int, several: bool) -> np.ndarray:
+    """Where a target's run starts: ``home`` with the other arms parked (several arms)."""
+    return park(model, home[None], int(target))[0] if several else home
+
+
+def _motion(model: RobotModel, q: np.ndarray, target: np.ndarray, home: np.ndarray, speeds,
+            several: bool) -> float:
+    """Motion of visiting ``q`` in order, each target's run starting from its home."""
+    return float(sum(path_cost(q[target == k], np.arange(int(np.sum(target == k))),
+                               _home(model, home, k, several), speeds)
                      for k in np.unique(target)))
 
 
@@ -336,14 +343,15 @@ def plan(model: RobotModel, mode: str, n: int, options: PlanOptions | None = Non
     if several:  # one path per target (an arm at a time), targets in index order
         chosen = chosen[np.argsort(ctarget[chosen], kind="stable")]
     q_sel = candidates.q[chosen]
-    moved_sel = _motion(q_sel, candidates.targets[chosen], home, speeds)
+    moved_sel = _motion(model, q_sel, candidates.targets[chosen], home, speeds, several)
     if o.order:
         tc = candidates.targets[chosen]
         for k in np.unique(tc):
             idx = np.flatnonzero(tc == k)
-            chosen[idx] = chosen[idx][order_path(q_sel[idx], home, speeds)]
+            chosen[idx] = chosen[idx][order_path(q_sel[idx], _home(model, home, k, several),
+                                                 speeds)]
     q = candidates.q[chosen]
-    moved = _motion(q, candidates.targets[chosen], home, speeds)
+    moved = _motion(model, q, candidates.targets[chosen], home, speeds, several)
     times["order"] = time.perf_counter() - t
     mine = np.concatenate([given_blocks, bl.blocks[chosen]])
     obs = identify.observability(mine.reshape(-1, f))

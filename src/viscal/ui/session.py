@@ -493,6 +493,8 @@ class Session(targets.MeasuredTarget):
             self._no_job()
             self._tick()
             res = remeasure(self.robot, self.previous, path, index, self.finder)
+            if hasattr(self.driver, "target"):  # remeasure chose the sample's target
+                self.robot.target = self.t_index
             q, _ = self._joints()
             self._changed()
         self.detection = Detection(res, q, time.monotonic(), 0.0)
