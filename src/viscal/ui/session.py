@@ -36,7 +36,7 @@ from viscal.errors import DataError, RobotError, ViscalError
 from viscal.kinematics.model import RobotModel
 from viscal.ui import targets
 from viscal.ui.render import Overlay, depth_to_bgr, encode_jpeg, preview_camera, split_view
-from viscal.vision.ballfinder import BallFinder, BallResult
+from viscal.vision.ballfinder import BallResult
 
 MOVED = 2e-3  # rad: a joint change beyond this makes an older measurement stale
 RNG_SEED = 12345  # the live renders' noise: one generator per use, from (seed, counter)
