@@ -37,14 +37,16 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from viscal.calibrate import identify
 from viscal.calibrate.evaluate import stats
-from viscal.calibrate.problem import (Data, Layout, Problem, all_residuals, posterior, whitening,
+from viscal.calibrate.inputs import (check_inputs as _check_inputs, orient_target as _orient_target,
+                                     target_indices as _target_indices,
+                                     whitened_covariances as _whitening)
+from viscal.calibrate.problem import (Data, Layout, Problem, all_residuals, posterior,
                                       robust_sigma, solve)
 from viscal.calibrate.selection import Selection, select
-from viscal.errors import CalibrationError, ModelError
+from viscal.errors import CalibrationError
 from viscal.kinematics.elements import ANGLE, COMPLIANCE, DISPLAY
 from viscal.kinematics.model import RobotModel
 
@@ -161,6 +163,10 @@ class CalibrationResult:
     sessions: dict | None = None  # per-session mounts: label -> {name: value}
     # (names, matrix): the posterior correlation of the free (estimated) parameters
     correlation: tuple[list[str], np.ndarray] | None = None
+    # posterior covariance (F, F) of the free parameters, SI units, in the order of
+    # ``covariance_names`` (session copies are named ``name@label``); for the history store
+    covariance: np.ndarray | None = None
+    covariance_names: list[str] = field(default_factory=list)
 
     @property
     def n_free(self) -> int:
@@ -176,60 +182,6 @@ def _fmt_sigma(kind: str, s: float) -> str:
     """A standard deviation for a message, in display units (deg, cm, deg/(N m))."""
     scale, unit = DISPLAY[kind]
     return f"{s * scale:.3g} {unit}"
-
-
-def _check_inputs(model, q, measured, rotations):
-    q = model.check_joints(q)
-    measured = np.asarray(measured, dtype=float)
-    if measured.shape != (len(q), 3):
-        raise CalibrationError(f"measured points must have shape ({len(q)}, 3), got {measured.shape}")
-    if not (np.isfinite(q).all() and np.isfinite(measured).all()):
-        raise CalibrationError("joint angles and measured points must be finite")
-    rot = None
-    if rotations is not None:
-        rotations = np.asarray(rotations, dtype=float)
-        if rotations.shape != (len(q), 3) or not np.isfinite(rotations).all():
-            raise CalibrationError(f"measured rotations must be finite rotation vectors of shape "
-                                   f"({len(q)}, 3)")
-        if not model.fixture.oriented:
-            raise CalibrationError(f"model {model.name!r} has a point target: its fixture has no "
-                                   "orientation to compare measured rotations with")
-        rot = Rotation.from_rotvec(rotations).as_matrix()
-    return q, measured, rot
-
-
-def _whitening(cov, n: int, width: int):
-    """Checked whitening matrices of the measurement covariances (see ``calibrate``)."""
-    cov = np.asarray(cov, dtype=float)
-    if cov.ndim != 3 or cov.shape[0] != n or cov.shape[1:] not in ((3, 3), (6, 6)):
-        raise CalibrationError(f"measurement covariances must have shape ({n}, {width}, {width}), "
-                               f"got {cov.shape}")
-    if cov.shape[1] < width:
-        raise CalibrationError("pose measurements need their 6 x 6 covariance (position and "
-                               "rotation); only the position block was given")
-    cov = cov[:, :width, :width]
-    bad = ~np.isfinite(cov).all(axis=(1, 2)) | (np.abs(cov - np.swapaxes(cov, 1, 2)).max(
-        axis=(1, 2), initial=0.0) > 1e-9 * np.abs(cov).max(axis=(1, 2), initial=0.0))
-    if not bad.any():
-        bad = np.linalg.eigvalsh(cov)[:, 0] <= 0
-    if bad.any():
-        raise CalibrationError(f"sample {int(np.flatnonzero(bad)[0])}: its measurement covariance "
-                               "is not a finite, symmetric, positive definite matrix")
-    return whitening(cov)
-
-
-def _orient_target(model: RobotModel, sel: Selection, q, rot):
-    """With the target's orientation free and measured: start from the mean of what the
-    measurements say (its correction parameters are then small, far from the
-    roll-pitch-yaw gimbal lock)."""
-    fixture_rot = {f"{model.fixture.name}.{k}" for k in ("rx", "ry", "rz")}
-    if rot is None or not fixture_rot & set(sel.free):
-        return model, sel
-    r_pred = model.predict(q, orientation=True).rotations
-    r_hand = r_pred @ model.target_rotation().T
-    est = Rotation.from_matrix(np.swapaxes(r_hand, 1, 2) @ rot).mean().as_matrix()
-    model = model.with_target_orientation(est)
-    return model, Selection(model, list(sel.free), list(sel.ties))
 
 
 def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str = "full",
@@ -263,24 +215,6 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
         # several on a shared 2-core machine (FIELD-NOTES), and leaves the other core free
         return _calibrate(model, q, measured, mode, selection, options, sample_ids,
                           rotations, sessions, per_session, covariances, targets)
-
-
-def _target_indices(model: RobotModel, targets, n: int) -> np.ndarray | None:
-    if targets is None:
-        return None
-    t = np.asarray(targets)
-    if t.shape != (n,):
-        raise CalibrationError(f"targets must name one target per sample ({n}), got shape {t.shape}")
-    if t.dtype.kind in "iu":
-        if t.size and (t.min() < 0 or t.max() >= len(model.fixtures)):
-            raise CalibrationError(f"target index outside 0..{len(model.fixtures) - 1}")
-        idx = t.astype(int)
-    else:
-        try:
-            idx = model.target_index([None if v is None else str(v) for v in t.tolist()])
-        except ModelError as exc:
-            raise CalibrationError(exc.detail, column="target") from None
-    return None if not idx.any() else idx
 
 
 def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotations, sessions,
@@ -544,6 +478,7 @@ def _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
     correlated: list[tuple[str, str, float]] = []
     obs = {"condition": float("nan")}
     corr_full = None
+    cov = None
     if len(cur):
         r, j = prob.data_part(x)
         cov, share, _ = posterior(j, r, cur.sigma, state["noise"])
@@ -612,7 +547,8 @@ def _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
         solver=opts.solver, loss=opts.loss, nfev=state["nfev"], seconds=0.0,
         message=state["message"], rotation=rotation,
         noise=state["noise"] if state["noise"] is not None else _noise(prob, x) if len(cur) else math.nan,
-        priors=opts.priors, sessions=sessions or None, correlation=corr_full)
+        priors=opts.priors, sessions=sessions or None, correlation=corr_full, covariance=cov,
+        covariance_names=list(cur.names) if cov is not None else [])
 
 
 def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selection | None = None,
@@ -633,9 +569,12 @@ def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selectio
         raise CalibrationError("--per-session needs a calibration set with a 'session' column"
                                + (f" ({cs.path})" if cs.path else ""))
     cov = cs.covariances(6 if rot is not None else 3)
+    if cov is not None:
+        from viscal.covariance import fill_missing
+        cov = None if np.isnan(cov[idx]).all() else fill_missing(cov[idx])
     tl = getattr(cs, "targets", None)
     return calibrate(model, q, cs.measured[idx], mode, selection, options, sample_ids=idx,
                      rotations=None if rot is None else rot[idx],
                      sessions=None if labels is None else np.asarray(labels)[idx],
-                     per_session=per_session, covariances=None if cov is None else cov[idx],
+                     per_session=per_session, covariances=cov,
                      targets=None if tl is None else np.asarray(tl, dtype=object)[idx])

@@ -42,9 +42,10 @@ def _seed_model(args, driver):
 
 
 def _finder(driver, model, args):
-    from viscal.vision.ballfinder import BallFinder
+    from viscal.vision.ballfinder import BallFinder, driver_noise
 
-    return BallFinder(driver.camera, model.fixture.radius, seed_error=args.seed_error)
+    return BallFinder(driver.camera, model.fixture.radius, seed_error=args.seed_error,
+                      noise=driver_noise(driver))
 
 
 def _interrupted(path: str, n: int, why: str) -> int:
@@ -73,7 +74,8 @@ def run_collect(args) -> int:
     from viscal.capture.active import collect, terminal_progress
     from viscal.capture.configs import read_configs
 
-    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after)
+    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after,
+                        ideal_head=args.ideal_head)
     try:
         return _collect(args, driver, collect, terminal_progress, read_configs)
     finally:
@@ -113,7 +115,8 @@ def run_observe(args) -> int:
 
     from viscal.capture.passive import observe
 
-    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after)
+    driver = open_robot(args.robot, args.sim_seed, args.day, fail_after_frames=args.sim_fail_after,
+                        ideal_head=args.ideal_head)
     try:
         return _observe(args, driver, np, observe)
     finally:
@@ -162,7 +165,7 @@ def _observe(args, driver, np, observe) -> int:
 def run_remeasure(args) -> int:
     from viscal.capture.active import remeasure
 
-    driver = open_robot(args.robot, args.sim_seed, args.day)
+    driver = open_robot(args.robot, args.sim_seed, args.day, ideal_head=args.ideal_head)
     try:
         model = _seed_model(args, driver)
         res = remeasure(driver, model, args.data, args.index, _finder(driver, model, args))
@@ -223,6 +226,9 @@ def run_export_csv(args) -> int:
 
 
 def run_ingest(args) -> int:
+    if args.board:
+        from viscal.capture.boardcli import run_board_bag
+        return run_board_bag(args)
     from viscal.capture.ingest import ingest_bag
     from viscal.robots import load_model, load_robot
     from viscal.vision.camera import load_camera
@@ -249,6 +255,9 @@ def _robot_args(p):
     p.add_argument("--initial", help="model file that seeds the BallFinder (e.g. a calibration)")
     p.add_argument("--sim-seed", type=int, default=0, help="simulator: the as-built robot")
     p.add_argument("--day", type=int, default=0, help="simulator: the power cycle")
+    p.add_argument("--ideal-head", action="store_true",
+                   help="simulator: the ideal stereo head (its rig exactly the nominal one, "
+                        "0.1 px white disparity noise) instead of the as-built one")
     p.add_argument("--seed-error", type=float, default=0.25,
                    help="largest expected error of the model's prediction, m (BallFinder search)")
     _target_arg(p)
@@ -336,7 +345,10 @@ def register(sub) -> None:
     b.add_argument("--resume", action="store_true")
     _session_arg(b)
     b.add_argument("-o", "--output", required=True, help="calibration set (CSV)")
+    from viscal.capture.boardcli import add_board_ingest_args, register_ingest_images
+    add_board_ingest_args(b)
     b.set_defaults(func=run_ingest)
+    register_ingest_images(sub)
 
     g = sub.add_parser("configs", help="prerecorded configuration sets")
     gs = g.add_subparsers(dest="configs_command", metavar="ACTION", required=True)
