@@ -42,19 +42,20 @@ def both_set(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def visual_both(tmp_path_factory):
-    """Three samples of each hand measured on the simulator (rendered depth + BallFinder),
+    """Six samples of each hand measured on the simulator (rendered depth + BallFinder),
     one set with the target column."""
     from viscal.capture.active import collect
     from viscal.dataset import concat_sets
-    from viscal.vision.ballfinder import BallFinder
+    from viscal.vision.ballfinder import BallFinder, driver_noise
     d = tmp_path_factory.mktemp("visual-both")
     m = load_robot(BOTH)
     parts = []
     for k, name in enumerate(("fixture", "left_fixture")):
         r = SimRobot(BOTH, seed=0)
-        q = generate_configs(m, 3, np.random.default_rng(10 + k), target=k)
+        q = generate_configs(m, 6, np.random.default_rng(10 + k), target=k)
         collect(r, r.nominal, q, str(d / f"{name}.csv"),
-                BallFinder(r.camera, m.fixtures[k].radius, seed_error=0.25), target=name)
+                BallFinder(r.camera, m.fixtures[k].radius, seed_error=0.25,
+                           noise=driver_noise(r)), target=name)
         parts.append(read_set(d / f"{name}.csv"))
     write_set(d / "both.csv", concat_sets(parts))
     return d / "both.csv"
@@ -183,10 +184,12 @@ def test_pages_with_both_arms(page, tmp_path, visual_both, left_pose):
         page.wait_for_function("document.querySelectorAll('#by-target tr[data-target]').length == 2",
                                timeout=20000)
         rows = page.inner_text("#by-target")
-        assert "left_fixture" in rows and "4 (" in rows
+        assert "left_fixture" in rows and "7 (" in rows
         page.click("#calibrate")
-        page.wait_for_function("document.getElementById('calib-status').textContent.includes('left_fixture')",
+        page.wait_for_function("document.getElementById('calib-status').textContent.includes('left_fixture')"
+                               " || document.getElementById('calib-status').classList.contains('error')",
                                timeout=60000)
+        assert "left_fixture" in page.inner_text("#calib-status"), page.inner_text("#calib-status")
         shot(page, "summary-both-arms")
         page.goto(url + f"/review#{n0}")
         page.wait_for_function(f"document.body.dataset.index == {n0}", timeout=20000)
