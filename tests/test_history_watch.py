@@ -1,7 +1,9 @@
 """`viscal watch` end to end on the simulator: passive observation through the rendered
 camera and the BallFinder, the sliding-window daily estimate, a 0.5 deg jump of the elbow
 pitch offset at t = 700 s -> one drift alarm naming the elbow within 30 logged samples
-(measured: 22, of which 15 valid), nothing before it; recordings land in the store."""
+(measured: 22, of which 15 valid), nothing before it; recordings land in the store. The
+simulator's ideal head: the test starts from the as-built kinematics as a perfect
+calibration, which the as-built head's rig error would spoil."""
 
 from __future__ import annotations
 
@@ -26,7 +28,7 @@ def test_watch_detects_a_half_degree_jump(tmp_path):
                         "--duration", "1000", "-o", str(tmp_path / "w.csv"), "--window", "30",
                         "--record-every", "300", "--db", str(db), "--robot-id", "sim-a",
                         "--sim-jump", f"arm.elbow_pitch.theta={math.radians(0.5)}@{JUMP_T}",
-                        "--fail-on-drift", "--json"],
+                        "--fail-on-drift", "--json", "--ideal-head"],
                        capture_output=True, text=True, timeout=1500)
     assert r.returncode == 3, r.stderr
     rep = json.loads(r.stdout)

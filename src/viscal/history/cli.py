@@ -217,7 +217,7 @@ def run_watch(args) -> int:
     jumps = _pairs(args.sim_jump, "--sim-jump", True)
     if args.window < 5:
         raise RobotError(f"--window must be at least 5 samples, got {args.window}")
-    driver = open_robot(args.robot, args.sim_seed, args.day)
+    driver = open_robot(args.robot, args.sim_seed, args.day, ideal_head=args.ideal_head)
     model = _seed_model(args, driver)
     before = None
     if drifts or jumps:
@@ -312,6 +312,8 @@ def register(sub) -> None:
                    help="BallFinder seed error, m (as observe)")
     w.add_argument("--sim-seed", type=int, default=0, help="simulator: as-built seed")
     w.add_argument("--day", type=int, default=0, help="simulator: power cycle")
+    w.add_argument("--ideal-head", action="store_true",
+                   help="simulator: the ideal stereo head instead of the as-built one")
     w.add_argument("--sim-drift", action="append", metavar="NAME=RATE",
                    help="simulator: drift a parameter by RATE SI units per s (repeatable)")
     w.add_argument("--sim-jump", action="append", metavar="NAME=STEP@T",
