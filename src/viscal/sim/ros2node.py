@@ -18,6 +18,7 @@ flowing. Stamps are the system clock (ROS time).
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import threading
 import time
@@ -57,7 +58,9 @@ def sim_config(robot: SimRobot, robot_spec: str, path: str = "") -> RobotConfig:
                        Topic(INFO_TOPIC, "sensor_msgs/msg/CameraInfo"), ctrls,
                        settle={**SETTLE, "duration": 0.3},
                        # a Python simulator: joint states may pause while the renderer runs
-                       timeouts={**TIMEOUTS, "joint_states": 1.5, "frame": 10.0})
+                       timeouts={**TIMEOUTS, "joint_states": 1.5, "frame": 10.0},
+                       # the simulated head's matcher, for the BallFinder on the other side
+                       depth_noise=dataclasses.asdict(robot.depth_noise))
 
 
 def camera_info(cam, stamp: float) -> m.CameraInfo:

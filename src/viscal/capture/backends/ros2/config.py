@@ -82,6 +82,9 @@ class RobotConfig:
     camera_reliable: bool = False
     settle: dict = field(default_factory=lambda: dict(SETTLE))
     timeouts: dict = field(default_factory=lambda: dict(TIMEOUTS))
+    # the depth camera's noise model for the BallFinder (viscal.vision.DepthNoiseModel
+    # fields, SI: sigma_1m, sigma_min, correlation_gain, common_1m), None = the default
+    depth_noise: dict | None = None
 
     def domain(self) -> int:
         """The DDS domain: the file's ``domain_id``, else ``ROS_DOMAIN_ID``, else 0."""
@@ -181,12 +184,23 @@ def read_robot_config(path: str | Path) -> RobotConfig:
     cam = data.get("camera")
     if not isinstance(cam, dict):
         raise doc.error(("camera",), "needs a mapping with depth and info topics")
-    _keys(doc, cam, ("camera",), ("depth", "info", "reliable"))
+    _keys(doc, cam, ("camera",), ("depth", "info", "reliable", "depth_noise"))
     depth = _topic(doc, data, ("camera", "depth"), DEPTH_TYPES)
     info = _topic(doc, data, ("camera", "info"), INFO_TYPES)
     reliable = cam.get("reliable", False)
     if not isinstance(reliable, bool):
         raise doc.error(("camera", "reliable"), f"true or false, got {reliable!r}")
+    depth_noise = None
+    if "depth_noise" in cam:
+        noise = cam["depth_noise"]
+        fields = ("sigma_1m", "sigma_min", "correlation_gain", "common_1m")
+        if not isinstance(noise, dict):
+            raise doc.error(("camera", "depth_noise"), f"a mapping of {', '.join(fields)}")
+        _keys(doc, noise, ("camera", "depth_noise"), fields)
+        for k, v in noise.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0 or v == float("inf"):
+                raise doc.error(("camera", "depth_noise", k), f"a non-negative number, got {v!r}")
+        depth_noise = {k: float(v) for k, v in noise.items()}
 
     joints = data.get("joints")
     if not isinstance(joints, dict) or not joints:
@@ -252,7 +266,7 @@ def read_robot_config(path: str | Path) -> RobotConfig:
     return RobotConfig(path, spec, list(model.joint_names), ros_names, np.array(limits),
                        max_speed, joint_states, depth, info, controllers, domain, reliable,
                        _numbers(doc, data, "settle", SETTLE),
-                       _numbers(doc, data, "timeouts", TIMEOUTS))
+                       _numbers(doc, data, "timeouts", TIMEOUTS), depth_noise)
 
 
 def config_dict(cfg: RobotConfig) -> dict:
@@ -263,7 +277,8 @@ def config_dict(cfg: RobotConfig) -> dict:
     out["joint_states"] = {"topic": cfg.joint_states.topic, "type": cfg.joint_states.type}
     out["camera"] = {"depth": {"topic": cfg.depth.topic, "type": cfg.depth.type},
                      "info": {"topic": cfg.info.topic, "type": cfg.info.type},
-                     "reliable": cfg.camera_reliable}
+                     "reliable": cfg.camera_reliable,
+                     **({"depth_noise": dict(cfg.depth_noise)} if cfg.depth_noise else {})}
     out["controllers"] = [{"topic": c.topic, "type": c.type, "joints": list(c.joints)}
                           for c in cfg.controllers]
     out["joints"] = {n: {"name": r, "min": float(lo), "max": float(hi)}

@@ -47,6 +47,9 @@ class Ros2Robot(RobotDriver):
 
     def __init__(self, cfg: RobotConfig, *, connect: bool = True, record_bag: str | None = None):
         self.cfg = cfg
+        if cfg.depth_noise:  # the camera's declared noise model (viscal.vision.driver_noise)
+            from viscal.vision.ballfinder import DepthNoiseModel
+            self.depth_noise = DepthNoiseModel(**cfg.depth_noise)
         self.model_name = cfg.robot
         self.joint_names = list(cfg.joint_names)
         self.limits = np.asarray(cfg.limits, dtype=float).copy()
