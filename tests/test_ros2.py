@@ -236,7 +236,9 @@ def test_collect_65_over_dds_matches_the_in_process_simulator(tmp_path, dds_env,
     both = va & vb
     xa = np.array([[float(x[k]) for k in "xyz"] for x in a])[both]
     xb = np.array([[float(x[k]) for k in "xyz"] for x in b])[both]
-    assert np.median(np.linalg.norm(xa - xb, axis=1)) < 0.005  # m: the same robot, other noise
+    # m: the same robot, other noise -- the as-built head's matcher (1-2 mm per axis, growing
+    # with z^2; docs/vision.md) drawn twice differs by about sqrt(2) of it
+    assert np.median(np.linalg.norm(xa - xb, axis=1)) < 0.008
     ea = _calibrated_error(tmp_path, tmp_path / "dds.csv", "dds")
     eb = _calibrated_error(tmp_path, tmp_path / "local.csv", "local")
     assert abs(ea - eb) < 0.25 * eb + 0.002, (ea, eb)

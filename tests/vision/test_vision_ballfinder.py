@@ -154,7 +154,9 @@ def test_deterministic_and_serialisable():
     assert np.array_equal(a.center, b.center, equal_nan=True) and a.reason == b.reason
     d = json.loads(json.dumps(a.as_dict()))
     assert set(["valid", "center", "reason", "n_points", "rms", "inlier_ratio", "margin"]) <= set(d)
-    assert set(a.quality()) == {"n_points", "rms", "inlier_ratio", "margin"}
+    assert set(a.quality()) == {"n_points", "rms", "inlier_ratio", "margin", "cov_x_x", "cov_x_y",
+                                "cov_x_z", "cov_y_y", "cov_y_z", "cov_z_z"}
+    assert np.isfinite([a.quality()[k] for k in ("cov_x_x", "cov_y_y", "cov_z_z")]).all() == a.valid
     assert find_ball(depth, CAM, seed, R, noise=MODEL).as_dict()["center"] == d["center"]
 
 

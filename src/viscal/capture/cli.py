@@ -235,7 +235,7 @@ def run_ingest(args) -> int:
                      camera=load_camera(args.camera) if args.camera else None,
                      baseline=args.baseline, still_speed=args.still_speed, settle=args.settle,
                      seed_error=args.seed_error, resume=args.resume, session=args.session,
-                     rename=_rename(args.ros2_config))
+                     rename=_rename(args.ros2_config), noise=_depth_noise(args.ros2_config))
     print(f"{rep.joint_messages} joint messages, {rep.still_periods} still periods -> "
           f"{rep.samples} samples ({rep.valid} valid) in {args.output}, session {rep.session}")
     for s in rep.skipped:
@@ -251,6 +251,19 @@ def _rename(path):
 
     cfg = read_robot_config(path)
     return dict(zip(cfg.ros_names, cfg.joint_names))
+
+
+def _depth_noise(path):
+    """The depth camera's noise model a ROBOT.yaml declares (``camera.depth_noise``), or None."""
+    if path is None:
+        return None
+    from viscal.capture.backends.ros2.config import read_robot_config
+
+    cfg = read_robot_config(path)
+    if not cfg.depth_noise:
+        return None
+    from viscal.vision.ballfinder import DepthNoiseModel
+    return DepthNoiseModel(**cfg.depth_noise)
 
 
 def _robot_args(p):

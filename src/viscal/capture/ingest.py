@@ -148,8 +148,10 @@ def ingest_bag(path: str, model: RobotModel, out: str, *, joint_topic: str | Non
                camera: PinholeCamera | None = None, baseline: float | None = None,
                still_speed: float = 0.01, settle: float = 0.5, seed_error: float = 0.25,
                resume: bool = False, session: str | None = None,
-               rename: dict[str, str] | None = None) -> IngestReport:
+               rename: dict[str, str] | None = None, noise=None) -> IngestReport:
     """Read the bag at ``path`` and write the calibration set ``out`` (see the module doc).
+    ``noise``: the depth camera's :class:`~viscal.vision.ballfinder.DepthNoiseModel` for the
+    BallFinder (default: its own; ``ingest --ros2-config`` takes the ROBOT.yaml's).
 
     ``rename``: the robot's joint name -> the model's (e.g. a ROBOT.yaml's ``joints``
     mapping, for a bag recorded by ``collect --record-bag``); names not in it are kept.
@@ -234,7 +236,8 @@ def _ingest(reader, path, model, out, joint_topic, depth_topic, cloud_topic, ste
         msg = reader.deserialize(raw, conn.msgtype)
         frames[conn.topic].append((_stamp(msg, t), msg))
 
-    finder = BallFinder(camera, model.fixture.radius, seed_error=seed_error)
+    finder = BallFinder(camera, model.fixture.radius, seed_error=seed_error,
+                        **({} if noise is None else {"noise": noise}))
     periods = still_periods(stamps_a, q, still_speed, settle)
     writer = SetWriter(out, names, {"robot": model.name, "capture": "bag",
                                     "bag": Path(path).name}, quality_names=QUALITY,
