@@ -166,14 +166,14 @@ def ingest_bag(path: str, model: RobotModel, out: str, *, joint_topic: str | Non
     try:
         return _ingest(reader, path, model, out, joint_topic, depth_topic, cloud_topic,
                        stereo_topics, info_topic, camera, baseline, still_speed, settle,
-                       seed_error, resume, session, start, rename or {})
+                       seed_error, resume, session, start, rename or {}, noise)
     finally:
         reader.close()
 
 
 def _ingest(reader, path, model, out, joint_topic, depth_topic, cloud_topic, stereo_topics,
             info_topic, camera, baseline, still_speed, settle, seed_error, resume, session,
-            start, rename):
+            start, rename, noise=None):
     by_type: dict[str, list] = {}
     for c in reader.connections:
         by_type.setdefault(c.msgtype, []).append(c)
