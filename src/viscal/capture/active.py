@@ -95,6 +95,16 @@ def no_frame(exc: FrameTimeout, seed: np.ndarray) -> BallResult:
                       seed=np.asarray(seed, dtype=float).copy())
 
 
+def aim(driver: RobotDriver, model: RobotModel, target: str | None) -> int:
+    """The index of target ``target`` (a fixture name; None = the primary) of ``model``,
+    told to a driver that renders several arms (a simulator: which hand's fixture its
+    frames' truth is)."""
+    t_index = 0 if target is None else int(model.target_index([target])[0])
+    if hasattr(driver, "target"):
+        driver.target = t_index
+    return t_index
+
+
 def _model_order(driver: RobotDriver, model: RobotModel, positions: np.ndarray) -> np.ndarray:
     where = {n: k for k, n in enumerate(driver.joint_names)}
     missing = [n for n in model.joint_names if n not in where]
@@ -162,11 +172,9 @@ def collect(driver: RobotDriver, model: RobotModel, configs: np.ndarray, path: s
     configs = np.asarray(configs, dtype=float)
     digest = hashlib.sha256(np.ascontiguousarray(configs).tobytes()).hexdigest()[:16]
     meta = {"robot": model.name, **(meta or {}), "configs-sha256": digest}
-    t_index = 0 if target is None else int(model.target_index([target])[0])
+    t_index = aim(driver, model, target)
     writer = SetWriter(path, model.joint_names, meta, quality_names=QUALITY, resume=resume,
                        session=session, default_session=utc_session_label(), target=target)
-    if hasattr(driver, "target"):
-        driver.target = t_index  # a simulator: which hand's fixture its frames' truth is
     if resume and len(writer) and writer.meta.get("configs-sha256", digest) != digest:
         writer.close()
         raise DataError("resuming with other configurations than the collection was started "

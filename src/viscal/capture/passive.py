@@ -17,7 +17,7 @@ from typing import Callable
 
 import numpy as np
 
-from viscal.capture.active import QUALITY, Progress, _model_order, _sample, measure
+from viscal.capture.active import QUALITY, Progress, _model_order, _sample, aim, measure
 from viscal.capture.driver import RobotDriver
 from viscal.dataset import SetWriter, read_set, utc_session_label
 from viscal.kinematics.model import RobotModel
@@ -47,11 +47,9 @@ def observe(driver: RobotDriver, model: RobotModel, path: str, finder: BallFinde
     :func:`~viscal.capture.active.collect`: the start time, or continued on resume);
     ``target`` names the fixture observed, for a model with several arms."""
     meta = {"robot": model.name, "capture": "passive", **(meta or {})}
-    t_index = 0 if target is None else int(model.target_index([target])[0])
+    t_index = aim(driver, model, target)
     writer = SetWriter(path, model.joint_names, meta, quality_names=QUALITY, resume=resume,
                        session=session, default_session=utc_session_label(), target=target)
-    if hasattr(driver, "target"):
-        driver.target = t_index
     state = ObserveState(session=writer.session)
     if len(writer):  # resumed: the state counts the whole file, not only this session
         cs = read_set(path, model.joint_names)
