@@ -53,12 +53,12 @@ def fold_labels(q: np.ndarray, sessions: np.ndarray, k: int, seed: int,
     return np.asarray(lab, dtype=int)[back]
 
 
-def _held_out(prob: Problem, x: np.ndarray, folds: np.ndarray, k: int, inl: np.ndarray,
-              parts) -> np.ndarray:
-    """Predicted held-out distance (m) of every inlier, its fold left out in turn."""
+def fold_fits(prob: Problem, x: np.ndarray, folds: np.ndarray, k: int, inl: np.ndarray,
+              parts):
+    """For each fold f of the inliers ``inl`` (``folds`` (len(inl),) in 0..k-1): the
+    held-out sample indices and the free vector re-fitted without them (one Gauss-Newton
+    step of the MAP problem from ``x``)."""
     rd, jd, rp, jp, norms = parts
-    data = prob.data
-    pred = np.full(len(data.q), np.nan)
     nx = len(x)
     for f in range(k):
         test = folds == f
@@ -69,8 +69,27 @@ def _held_out(prob: Problem, x: np.ndarray, folds: np.ndarray, k: int, inl: np.n
         a = jt.T @ jt + (jp / norms).T @ (jp / norms)
         g = jt.T @ rt + (jp / norms).T @ rp
         step = -np.linalg.lstsq(a, g, rcond=1e-10)[0] / norms
-        pos, _ = all_residuals(prob.model, prob.layout, x + step, data.subset(inl[test]))
-        pred[inl[test]] = np.linalg.norm(pos, axis=1)
+        yield inl[test], x + step
+
+
+def fit_parts(prob: Problem, x: np.ndarray):
+    """The residual and Jacobian pieces :func:`fold_fits` needs, per inlier sample."""
+    r, j = prob.residuals(x), prob.jacobian(x)
+    n_data = prob.n_data()
+    w = prob.data.width
+    norms = np.linalg.norm(j, axis=0)
+    return (r[:n_data].reshape(-1, w), j[:n_data].reshape(-1, w, len(x)), r[n_data:],
+            j[n_data:], np.where(norms > 0, norms, 1.0))
+
+
+def _held_out(prob: Problem, x: np.ndarray, folds: np.ndarray, k: int, inl: np.ndarray,
+              parts) -> np.ndarray:
+    """Predicted held-out distance (m) of every inlier, its fold left out in turn."""
+    data = prob.data
+    pred = np.full(len(data.q), np.nan)
+    for test, xf in fold_fits(prob, x, folds, k, inl, parts):
+        pos, _ = all_residuals(prob.model, prob.layout, xf, data.subset(test))
+        pred[test] = np.linalg.norm(pos, axis=1)
     return pred
 
 
@@ -94,12 +113,7 @@ def predict(prob: Problem, x: np.ndarray, k: int = 3, seed: int = 0,
     inl = np.flatnonzero(mask)
     if len(inl) < 2 * k:
         return None
-    r, j = prob.residuals(x), prob.jacobian(x)
-    n_data = prob.n_data()
-    w = data.width
-    norms = np.linalg.norm(j, axis=0)
-    parts = (r[:n_data].reshape(-1, w), j[:n_data].reshape(-1, w, len(x)), r[n_data:],
-             j[n_data:], np.where(norms > 0, norms, 1.0))
+    parts = fit_parts(prob, x)
     rng = np.random.default_rng(seed)
     random_folds = rng.permutation(len(inl)) % k
     out = _stats(_held_out(prob, x, random_folds, k, inl, parts), k, "random folds")

@@ -90,6 +90,7 @@ class Options:
     nm_maxfev: int = 20000
     seed: int = 0
     rotation_weight: float | None = None  # m per rad for pose measurements; None = from the data
+    weights: str = "auto"  # viscal.calibrate.weighting: auto | covariance | covariance+floor | floor | none
 
     def __post_init__(self):
         if self.solver not in SOLVERS:
@@ -105,6 +106,9 @@ class Options:
                                    "distances; it takes no robust loss")
         if self.choose_by not in ("both", "regions"):
             raise CalibrationError(f"choose_by must be 'both' or 'regions', not {self.choose_by!r}")
+        from viscal.calibrate.noisemodel import WEIGHTS
+        if self.weights not in WEIGHTS:
+            raise CalibrationError(f"unknown weighting {self.weights!r} ({', '.join(WEIGHTS)})")
         if self.folds < 0 or self.folds == 1:
             raise CalibrationError(f"folds must be 0 (none) or at least 2, got {self.folds}")
 
@@ -169,6 +173,9 @@ class CalibrationResult:
     # ``covariance_names`` (session copies are named ``name@label``); for the history store
     covariance: np.ndarray | None = None
     covariance_names: list[str] = field(default_factory=list)
+    # the weighting used, the noise floor estimated, each candidate's predicted held-out
+    # error (viscal.calibrate.weighting.choose)
+    noise_model: dict | None = None
 
     @property
     def n_free(self) -> int:
@@ -237,6 +244,7 @@ def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotatio
     data = Data(q, measured, rot, opts.rotation_weight or 0.1, plan.index, target=target)
     if covariances is not None:
         data.white, data.s0 = _whitening(covariances, len(q), data.width)
+        data.cov = np.asarray(covariances, dtype=float)[:, :data.width, :data.width]
     ids = np.arange(len(q)) if sample_ids is None else np.asarray(sample_ids)
     sess.check_counts(plan, ids)
     n_eq = data.width * len(q)
@@ -249,10 +257,15 @@ def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotatio
         # explains the data better than the model's own values (closedform.start_values)
         from viscal.calibrate.closedform import start_values
         start = start_values(model, q, measured, rot, list(sel.free))[0]
-    if mode == "complete" and opts.choose and opts.folds:
-        res = choose.complete(model, data, sel, opts, plan, fit, start)
-    else:
-        res = fit(model, data, sel, opts, plan, mode, start=start)
+
+    def run(d):
+        if mode == "complete" and opts.choose and opts.folds:
+            return choose.complete(model, d, sel, opts, plan, fit, start)
+        return fit(model, d, sel, opts, plan, mode, start=start)
+
+    from viscal.calibrate import weighting
+    weights = opts.weights if opts.rotation_weight is None else "none"
+    res = weighting.choose(data, weights, run, opts.seed)
     res.sample_ids = ids
     res.rejected = [(int(ids[i]), r) for i, r in res.rejected]
     res.seconds = time.perf_counter() - t0
@@ -380,6 +393,7 @@ def fit(model: RobotModel, data: Data, sel: Selection, opts: Options, plan, mode
     res = _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
     if opts.folds and len(cur):
         res.predicted = crossval.predict(prob, x, opts.folds, opts.seed, plan.active)
+    res._fit = (prob, x)  # for the choice of the weighting (viscal.calibrate.weighting)
     return res
 
 
@@ -401,6 +415,11 @@ def _fit_and_reject(model, data, cur: Layout, x, mask, opts: Options, state, wei
             r_pos, r_rot = prob.all_residuals(x)
             data.w_rot = robust_sigma(r_pos[mask]) / max(robust_sigma(r_rot[mask]), 1e-6)
             weighted = again = True
+        if data.weights in ("floor", "covariance+floor") and len(cur):
+            from viscal.calibrate.weighting import update_floor
+            r_pos, r_rot = prob.all_residuals(x)
+            r = r_pos if r_rot is None else np.concatenate([r_pos, r_rot], axis=1)
+            again |= update_floor(data, r, mask, len(cur))
         if state["noise"] is not None and len(cur):
             s = _noise(prob, x)
             if abs(s / state["noise"] - 1.0) > 0.1:

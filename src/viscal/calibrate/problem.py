@@ -53,6 +53,11 @@ class Data:
     white: np.ndarray | None = None
     s0: float = 1.0  # m, the scale of ``white``
     target: np.ndarray | None = None  # (N,) each sample's target index (None: all the primary)
+    # the noise model (viscal.calibrate.noisemodel): each sample's own covariance (N, w, w)
+    # as measured, the weighting in use, and the noise floor estimated with the fit
+    cov: np.ndarray | None = None
+    weights: str = "covariance"
+    floor: object | None = None
 
     def __post_init__(self):
         if self.session is None:
@@ -66,7 +71,8 @@ class Data:
         return Data(self.q[idx], self.measured[idx], None if self.rot is None else self.rot[idx],
                     self.w_rot, self.session[idx],
                     None if self.white is None else self.white[idx], self.s0,
-                    None if self.target is None else self.target[idx])
+                    None if self.target is None else self.target[idx],
+                    None if self.cov is None else self.cov[idx], self.weights, self.floor)
 
     def targets(self, idx: np.ndarray) -> np.ndarray | None:
         """The target indices of samples ``idx`` (None: every sample the primary's)."""
