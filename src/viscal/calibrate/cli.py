@@ -110,10 +110,31 @@ def closed_form_check(res, data):
     rv = data.rotations() if res.initial.fixture.oriented else None
     if rv is None or res.sessions:
         return None  # per-session mounts: no one mount to compare
-    ids = np.asarray(res.sample_ids, dtype=int)[np.asarray(res.inliers, bool)]
-    q = data.joint_matrix(res.initial.joint_names)[ids]
-    cf = closedform.estimate(res.initial, q, data.measured[ids], rv[ids])
+    cf = getattr(res, "closed_form", None)  # computed once, before the calibration
+    if cf is None:
+        ids = np.asarray(res.sample_ids, dtype=int)[np.asarray(res.inliers, bool)]
+        q = data.joint_matrix(res.initial.joint_names)[ids]
+        cf = closedform.estimate(res.initial, q, data.measured[ids], rv[ids])
     return None if cf is None else closedform.cross_check(cf, res.model)
+
+
+def _declared_square(paths, sets) -> float | None:
+    """The square (or marker) size (m) the board file named by the first set's ``# board:``
+    declares -- resolved against that set's folder -- for the board-scale check's text;
+    None when there is none or it cannot be read (the check then prints the scale alone)."""
+    import os
+
+    from viscal.errors import ViscalError
+    name = sets[0].meta.get("board") if sets and getattr(sets[0], "meta", None) else None
+    if not name or not paths:
+        return None
+    path = name if os.path.isabs(name) else os.path.join(os.path.dirname(paths[0]), name)
+    try:
+        from viscal.vision.targets import load_board
+        b = load_board(path)
+    except (ViscalError, OSError):
+        return None
+    return float(b.square or b.marker) or None
 
 
 def _row_line(path: str, row: int) -> int | None:
@@ -182,9 +203,11 @@ def run_calibrate(args) -> int:
     if args.no_priors and args.priors:
         raise CalibrationError("give either --priors or --no-priors, not both")
     opts = Options(solver=args.solver, loss=args.loss, reject=not args.no_reject,
+                   weights=args.weights,
                    reject_k=args.reject_k, seed=args.seed, priors=not args.no_priors,
                    prior_files=tuple(args.priors or ()), folds=args.folds)
     res = _gated(model, data, args, sel, opts, per_session, sets)
+    res.board_square = _declared_square(args.data, sets or [data])
     tb = ta = None
     if test is not None:
         tb, ta = _test_stats(model, res, test)
@@ -281,6 +304,11 @@ def register(sub) -> None:
                         "joint it does not have); any other column it does not use is refused")
     p.add_argument("--solver", choices=SOLVERS, default="lm")
     p.add_argument("--loss", choices=LOSSES, default="linear")
+    p.add_argument("--weights", choices=("auto", "covariance", "covariance+floor", "floor", "none"),
+                   default="auto",
+                   help="how samples are weighted: each by its own covariance, its covariance "
+                        "plus a noise floor estimated from the data, the floor alone, or none; "
+                        "auto (default) takes the one predicting held-out samples best")
     p.add_argument("--no-reject", action="store_true", help="keep gross outliers")
     p.add_argument("--reject-k", type=float, default=8.0,
                    help="outlier threshold: residual distance in robust per-axis standard "

@@ -41,6 +41,10 @@ ROBOT_WORLD = ("SHAH", "LI")
 METHODS = HAND_EYE + ROBOT_WORLD
 SETUPS = ("eye-in-hand", "eye-to-hand")
 ROTATION_WEIGHT = 0.1  # m per rad: how a rotation residual counts against a position one
+# OpenCV's solvers use every pair of views (their time grows with the square of the views:
+# ~0.2 s per method at 160 views); beyond this many views they see this many, evenly spread
+# over the set, and every view is used for the residuals that rank them
+MAX_SOLVE_VIEWS = 40
 
 
 @dataclass
@@ -164,11 +168,14 @@ def _solve(method: str, setup: str, h, a, y) -> tuple[np.ndarray, np.ndarray]:
 
 
 def estimate(model: RobotModel, q: np.ndarray, measured: np.ndarray, rotations: np.ndarray,
-             methods=METHODS) -> ClosedForm | None:
+             methods=METHODS, max_views: int = MAX_SOLVE_VIEWS) -> ClosedForm | None:
     """Closed-form mounts of ``model`` (its kinematics taken as they are) from
     configurations ``q`` (N, J) rad and measured target poses: positions ``measured``
     (N, 3) m and rotations ``rotations`` (N, 3, 3) or rotation vectors (N, 3), eye frame.
-    None when the setup has no closed form (see the module doc) or fewer than 3 samples."""
+    None when the setup has no closed form (see the module doc) or fewer than 3 samples.
+    With more than ``max_views`` samples the solvers see ``max_views`` of them, evenly
+    spread over the set (so the time stays linear in the views); the residuals that rank
+    the methods are those of every sample."""
     setup = setup_of(model)
     if setup is None or rotations is None or len(q) < 3:
         return None
@@ -184,9 +191,11 @@ def estimate(model: RobotModel, q: np.ndarray, measured: np.ndarray, rotations: 
     h = _prefix(model, "camera", starts[0], q)
     a = _prefix(model, "target", starts[1], q)
     out, failed = [], {}
+    sub = (np.arange(len(q)) if len(q) <= max_views else
+           np.unique(np.linspace(0, len(q) - 1, max_views).round().astype(int)))
     for m in methods:
         try:
-            mc, mt = _solve(m, setup, h, a, y)
+            mc, mt = _solve(m, setup, h[sub], a[sub], y[sub])
         except Exception as exc:  # noqa: BLE001 -- OpenCV raises cv2.error on degenerate data
             failed[m] = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
             continue

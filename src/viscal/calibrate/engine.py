@@ -176,6 +176,8 @@ class CalibrationResult:
     # the weighting used, the noise floor estimated, each candidate's predicted held-out
     # error (viscal.calibrate.weighting.choose)
     noise_model: dict | None = None
+    closed_form: object | None = None  # the closed-form hand-eye answer (closedform.ClosedForm)
+    board_scale: dict | None = None  # pose targets: the scale the data give (calibrate.boardscale)
 
     @property
     def n_free(self) -> int:
@@ -200,7 +202,8 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
               per_session: tuple[str, ...] = (),
               covariances: np.ndarray | None = None,
               targets: np.ndarray | None = None,
-              start: RobotModel | np.ndarray | None = None) -> CalibrationResult:
+              start: RobotModel | np.ndarray | None = None,
+              closed_form=None) -> CalibrationResult:
     """Calibrate ``model`` (its values are the priors' means and the starting point) on
     configurations ``q`` (N, J) rad and measured target positions ``measured`` (N, 3) m --
     and, for a target whose full pose is measured (a model with an oriented fixture), its
@@ -221,15 +224,21 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
 
     ``start``: where the solver starts instead (a model with the same parameters, or its
     (P,) value vector); the priors stay centred at ``model``. Started at the simulated
-    truth this is the noise-limited optimum a benchmark compares with."""
+    truth this is the noise-limited optimum a benchmark compares with.
+
+    ``closed_form``: the closed-form hand-eye answer of these samples
+    (:func:`viscal.calibrate.closedform.estimate`) when the caller has it already (the
+    gates compute it before judging the data); else it is computed here for pose
+    measurements. The result keeps it (``closed_form``) for the cross-check."""
     with one_blas_thread():  # small matrices: one thread is faster and leaves a core free
         return _calibrate(model, q, measured, mode, selection, options, sample_ids,
                           rotations, sessions, per_session, covariances, targets,
-                          _start_vector(model, start))
+                          _start_vector(model, start), closed_form)
 
 
 def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotations, sessions,
-               per_session, covariances=None, targets=None, user_start=None) -> CalibrationResult:
+               per_session, covariances=None, targets=None, user_start=None,
+               closed_form=None) -> CalibrationResult:
     from viscal.calibrate import choose, sessions as sess
 
     t0 = time.perf_counter()
@@ -251,12 +260,14 @@ def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotatio
     if n_eq < len(sel) and mode != "complete":
         raise CalibrationError(f"{len(q)} samples give {n_eq} equations, fewer than the "
                                f"{len(sel)} parameters of a {mode} calibration")
-    start = user_start
-    if start is None and rot is not None and target is None and not plan.active:
+    start, cf = user_start, closed_form
+    if rot is not None and target is None and not plan.active:
         # pose measurements: the mounts start from the closed-form AX = XB answer when it
         # explains the data better than the model's own values (closedform.start_values)
-        from viscal.calibrate.closedform import start_values
-        start = start_values(model, q, measured, rot, list(sel.free))[0]
+        from viscal.calibrate.closedform import estimate, start_values
+        cf = cf if cf is not None else estimate(model, q, measured, rot)
+        if start is None and cf is not None:
+            start = start_values(model, q, measured, rot, list(sel.free), cf)[0]
 
     def run(d):
         if mode == "complete" and opts.choose and opts.folds:
@@ -266,6 +277,11 @@ def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotatio
     from viscal.calibrate import weighting
     weights = opts.weights if opts.rotation_weight is None else "none"
     res = weighting.choose(data, weights, run, opts.seed)
+    res.closed_form = cf
+    fitted = res.__dict__.pop("_fit", None)
+    if fitted is not None and rot is not None and target is None and not plan.active:
+        from viscal.calibrate import boardscale
+        res.board_scale = boardscale.check(*fitted)
     res.sample_ids = ids
     res.rejected = [(int(ids[i]), r) for i, r in res.rejected]
     res.seconds = time.perf_counter() - t0
@@ -576,7 +592,8 @@ def _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
 
 def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selection | None = None,
                   options: Options | None = None, per_session: tuple[str, ...] = (),
-                  start: RobotModel | np.ndarray | None = None) -> CalibrationResult:
+                  start: RobotModel | np.ndarray | None = None,
+                  closed_form=None) -> CalibrationResult:
     """Calibrate on the valid samples of a :class:`~viscal.dataset.CalibrationSet`;
     rejected sample indices refer to the set's rows. ``per_session`` groups get a mount per
     session label of the set's ``session`` column; ``start`` as for :func:`calibrate`.
@@ -608,4 +625,4 @@ def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selectio
                      sessions=None if labels is None else np.asarray(labels)[idx],
                      per_session=per_session, covariances=cov,
                      targets=None if tl is None else np.asarray(tl, dtype=object)[idx],
-                     start=start)
+                     start=start, closed_form=closed_form)

@@ -143,15 +143,17 @@ def check_configurations(q: np.ndarray, n_params: int, width: int = 3,
 
 
 def check_data(model, q: np.ndarray, measured: np.ndarray, n_params: int | None = None,
-               width: int = 3, target: np.ndarray | None = None) -> list[Finding]:
+               width: int = 3, target: np.ndarray | None = None,
+               params: np.ndarray | None = None) -> list[Finding]:
     """Pre-checks on configurations ``q`` (N, J) rad and measured centres (N, 3) m:
     units, column order and (given the number of selected parameters) distinct
-    configurations."""
+    configurations. ``params``: the model's values to predict with (the closed-form start;
+    default the model's own)."""
     q = np.asarray(q, dtype=float)
     measured = np.asarray(measured, dtype=float)
     found = []
     if len(q):
-        pred = model.predict(q, target=target).points
+        pred = model.predict(q, params, target=target).points
         found += [f for f in (check_units(pred, measured), check_columns(pred, measured)) if f]
     if n_params is not None:
         f = check_configurations(q, n_params, width, "selected")
@@ -219,6 +221,64 @@ def check_result(res, q: np.ndarray | None = None, width: int = 3) -> list[Findi
     return found
 
 
+def _start(model, cs, q, measured, width, target, per_session):
+    """The closed-form hand-eye answer of pose data (None for points, several targets,
+    per-session mounts or a setup without one) and the parameter values it starts the
+    mounts at (None when it explains the data no better than the model's own)."""
+    if width != 6 or target is not None or per_session:
+        return None, None
+    from viscal.calibrate import closedform
+
+    rot = cs.rotations()[np.flatnonzero(cs.valid)]
+    cf = closedform.estimate(model, q, measured, rot)
+    if cf is None:
+        return None, None
+    free = [n for n in model.names if model.infos[model.index[n]].group in ("camera", "target")]
+    return cf, closedform.start_values(model, q, measured, rot, free, cf)[0]
+
+
+_READINGS = {"columns": "the columns swapped", "units": "the lengths in another unit"}
+
+
+def _read_as(f: Finding, measured: np.ndarray, pred: np.ndarray) -> np.ndarray:
+    """The measured positions as the cause ``f`` names would correct them."""
+    if f.kind == "columns":
+        best = min(itertools.permutations(range(3)), key=lambda p: float(np.median(
+            np.linalg.norm(measured[:, list(p)] - pred, axis=1))))
+        return measured[:, list(best)]
+    ratio = float(np.median(np.linalg.norm(measured, axis=1)) /
+                  np.median(np.linalg.norm(pred, axis=1)))
+    scale = min(_UNITS, key=lambda k: abs(math.log(ratio / k)))
+    return measured / scale
+
+
+def judged(findings: list[Finding], model, q, measured, rot, cf, params) -> list[Finding]:
+    """Keep a finding that names a cause (swapped columns, units) only when reading the data
+    that way explains them better (closed-form residual at most half) than the closed-form
+    start does; otherwise say what was measured and how far the start is from explaining it."""
+    if cf is None:
+        return findings
+    from viscal.calibrate import closedform
+
+    pred = model.predict(q, params).points
+    out = []
+    for f in findings:
+        if f.kind not in _READINGS:
+            out.append(f)
+            continue
+        alt = closedform.estimate(model, q, _read_as(f, measured, pred), rot)
+        if alt is not None and alt.best.cost <= 0.25 * cf.best.cost:  # half the RMS
+            out.append(f)
+            continue
+        b = cf.best
+        out.append(Finding("start", f"the closed-form start (OpenCV {b.method}) is "
+                                    f"{b.rms_position * 1000:.3g} mm / "
+                                    f"{math.degrees(b.rms_rotation):.3g} deg RMS from the "
+                                    f"measured poses, and reading them with "
+                                    f"{_READINGS[f.kind]} explains them no better ({f.message})"))
+    return out
+
+
 def _data_arrays(model, cs):
     idx = np.flatnonzero(cs.valid)
     q = cs.joint_matrix(model.joint_names)[idx]
@@ -252,15 +312,23 @@ def calibrate_checked(model, cs, mode: str = "full", selection=None, options=Non
     n_sel = None if mode == "complete" else len(selection)
     from viscal.calibrate.evaluate import set_targets
     target = set_targets(model, cs, np.flatnonzero(cs.valid))  # names file, line and field
-    gate(check_data(model, q, measured, n_sel, width, target))
-    res = calibrate_set(model, cs, mode, selection, options, per_session=per_session)
+    # start, then judge: pose data are judged against the closed-form start, not the
+    # model's rough first guess of its mounts
+    cf, start = _start(model, cs, q, measured, width, target, per_session)
+    found = check_data(model, q, measured, n_sel, width, target, start)
+    if cf is not None:
+        rot = cs.rotations()[np.flatnonzero(cs.valid)]
+        found = judged(found, model, q, measured, rot, cf, start)
+    gate(found)
+    res = calibrate_set(model, cs, mode, selection, options, per_session=per_session,
+                        closed_form=cf)
     text = ""
     if (res.n_free and options.loss == "linear" and options.reject
             and options.solver != "nelder-mead"):
         why = breakdown(res)
         if why:
             robust = calibrate_set(model, cs, mode, selection, replace(options, loss=ROBUST_LOSS),
-                                   per_session=per_session)
+                                   per_session=per_session, closed_form=cf)
             if robust.n_free and (robust.after_inliers["median"]
                                   < ROBUST_GAIN * res.after_inliers["median"]):
                 text = (f"outlier rejection broke down with the linear loss ({why}); re-ran "

@@ -123,6 +123,6 @@ def choose(data, weights: str, run, seed: int = 0):
         "candidates": {n: p for n, _, _, p in results if p is not None},
     }
     for _, r, _, _ in results:
-        if hasattr(r, "_fit"):
+        if r is not res and hasattr(r, "_fit"):
             del r._fit
-    return res
+    return res  # still carrying its ``_fit`` (the caller's checks use it, then drop it)

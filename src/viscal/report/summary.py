@@ -79,6 +79,8 @@ def result_dict(res: CalibrationResult, test_before: dict | None = None,
                        for p in res.parameters],
         "priors": res.priors,
         "noise": _clean(res.noise),
+        "noise_model": _noise_model(res.noise_model),
+        "board_scale": res.board_scale,
         "predicted": _predicted(res.predicted),
         "prior_decided": [p.name for p in res.prior_decided],
         "levels": [{k: _clean(v) for k, v in row.items()} for row in res.levels],
@@ -94,6 +96,39 @@ def result_dict(res: CalibrationResult, test_before: dict | None = None,
         "seconds": res.seconds,
         "message": res.message,
     }
+
+
+def _noise_model(nm: dict | None) -> dict | None:
+    """The weighting used and the noise floor (SI: m, rad), every candidate's predicted
+    held-out RMS (m, rad)."""
+    if not nm:
+        return None
+    return {"weights": nm["weights"], "asked": nm["asked"], "floor": nm["floor"],
+            "candidates": {k: {a: _clean(b) for a, b in v.items()}
+                           for k, v in nm["candidates"].items()}}
+
+
+def noise_model_lines(res: CalibrationResult) -> list[str]:
+    """Text of the weighting chosen, the noise floor and the board-scale check."""
+    nm, out = res.noise_model, []
+    if nm and (nm["candidates"] or nm["floor"]):
+        fl = nm["floor"]
+        line = f"  weighting: {nm['weights']}" + (" (chosen by predicted held-out error)"
+                                                  if nm["asked"] == "auto" else "")
+        if fl:
+            line += f"; noise floor {fl['translation_m'] * 1000:.3g} mm"
+            if fl.get("rotation_rad") is not None:
+                line += f", {math.degrees(fl['rotation_rad']):.3g} deg per axis"
+        out.append(line)
+        for k, v in nm["candidates"].items():
+            rot = (f", {math.degrees(v['rotation_rms']):.3g} deg" if v.get("rotation_rms")
+                   is not None else "")
+            out.append(f"    {'*' if k == nm['weights'] else ' '} {k:<17} predicted held-out "
+                       f"rms {v['translation_rms'] * 1000:.3g} mm{rot}  [{v['folds']} folds]")
+    if res.board_scale:
+        from viscal.calibrate.boardscale import lines
+        out += ["  " + t for t in lines(res.board_scale, getattr(res, "board_square", None))]
+    return out
 
 
 def _predicted(pred: dict | None) -> dict | None:
@@ -116,7 +151,10 @@ def _held_out_lines(res: CalibrationResult) -> list[str]:
                        f"  [{p['folds']}-fold, {p['regions']['method']}]")
     if math.isfinite(res.noise):
         out.append(f"  measurement noise the fit estimates: {res.noise * 1000:.2f} mm per axis"
-                   + ("" if res.priors else " (no priors)"))
+                   + ("" if res.priors else " (no priors)") +
+                   (" (in the units of the weighting)" if res.noise_model and
+                    res.noise_model["weights"] != "none" else ""))
+    out += noise_model_lines(res)
     if res.levels:
         out += ["", "Complete mode: parameter sets by predicted held-out error (cm):"]
         for row in res.levels:
