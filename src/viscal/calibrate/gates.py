@@ -242,7 +242,7 @@ _READINGS = {"columns": "the columns swapped", "units": "the lengths in another 
 
 def _read_as(f: Finding, measured: np.ndarray, pred: np.ndarray) -> np.ndarray:
     """The measured positions as the cause ``f`` names would correct them."""
-    if f.kind == "columns":
+    if f.gate == "columns":
         best = min(itertools.permutations(range(3)), key=lambda p: float(np.median(
             np.linalg.norm(measured[:, list(p)] - pred, axis=1))))
         return measured[:, list(best)]
@@ -263,7 +263,7 @@ def judged(findings: list[Finding], model, q, measured, rot, cf, params) -> list
     pred = model.predict(q, params).points
     out = []
     for f in findings:
-        if f.kind not in _READINGS:
+        if f.gate not in _READINGS:
             out.append(f)
             continue
         alt = closedform.estimate(model, q, _read_as(f, measured, pred), rot)
@@ -275,7 +275,7 @@ def judged(findings: list[Finding], model, q, measured, rot, cf, params) -> list
                                     f"{b.rms_position * 1000:.3g} mm / "
                                     f"{math.degrees(b.rms_rotation):.3g} deg RMS from the "
                                     f"measured poses, and reading them with "
-                                    f"{_READINGS[f.kind]} explains them no better ({f.message})"))
+                                    f"{_READINGS[f.gate]} explains them no better ({f.message})"))
     return out
 
 
