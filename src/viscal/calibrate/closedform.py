@@ -15,7 +15,9 @@ problem is OpenCV's:
   ``A_i^-1 H M_c Y_i``.
 
 Methods: TSAI, PARK, HORAUD, ANDREFF, DANIILIDIS (``calibrateHandEye``) and SHAH, LI
-(``calibrateRobotWorldHandEye``, which estimates both mounts at once). ``H`` and ``A`` come
+(``calibrateRobotWorldHandEye``, which estimates both mounts at once), and PAIRS, viscal's
+robust consensus over a linear number of motion pairs (:mod:`viscal.calibrate.pairs`: every
+view, bad views' pairs dropped). ``H`` and ``A`` come
 from the model's *nominal* kinematics, so joint offsets the model has wrong bias every
 closed-form answer -- which the full calibration then removes. The setup is
 ``model.meta['setup']`` when given, else inferred from which chain has moving joints; a
@@ -38,13 +40,14 @@ from viscal.kinematics.model import RobotModel
 
 HAND_EYE = ("TSAI", "PARK", "HORAUD", "ANDREFF", "DANIILIDIS")
 ROBOT_WORLD = ("SHAH", "LI")
-METHODS = HAND_EYE + ROBOT_WORLD
+CONSENSUS = "PAIRS"  # viscal.calibrate.pairs: a linear number of motion pairs, robust
+METHODS = (CONSENSUS,) + HAND_EYE + ROBOT_WORLD
 SETUPS = ("eye-in-hand", "eye-to-hand")
 ROTATION_WEIGHT = 0.1  # m per rad: how a rotation residual counts against a position one
 # OpenCV's solvers use every pair of views (their time grows with the square of the views:
 # ~0.2 s per method at 160 views); beyond this many views they see this many, evenly spread
 # over the set, and every view is used for the residuals that rank them
-MAX_SOLVE_VIEWS = 40
+MAX_SOLVE_VIEWS = 20
 
 
 @dataclass
@@ -144,15 +147,23 @@ def _solve(method: str, setup: str, h, a, y) -> tuple[np.ndarray, np.ndarray]:
         moving, fixed_end = h, a[0]
     else:
         moving, fixed_end = _inv(a), _inv(h[0])
-    if method in HAND_EYE:
-        r, t = cv2.calibrateHandEye(*_cv(moving), *_cv(y), method=getattr(cv2, f"CALIB_HAND_EYE_{method}"))
-        x = _hom(r, t)  # eye-in-hand: M_c; eye-to-hand: H M_c (the camera in the base)
+    if method in HAND_EYE or method == CONSENSUS:
+        keep = slice(None)
+        if method == CONSENSUS:
+            from viscal.calibrate import pairs
+            got = pairs.solve(moving, y)
+            if got is None:
+                raise ValueError("the motion pairs do not determine the rotation")
+            x, keep = got
+        else:
+            r, t = cv2.calibrateHandEye(*_cv(moving), *_cv(y), method=getattr(cv2, f"CALIB_HAND_EYE_{method}"))
+            x = _hom(r, t)  # eye-in-hand: M_c; eye-to-hand: H M_c (the camera in the base)
         if setup == "eye-in-hand":
             mc = x
-            mt = _inv(fixed_end) @ _mean(h @ mc @ y)  # A^-1 (the target in the base)
+            mt = _inv(fixed_end) @ _mean((h @ mc @ y)[keep])  # A^-1 (the target in the base)
         else:
             mc = fixed_end @ x
-            mt = _mean(moving @ x @ y)
+            mt = _mean((moving @ x @ y)[keep])
         return mc, mt
     if setup == "eye-in-hand":  # cTw = cTg gTb bTw: world = target, gripper = mount parent
         rb, tb, rg, tg = cv2.calibrateRobotWorldHandEye(*_cv(y), *_cv(_inv(h)), method=getattr(cv2, f"CALIB_ROBOT_WORLD_HAND_EYE_{method}"))
@@ -194,8 +205,9 @@ def estimate(model: RobotModel, q: np.ndarray, measured: np.ndarray, rotations: 
     sub = (np.arange(len(q)) if len(q) <= max_views else
            np.unique(np.linspace(0, len(q) - 1, max_views).round().astype(int)))
     for m in methods:
+        part = slice(None) if m == CONSENSUS else sub  # the pairs use every view
         try:
-            mc, mt = _solve(m, setup, h[sub], a[sub], y[sub])
+            mc, mt = _solve(m, setup, h[part], a[part], y[part])
         except Exception as exc:  # noqa: BLE001 -- OpenCV raises cv2.error on degenerate data
             failed[m] = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
             continue

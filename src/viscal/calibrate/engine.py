@@ -135,10 +135,11 @@ def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotatio
         if start is None and cf is not None:
             start = start_values(model, q, measured, rot, list(sel.free), cf)[0]
 
-    def run(d):
+    def run(d, warm=None):
+        x0 = start if warm is None else warm
         if mode == "complete" and opts.choose and opts.folds:
-            return choose.complete(model, d, sel, opts, plan, fit, start)
-        return fit(model, d, sel, opts, plan, mode, start=start)
+            return choose.complete(model, d, sel, opts, plan, fit, x0)
+        return fit(model, d, sel, opts, plan, mode, start=x0)
 
     from viscal.calibrate import weighting
     weights = opts.weights if opts.rotation_weight is None else "none"

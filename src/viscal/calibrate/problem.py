@@ -140,7 +140,23 @@ class Layout:
 
 
 def rotvec(r: np.ndarray) -> np.ndarray:
-    return Rotation.from_matrix(r).as_rotvec() if len(r) else np.zeros((0, 3))
+    """Rotation vectors (N, 3) rad of rotation matrices ``r`` (N, 3, 3): the log map,
+    ``theta / (2 sin theta) * vee(R - R^T)``, in numpy (residual rotations are near the
+    identity); rows within 1e-3 rad of half a turn, where that formula loses its axis, go
+    through scipy's quaternion route."""
+    r = np.asarray(r, dtype=float)
+    c = np.clip((np.trace(r, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    theta = np.arccos(c)
+    v = np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1)
+    s = np.sin(theta)
+    small = theta < 1e-4
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(small, 0.5 + theta ** 2 / 12.0, theta / (2.0 * np.where(small, 1.0, s)))
+    out = v * k[:, None]
+    far = theta > np.pi - 1e-3
+    if far.any():
+        out[far] = Rotation.from_matrix(r[far]).as_rotvec()
+    return out
 
 
 class Problem:

@@ -10,8 +10,9 @@ Candidates (``Options.weights``; :mod:`viscal.calibrate.noisemodel` defines them
 * ``none`` -- no measured covariance; rotations weighed against positions by the ratio of
   the first fit's robust residual spreads (viscal's behaviour before the floor existed).
 
-``auto`` (the default) fits each candidate that applies and keeps the one whose predicted
-held-out error is smallest. For pose measurements that error is the geometric mean of the
+``auto`` (the default) fits the first candidate that applies (``floor``), re-fits its
+solution lightly under each other one (same parameters and inliers, a few solves), keeps
+the one whose predicted held-out error is smallest and fits it fully. For pose measurements that error is the geometric mean of the
 held-out translation RMS and rotation RMS (a scale-free product: no metre-per-radian
 exchange rate is assumed), predicted by leave-one-out (up to 60 inliers, else 10 random
 folds) with one Gauss-Newton step per fold from the full fit, evaluated with the nonlinear
@@ -49,7 +50,9 @@ def candidates(data, weights: str) -> list[str]:
         return [weights]
     if data.rot is None:
         return ["covariance" if has_cov else "none"]
-    return ["covariance", "covariance+floor", "floor"] if has_cov else ["floor", "none"]
+    # without covariances the floor alone is the plain weighting (all samples alike, the
+    # rotation-to-translation ratio the data show), by maximum likelihood
+    return ["floor", "covariance+floor", "covariance"] if has_cov else ["floor"]
 
 
 def configured(data, weights: str):
@@ -102,27 +105,55 @@ def held_out(prob, x, seed: int = 0) -> dict | None:
     return out
 
 
+def _light(prob, x, d, name: str):
+    """Candidate ``name``'s fit from another candidate's solution (``prob``, ``x``): the
+    same parameters and inliers, a few Levenberg-Marquardt solves with ``d``'s weighting
+    (its floor re-estimated between them) -- enough to predict its held-out error."""
+    from viscal.calibrate.engine import _noise
+    from viscal.calibrate.problem import Problem, solve
+
+    noise = prob.noise
+    p = prob
+    for _ in range(3):
+        if name in ("floor", "covariance+floor"):
+            r_pos, r_rot = all_residuals(prob.model, prob.layout, x, d)
+            r = r_pos if r_rot is None else np.concatenate([r_pos, r_rot], axis=1)
+            update_floor(d, r, prob.mask, len(x))
+        p = Problem(prob.model, prob.layout, d, prob.mask, noise)
+        x = solve(p, x, "lm", "linear", None)
+        if noise is not None:
+            noise = _noise(p, x)
+            p = Problem(prob.model, prob.layout, d, prob.mask, noise)
+    return p, x
+
+
 def choose(data, weights: str, run, seed: int = 0):
-    """Fit with each candidate weighting (``run(data) -> CalibrationResult``, the result
-    carrying its final problem and free vector as ``_fit``) and return the result with the
-    smallest predicted held-out error; its ``noise_model`` says what was chosen, the floor,
-    and every candidate's prediction."""
+    """Fit with the first candidate weighting (``run(data, start) -> CalibrationResult``,
+    the result carrying its final problem and free vector as ``_fit``), predict every other
+    candidate's held-out error from a light re-fit of that solution (:func:`_light`), and
+    return the full fit of the one with the smallest prediction; its ``noise_model`` says
+    what was chosen, the floor, and every candidate's prediction."""
     names = candidates(data, weights)
-    results = []
-    for name in names:
-        d = configured(data, name) if (name != "covariance" or data.cov is not None) else data
-        res = run(d)
-        fit = getattr(res, "_fit", None)
-        pred = held_out(*fit, seed=seed) if (fit is not None and len(names) > 1) else None
-        results.append((name, res, d, pred))
-    scored = [t for t in results if t[3] is not None]
-    name, res, d, _ = min(scored, key=lambda t: t[3]["score"]) if scored else results[0]
+    first = configured(data, names[0])
+    res = run(first, None)
+    fit = getattr(res, "_fit", None)
+    if len(names) == 1 or fit is None or res.sessions:
+        pred = {}
+        chosen, d = names[0], first
+    else:
+        pred = {names[0]: held_out(*fit, seed=seed)}
+        for name in names[1:]:
+            d = configured(data, name)
+            pred[name] = held_out(*_light(*fit, d, name), seed=seed)
+        scored = {k: v for k, v in pred.items() if v is not None}
+        chosen = min(scored, key=lambda k: scored[k]["score"]) if scored else names[0]
+        d = first
+        if chosen != names[0]:
+            d = configured(data, chosen)
+            res = run(d, res.model.values)
     res.noise_model = {
-        "weights": name, "asked": weights,
+        "weights": chosen, "asked": weights,
         "floor": d.floor.as_dict() if d.floor is not None else None,
-        "candidates": {n: p for n, _, _, p in results if p is not None},
+        "candidates": {k: v for k, v in pred.items() if v is not None},
     }
-    for _, r, _, _ in results:
-        if r is not res and hasattr(r, "_fit"):
-            del r._fit
     return res  # still carrying its ``_fit`` (the caller's checks use it, then drop it)
