@@ -177,3 +177,51 @@ def test_cli_prints_weighting_floor_and_scale(eye_in_hand, tmp_path):
     d = json.loads(js.stdout)
     assert d["noise_model"]["weights"] == "floor" and d["noise_model"]["floor"]["translation_m"] > 0
     assert d["board_scale"]["scale"] == pytest.approx(1.0, abs=0.05)
+
+
+def test_wrong_board_size_is_not_blamed_on_units(eye_in_hand):
+    """Positions 1.8x too large (a board file declaring 1.8x the squares) used to be refused
+    with "lengths must be in metres (are they in feet?)" (judged at the nominal mounts); now
+    the closed-form start explains the data, the calibration runs, and the board-scale check
+    names the real cause."""
+    nominal, _, cs, sel = eye_in_hand
+    big = cs.subset(np.arange(len(cs)))
+    big.measured[:] *= 1.8
+    from viscal.calibrate.gates import GateError
+    try:
+        res, warnings = calibrate_checked(nominal, big, "custom", sel)
+    except GateError as exc:  # refused: then for the cause the data show
+        assert exc.gate == "scale" and "not the size its file declares" in str(exc)
+        assert "feet" not in str(exc) and "units" not in str(exc)
+        res, warnings = calibrate_checked(nominal, big, "custom", sel, force=True)
+        assert [w.gate for w in warnings] == ["scale"]
+    assert not [w for w in warnings if w.gate in ("units", "columns")]
+    b = res.board_scale
+    assert b["warning"] and abs(b["scale"] - 1.8) < 3 * b["sigma"] + 0.01, b
+
+
+@pytest.mark.parametrize("setup", ["eye-in-hand", "eye-to-hand"])
+def test_pairs_consensus_survives_flipped_views(setup):
+    """15 of 120 views with the target's orientation turned half a turn (a flipped
+    single-marker PnP): the PAIRS consensus drops their pairs and stays within 1 mm / 0.1
+    deg of the truth's camera mount, where OpenCV's all-pairs methods are pulled off."""
+    from scipy.spatial.transform import Rotation
+
+    from viscal.calibrate import closedform
+    from viscal.calibrate.mounts import difference, segment
+    s = SETUPS[setup]
+    nominal = panda(setup)
+    truth, _, cs = scenario(nominal, "camera", s["camera_joint"], s["target_joint"], n=120,
+                            seed=5, noise=(0.0005, 0.05 * DEG))
+    rot = Rotation.from_rotvec(cs.rotations())
+    bad = np.random.default_rng(2).choice(len(cs), 15, replace=False)
+    flip = Rotation.from_rotvec([np.pi, 0, 0])
+    rv = rot.as_rotvec()
+    rv[bad] = (rot[bad] * flip).as_rotvec()
+    cf = closedform.estimate(nominal, cs.joints, cs.measured, rv)
+    est = {e.method: e for e in cf.estimates}
+    want = segment(truth, "camera", cf.starts[0])
+    t, r = difference(est["PAIRS"].camera, want)
+    assert t < 1e-3 and r < np.radians(0.1), (t, np.degrees(r))
+    worst = min(difference(est[m].camera, want)[1] for m in closedform.HAND_EYE if m in est)
+    assert worst > 5 * r

@@ -5,8 +5,9 @@ A pose measured from a board whose squares are declared ``k`` times their real s
 same; PnP scales the whole pose), while its orientation is unchanged. The robot's own
 motion knows the metre, so the data determine ``k``: the measurement model
 ``P_meas = s P_true`` with ``u = log s`` as one extra parameter is fitted together with
-the calibration's free parameters, from the calibration's solution (a few Gauss-Newton
-steps of the augmented MAP problem, with the calibration's weights, inliers and priors),
+the calibration's free parameters, from the calibration's solution (Levenberg-Marquardt on
+the augmented MAP problem, with the calibration's weights, inliers and priors; its sigma
+with a noise floor re-estimated at the scaled fit),
 and its posterior standard deviation comes with it.
 
 The check never changes the calibration; it reports ``s`` (and, where the board file is
@@ -25,7 +26,6 @@ import numpy as np
 
 WARN_SIGMA = 3.0
 WARN_FRACTION = 0.01
-ITERATIONS = 8
 
 
 def _augmented(prob, x, u):
@@ -47,22 +47,49 @@ def _augmented(prob, x, u):
     return r, np.column_stack([j, c])
 
 
+def _solve(prob, xk, u):
+    """The augmented MAP problem solved for (x, u) from (``xk``, ``u``) by
+    Levenberg-Marquardt with its analytic Jacobian."""
+    from scipy.optimize import least_squares
+
+    cache = {}
+
+    def both(z):
+        key = z.tobytes()
+        if key not in cache:
+            cache.clear()
+            cache[key] = _augmented(prob, z[:-1], float(z[-1]))
+        return cache[key]
+
+    z0 = np.append(np.asarray(xk, dtype=float), u)
+    sol = least_squares(lambda z: both(z)[0], z0, jac=lambda z: both(z)[1], method="lm",
+                        x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    return sol.x[:-1], float(sol.x[-1])
+
+
+def _refloored(prob, x, u):
+    """``prob`` with its noise floor re-estimated at the scaled fit (a floor estimated
+    under a wrong scale holds the scale's misfit and would inflate sigma)."""
+    from viscal.calibrate.problem import Problem, all_residuals
+    from viscal.calibrate.weighting import update_floor
+
+    d = replace(prob.data)
+    scaled = replace(d, measured=d.measured * math.exp(-u))
+    r_pos, r_rot = all_residuals(prob.model, prob.layout, x, scaled)
+    update_floor(d, np.concatenate([r_pos, r_rot], axis=1), prob.mask, len(x) + 1)
+    return Problem(prob.model, prob.layout, d, prob.mask, prob.noise)
+
+
 def check(prob, x) -> dict | None:
     """The board scale ``s`` the data determine, with its standard deviation, for the
-    calibration ``x`` of problem ``prob`` (pose measurements only; None otherwise or when
-    the problem has no noise level)."""
+    calibration ``x`` of problem ``prob`` (pose measurements only; None otherwise). The
+    estimate uses the calibration's weights; with a floor weighting its sigma uses the floor
+    re-estimated at the scaled fit."""
     if prob.data.rot is None or not len(x):
         return None
-    u = 0.0
-    xk = np.asarray(x, dtype=float).copy()
-    for _ in range(ITERATIONS):
-        r, j = _augmented(prob, xk, u)
-        norms = np.linalg.norm(j, axis=0)
-        norms = np.where(norms > 0, norms, 1.0)
-        step = -np.linalg.lstsq(j / norms, r, rcond=1e-12)[0] / norms
-        xk, u = xk + step[:-1], u + float(step[-1])
-        if abs(step[-1]) < 1e-9:
-            break
+    xk, u = _solve(prob, np.asarray(x, dtype=float).copy(), 0.0)
+    if prob.data.weights in ("floor", "covariance+floor"):
+        prob = _refloored(prob, xk, u)  # sigma under the floor of the scaled fit
     r, j = _augmented(prob, xk, u)
     n_data = prob.n_data()
     dof = max(n_data - j.shape[1], 1)

@@ -211,7 +211,15 @@ def check_result(res, q: np.ndarray | None = None, width: int = 3) -> list[Findi
                                           "configurations)"))
     d = _inlier_distances(res)
     rms = float(np.sqrt(np.mean(d ** 2))) if d.size else float("nan")
-    if not rms <= RESIDUAL_LIMIT:
+    scale = getattr(res, "board_scale", None)
+    if not rms <= RESIDUAL_LIMIT and scale and scale["warning"]:
+        # the one reading that explains the data: the board is not its declared size
+        found.append(Finding("scale", f"RMS residual {rms * 100:.3g} cm after calibration, "
+                                      f"and the measured positions are {scale['scale']:.4g} "
+                                      f"± {scale['sigma']:.2g} times what the robot's motion "
+                                      "says: the board is not the size its file declares "
+                                      "(measure its squares and fix the board file)"))
+    elif not rms <= RESIDUAL_LIMIT:
         found.append(Finding("residual", f"RMS residual {rms * 100:.3g} cm after calibration "
                                          f"is beyond any plausible measurement noise (limit "
                                          f"{RESIDUAL_LIMIT * 100:g} cm): check the units "
