@@ -225,3 +225,12 @@ def test_pairs_consensus_survives_flipped_views(setup):
     assert t < 1e-3 and r < np.radians(0.1), (t, np.degrees(r))
     worst = min(difference(est[m].camera, want)[1] for m in closedform.HAND_EYE if m in est)
     assert worst > 5 * r
+
+
+def test_report_shows_weighting_and_floor(eye_in_hand, tmp_path):
+    from viscal.report.html import write_report
+    nominal, _, cs, sel = eye_in_hand
+    res = calibrate_set(nominal, cs, "custom", sel)
+    page = write_report(res, cs, tmp_path / "rep")
+    text = Path(page).read_text() if Path(page).is_file() else (tmp_path / "rep" / "index.html").read_text()
+    assert "Weighting and noise floor" in text and "noise floor" in text and "Board scale" in text

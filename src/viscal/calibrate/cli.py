@@ -115,7 +115,15 @@ def closed_form_check(res, data):
         ids = np.asarray(res.sample_ids, dtype=int)[np.asarray(res.inliers, bool)]
         q = data.joint_matrix(res.initial.joint_names)[ids]
         cf = closedform.estimate(res.initial, q, data.measured[ids], rv[ids])
-    return None if cf is None else closedform.cross_check(cf, res.model)
+    if cf is None:
+        return None
+    check = closedform.cross_check(cf, res.model)
+    if res.rotation:  # the calibration's own training residual, beside the methods'
+        d = np.asarray(res.distances_after)[np.asarray(res.inliers, bool)]
+        ang = np.asarray(res.rotation["angles_after"])[np.asarray(res.inliers, bool)]
+        check["calibrated"] = {"rms_position": float(np.sqrt(np.mean(d ** 2))),
+                               "rms_rotation": float(np.sqrt(np.mean(ang ** 2)))}
+    return check
 
 
 def _declared_square(paths, sets) -> float | None:

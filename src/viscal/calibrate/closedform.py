@@ -316,4 +316,14 @@ def cross_check_lines(check: dict) -> list[str]:
         for k, v in check["methods"].items()))
     for k, why in check.get("failed", {}).items():
         out.append(f"  {k} failed: {why}")
+    own = check.get("calibrated")
+    if own:
+        b = check["methods"][check["method"]]
+        out.append(f"  this calibration's training residual: {own['rms_position'] * 1000:.2f} mm / "
+                   f"{math.degrees(own['rms_rotation']):.3f} deg")
+        if b["rms_position"] < own["rms_position"] and b["rms_rotation"] < own["rms_rotation"]:
+            out.append(f"  note: the closed form ({check['method']}) fits the training poses better "
+                       "in both translation and rotation: the calibration's weighting or its "
+                       "priors pull it away from them (see 'weighting' above; --weights floor "
+                       "weighs every view alike)")
     return out

@@ -292,6 +292,14 @@ def build_report(res: CalibrationResult, cs, *, title: str | None = None,
                   parameter_tables(others)]
     if res.model.meta.get("urdf") or closed_form:
         parts.append(mounts_html(res, closed_form))
+    from viscal.report.summary import noise_model_lines
+    noise = noise_model_lines(res)
+    if noise:
+        parts += ["<h2>Weighting and noise floor</h2>",
+                  "<p class='meta'>How the samples were weighted, the noise floor estimated "
+                  "from the data (per axis), each weighting's predicted held-out RMS, and the "
+                  "board-scale check.</p>",
+                  "<pre>" + _e("\n".join(t.strip() for t in noise)) + "</pre>"]
     # identifiability
     obs = "".join(f"<tr><th>{k}</th><td>{ob[k]:.4g}</td></tr>" for k in
                   ("condition", "O1", "O2", "O3", "O4", "O5") if k in ob and np.isfinite(ob[k]))
