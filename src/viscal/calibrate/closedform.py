@@ -32,7 +32,6 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from viscal.calibrate.mounts import difference, mount_elements, segment
-from viscal.kinematics.chain import forward
 from viscal.kinematics.elements import FixedTransform, URDFJoint
 from viscal.kinematics.model import RobotModel
 
@@ -93,7 +92,7 @@ def _prefix(model: RobotModel, role: str, start: int, q: np.ndarray) -> np.ndarr
     """(N, 4, 4) poses of the frame before element ``start`` of the role's chain."""
     chain = model.head if role == "camera" else model.arm
     n_ops = sum(len(e.op_specs()) for e in model.chains[chain].elements[:start])
-    f = forward(list(model.ops(chain)[:n_ops]), model.values, q, keep=False)
+    f = model.frames(chain, q, n_ops=n_ops)  # from the chain's start (a pose-only flange)
     t = np.repeat(np.eye(4)[None], len(q), axis=0)
     t[:, :3, :3], t[:, :3, 3] = f.rot, f.pos
     return t

@@ -226,6 +226,19 @@ def _data_arrays(model, cs):
     return q, cs.measured[idx], 6 if pose else 3
 
 
+def _checked_model(model, cs, q, measured, selection):
+    """The model the data gates compare the data with: ``model``, or for a pose-only robot
+    (whose nominal mounts are the identity: it knows nothing of them yet) the closed-form
+    AX = XB start of its mounts, when there is one."""
+    rv = cs.rotations() if model.fixture.oriented else None
+    if not getattr(model, "pose_only", False) or rv is None:
+        return model
+    from viscal.calibrate.closedform import start_values
+    values = start_values(model, q, measured, rv[np.flatnonzero(cs.valid)],
+                          list(selection.free))[0]
+    return model if values is None else model.with_values(values)
+
+
 def calibrate_checked(model, cs, mode: str = "full", selection=None, options=None,
                       force: bool = False, note=lambda text: None, per_session=()):
     """:func:`~viscal.calibrate.engine.calibrate_set` with the sanity gates around it.
@@ -252,7 +265,8 @@ def calibrate_checked(model, cs, mode: str = "full", selection=None, options=Non
     n_sel = None if mode == "complete" else len(selection)
     from viscal.calibrate.evaluate import set_targets
     target = set_targets(model, cs, np.flatnonzero(cs.valid))  # names file, line and field
-    gate(check_data(model, q, measured, n_sel, width, target))
+    gate(check_data(_checked_model(model, cs, q, measured, selection), q, measured, n_sel,
+                    width, target))
     res = calibrate_set(model, cs, mode, selection, options, per_session=per_session)
     text = ""
     if (res.n_free and options.loss == "linear" and options.reject

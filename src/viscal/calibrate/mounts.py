@@ -23,7 +23,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from viscal.kinematics.chain import forward
-from viscal.kinematics.elements import URDFJoint
+from viscal.kinematics.elements import FlangePose, URDFJoint
 from viscal.kinematics.model import RobotModel
 
 ROLES = ("camera", "target")
@@ -108,7 +108,8 @@ def mount_elements(model: RobotModel, role: str) -> list[int]:
     ``role`` mount ('camera': the head chain, 'target': the arm chain)."""
     chain = model.head if role == "camera" else model.arm
     els = model.chains[chain].elements
-    last = max((k for k, e in enumerate(els) if getattr(e, "joint", None) is not None), default=-1)
+    last = max((k for k, e in enumerate(els)
+                if getattr(e, "joint", None) is not None or isinstance(e, FlangePose)), default=-1)
     return list(range(last + 1, len(els)))
 
 
@@ -185,6 +186,8 @@ def mounts(model: RobotModel, initial: RobotModel | None = None) -> dict[str, Mo
             parent = urdf.joints[chain[-1].name].find("child").get("link")
         elif start == 0:
             parent = model.meta.get("base_link", "base")
+        elif isinstance(chain[start - 1], FlangePose):
+            parent = chain[start - 1].frame  # a pose-only robot's flange frame
         else:
             parent = f"{chain[start - 1].name} (child frame)"
         names = [e.name for e in chain[start:]]

@@ -157,14 +157,19 @@ def check_ties(ties: list[Tie]) -> list[Tie]:
     return ties
 
 
-def expand_patterns(model: RobotModel, patterns: list[str]) -> list[str]:
-    """Parameter names matching group names or glob patterns, in model order."""
+def expand_patterns(model: RobotModel, patterns: list[str], freeing: bool = False) -> list[str]:
+    """Parameter names matching group names or glob patterns, in model order; ``freeing``:
+    a group the model cannot have (a pose-only robot's offsets) is refused with why."""
     chosen: set[str] = set()
     for pat in patterns:
         pat = pat.strip()
         if not pat:
             continue
         if pat in GROUPS:
+            from viscal.robots.poses import refusal
+            why = refusal(model, pat) if freeing else None
+            if why is not None:
+                raise CalibrationError(why)
             hits = [i.name for i in model.infos if i.group == pat]
         else:
             hits = fnmatch.filter(model.names, pat)
@@ -184,6 +189,8 @@ def select(model: RobotModel, mode: str, free: list[str] | None = None,
         raise CalibrationError(f"free parameters and ties are chosen by --mode {mode}; "
                                "give them with --mode custom")
     tie_list: list[Tie] = []
+    from viscal.robots.poses import check_mode
+    check_mode(model, mode)
     if mode == "daily":
         names = [i.name for i in model.infos if i.group == "offsets"]
     elif mode == "full":
@@ -209,7 +216,7 @@ def select(model: RobotModel, mode: str, free: list[str] | None = None,
     else:
         if not free:
             raise CalibrationError("custom mode needs the parameters to free (--free GROUP,PATTERN,...)")
-        names = expand_patterns(model, free)
+        names = expand_patterns(model, free, freeing=True)
         tie_list = check_ties([parse_tie(t, model) for t in (ties or [])])
     if fixed:
         drop = set(expand_patterns(model, fixed))

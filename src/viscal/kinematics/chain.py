@@ -117,7 +117,8 @@ def forward(ops: list[Op], params: np.ndarray, q: np.ndarray,
             keep: bool | list[int] = True) -> Frames:
     """Forward kinematics of a chain for configurations ``q`` (N, J).
 
-    Starts from the base frame (``rot0`` (3, 3) / ``pos0`` (3,), identity by default) and
+    Starts from the base frame (``rot0`` (3, 3) / ``pos0`` (3,), identity by default; or
+    one start frame per sample, ``rot0`` (N, 3, 3) / ``pos0`` (N, 3)) and
     applies every operation in order. With ``keep`` the axis and origin of every operation
     are recorded (needed for Jacobians); ``keep`` may instead list the (increasing) indices
     of the operations to record, in which case ``Frames.axis``/``origin`` hold only those.
@@ -146,9 +147,14 @@ def forward(ops: list[Op], params: np.ndarray, q: np.ndarray,
         sq = np.sin(qv)[:, None, None, :] * _SIGNS
     at_identity = rot0 is None and pos0 is None  # the frames are still the base's identity
     r_base = np.eye(3) if rot0 is None else np.asarray(rot0, dtype=float)
-    cols = np.repeat(r_base.T[:, :, None], n, axis=2)  # (column, row, N)
-    pos = (np.zeros((3, n)) if pos0 is None
-           else np.repeat(np.asarray(pos0, dtype=float)[:, None], n, axis=1))
+    if r_base.ndim == 3:  # a start frame per sample (a pose-only robot's flange)
+        cols = np.ascontiguousarray(r_base.transpose(2, 1, 0))
+    else:
+        cols = np.repeat(r_base.T[:, :, None], n, axis=2)  # (column, row, N)
+    p_base = None if pos0 is None else np.asarray(pos0, dtype=float)
+    pos = (np.zeros((3, n)) if p_base is None
+           else np.ascontiguousarray(p_base.T) if p_base.ndim == 2
+           else np.repeat(p_base[:, None], n, axis=1))
     if keep is True:
         keep = range(len(ops))
     kept = set(keep or ())

@@ -329,7 +329,80 @@ class StereoRig:
                 "rz": 0.1 * deg}
 
 
-Element = DHJoint | FixedTransform | URDFJoint
+POSE_FIELDS = ("x", "y", "z", "rx", "ry", "rz")
+
+
+@dataclass
+class FlangePose:
+    """The robot's reported flange (tool) pose in its base frame, read from each sample:
+    the arm of a pose-only robot (a controller's ``x y z rx ry rz``, ROS TF ``base ->
+    tool0``), with no joint angles and no kinematic parameters. Its six joint columns are
+    ``<name>.x, .y, .z`` (m) and ``<name>.rx, .ry, .rz`` (rad, a rotation vector); the
+    transform is ``T(x, y, z) exp([r]x)``. It must be the first element of its chain: the
+    chain then starts at the sample's flange frame (see
+    :meth:`viscal.kinematics.model.RobotModel.start_frames`). ``frame`` and ``base_frame``
+    name the two frames (for the mounts' parent frames and ROS transforms)."""
+
+    name: str = "flange"
+    frame: str = "tool0"
+    base_frame: str = "base_link"
+
+    # the range of each column: +-5 m for the position, +-pi for a rotation vector's
+    # components (a rotation vector's norm is at most pi)
+    LIMITS = ((-5.0, 5.0),) * 3 + ((-math.pi, math.pi),) * 3
+
+    @property
+    def joints(self) -> list[str]:
+        return [f"{self.name}.{f}" for f in POSE_FIELDS]
+
+    def fields(self) -> list[tuple[str, float, str]]:
+        return []
+
+    def op_specs(self) -> list[OpSpec]:
+        return []
+
+
+def pose_matrices(q6: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rotations (N, 3, 3), positions (N, 3)) of flange poses ``q6`` (N, 6): x, y, z (m)
+    and a rotation vector (rad), by Rodrigues' formula (exact at small angles)."""
+    q6 = np.asarray(q6, dtype=float)
+    w = q6[:, 3:6]
+    th = np.linalg.norm(w, axis=1)
+    small = th < 1e-4
+    th2 = th * th
+    safe = np.where(small, 1.0, th)
+    a = np.where(small, 1.0 - th2 / 6.0 + th2 * th2 / 120.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - th2 / 24.0 + th2 * th2 / 720.0, (1.0 - np.cos(safe)) / (safe * safe))
+    k = skew(w)
+    rot = np.eye(3) + a[:, None, None] * k + b[:, None, None] * (k @ k)
+    return rot, q6[:, :3].copy()
+
+
+def left_jacobians(w: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) left Jacobians of SO(3) at rotation vectors ``w`` (N, 3): the angular
+    velocity (base frame) of ``exp([w]x)`` per unit change of each component of ``w``,
+    ``I + (1 - cos t)/t^2 [w]x + (t - sin t)/t^3 [w]x^2`` (series below 1e-4 rad)."""
+    w = np.asarray(w, dtype=float)
+    th = np.linalg.norm(w, axis=1)
+    small = th < 1e-4
+    th2 = th * th
+    safe = np.where(small, 1.0, th)
+    b = np.where(small, 0.5 - th2 / 24.0 + th2 * th2 / 720.0, (1.0 - np.cos(safe)) / (safe * safe))
+    c = np.where(small, 1.0 / 6.0 - th2 / 120.0 + th2 * th2 / 5040.0,
+                 (safe - np.sin(safe)) / (safe ** 3))
+    k = skew(w)
+    return np.eye(3) + b[:, None, None] * k + c[:, None, None] * (k @ k)
+
+
+def skew(w: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) cross-product matrices of (N, 3) vectors."""
+    out = np.zeros((len(w), 3, 3))
+    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    return out
+
+
+Element = DHJoint | FixedTransform | URDFJoint | FlangePose
 
 
 @dataclass

@@ -35,7 +35,8 @@ import numpy as np
 from viscal.errors import ModelError
 from viscal.kinematics.chain import AXES, Op, forward, point_jacobian
 from viscal.kinematics.elements import (COMPLIANCE, ChainSpec, DHJoint, Fixture, FixedTransform,
-                                       StereoRig, Strain, Tie, URDFJoint)
+                                       FlangePose, StereoRig, Strain, Tie, URDFJoint,
+                                       left_jacobians, pose_matrices)
 from viscal.kinematics.gravity import Gravity
 from viscal.kinematics.plans import JacobianPlan, Memo, jacobian_plan
 
@@ -130,10 +131,22 @@ class RobotModel:
         limits: list[tuple[float, float]] = []
         compliance: list[tuple[int, int]] = []  # (parameter index, joint index)
         self._ops: dict[str, list[Op]] = {}
+        self._poses: dict[str, list[int]] = {}  # chain -> its flange pose's 6 joint indices
         self._chain_order = list(dict.fromkeys([*arms, self.head]))
         for cname in self._chain_order:
             ops: list[Op] = []
-            for el in self.chains[cname].elements:
+            for k_el, el in enumerate(self.chains[cname].elements):
+                if isinstance(el, FlangePose):
+                    if k_el != 0:
+                        raise ModelError(f"model {self.name!r}: flange pose {el.name!r} must be "
+                                         f"the first element of chain {cname!r}")
+                    for jn, lim in zip(el.joints, FlangePose.LIMITS):
+                        if jn in joints:
+                            raise ModelError(f"model {self.name!r}: joint {jn!r} appears twice")
+                        joints.append(jn)
+                        limits.append(lim)
+                    self._poses[cname] = list(range(len(joints) - 6, len(joints)))
+                    continue
                 is_dh = isinstance(el, DHJoint)
                 prefix = f"{cname}.{el.name}" if is_dh else el.name
                 jidx = None
@@ -246,8 +259,13 @@ class RobotModel:
 
     def joints_of(self, chain: str) -> list[str]:
         """The joint names of chain ``chain``, base to tip."""
-        return [el.joint for el in self.chains[chain].elements
-                if getattr(el, "joint", None) is not None]
+        out: list[str] = []
+        for el in self.chains[chain].elements:
+            if isinstance(el, FlangePose):
+                out += el.joints
+            elif getattr(el, "joint", None) is not None:
+                out.append(el.joint)
+        return out
 
     def target_index(self, labels) -> np.ndarray:
         """Target indices (N,) of per-sample target names (fixture names; None or '' = the
@@ -266,6 +284,36 @@ class RobotModel:
 
     def ops(self, chain: str) -> list[Op]:
         return self._ops[chain]
+
+    @property
+    def pose_only(self) -> bool:
+        """Does an arm or the head start at a flange pose read from the samples?"""
+        return bool(self._poses)
+
+    def start_frames(self, chain: str, q: np.ndarray):
+        """(rotations (N, 3, 3), positions (N, 3)) where chain ``chain``'s operations
+        start for configurations ``q`` (N, J): the sample's flange pose when the chain's
+        first element is a :class:`FlangePose`, else (None, None) -- the base frame."""
+        cols = self._poses.get(chain)
+        if cols is None:
+            return None, None
+        return pose_matrices(np.asarray(q, dtype=float)[:, cols])
+
+    def frames(self, chain: str, q: np.ndarray, params: np.ndarray | None = None,
+               n_ops: int | None = None, keep=False):
+        """Forward kinematics of the first ``n_ops`` operations (default all) of chain
+        ``chain`` from its start frame (:meth:`start_frames`) for configurations ``q``
+        (N, J), at ``params`` (default the model's values): the model's own and every
+        caller's one way to run a chain (a pose-only chain's ops alone miss its flange)."""
+        p = self.values if params is None else params
+        q = self.check_joints(q)
+        ops = self._ops[chain] if n_ops is None else list(self._ops[chain][:n_ops])
+        rot0, pos0 = self.start_frames(chain, q)
+        return forward(ops, p, q, rot0, pos0, keep=keep)
+
+    def _forward(self, ops, chain: str, p, q, keep):
+        rot0, pos0 = self.start_frames(chain, q)
+        return forward(ops, p, q, rot0, pos0, keep=keep)
 
     # ----- values ----------------------------------------------------------------------
     def value(self, name: str) -> float:
@@ -369,8 +417,8 @@ class RobotModel:
         """Frames of the arm and head chains: (arm Frames, head Frames)."""
         p = self.values if params is None else params
         q, _ = self._deflected(self.check_joints(q), p)
-        return (forward(self._ops[self.arm], p, q, keep=keep),
-                forward(self._ops[self.head], p, q, keep=keep))
+        return (self._forward(self._ops[self.arm], self.arm, p, q, keep),
+                self._forward(self._ops[self.head], self.head, p, q, keep))
 
     def hand_point_base(self, q: np.ndarray, params: np.ndarray | None = None,
                         target: np.ndarray | int | None = None) -> np.ndarray:
@@ -381,7 +429,7 @@ class RobotModel:
         out = np.empty((len(q), 3))
         for k in np.unique(t):
             idx = np.flatnonzero(t == k)
-            out[idx] = forward(self._all_target_ops[k], p, q[idx], keep=False).pos
+            out[idx] = self._forward(self._all_target_ops[k], self.arms[k], p, q[idx], False).pos
         return out
 
     def _targets_of(self, target, n: int) -> np.ndarray:
@@ -434,7 +482,7 @@ class RobotModel:
         n = q.shape[0]
         head_ops = self._ops[self.head]
         if not jacobian:
-            head = forward(head_ops, p, q, keep=False)
+            head = self._forward(head_ops, self.head, p, q, False)
             arm_pos, arm_rot = self._arm_frames(groups, p, q, n)
             y, _, rot_t = self._eye_point(arm_pos, head)
             if self._strain_index is not None:
@@ -446,9 +494,9 @@ class RobotModel:
         spec = self._jacobian_plan(wrt)
         ncol = len(spec.cols)
         head_plan = spec.chains[-1]
-        head = forward(head_ops, p, q, keep=head_plan.keep)
+        head = self._forward(head_ops, self.head, p, q, head_plan.keep)
         arm_plans = [spec.chains[k] for _, k in groups]
-        arms = [forward(self._all_target_ops[k], p, q[rows], keep=pl.keep)
+        arms = [self._forward(self._all_target_ops[k], self.arms[k], p, q[rows], pl.keep)
                 for (rows, k), pl in zip(groups, arm_plans)]
         if len(groups) == 1:
             arm_pos, arm_rot = arms[0].pos, arms[0].rot
@@ -484,6 +532,8 @@ class RobotModel:
                 jp[rows, :, c] += lever * j_ops[:, :, k]
                 if orientation:
                     jr[rows, :, c] += lever * w_ops[:, :, k]
+        if jq is not None and self._poses:
+            self._pose_joint_columns(jq, q, p_base, rot_t, groups)
         col_of = spec.col_of
         if self._strain_index is not None:
             y, jp, jq = self._strained(p, y, jp, jq, col_of)
@@ -491,6 +541,25 @@ class RobotModel:
             y, jp, jq = self._rigged(p, y, jp, jq, col_of)
         return Prediction(points=y, d_params=jp, d_joints=jq,
                           rotations=rot_t @ arm_rot if orientation else None, d_rot_params=jr)
+
+    def _pose_joint_columns(self, jq, q, p_base, rot_t, groups) -> None:
+        """The point's derivatives (eye frame) with respect to the flange-pose columns of
+        each chain that starts at one: ``e_k`` for the position (base frame), ``omega_k x
+        (p - t)`` for rotation-vector component k, ``omega_k`` the k-th column of the
+        left Jacobian of SO(3) at the sample's rotation vector -- exact, with no Euler
+        angles and so no gimbal lock; negated for the head (it moves the eye frame)."""
+        parts = [(rows, self.arms[k], 1.0) for rows, k in groups] + [(slice(None), self.head, -1.0)]
+        for rows, chain, sign in parts:
+            cols = self._poses.get(chain)
+            if cols is None:
+                continue
+            qs = q[rows][:, cols]
+            r_t = rot_t[rows]
+            lever = p_base[rows] - qs[:, :3]
+            omega = left_jacobians(qs[:, 3:6])  # (n, 3, 3), column k = omega_k
+            d_rot = np.cross(np.swapaxes(omega, 1, 2), lever[:, None, :])  # (n, 3 k, 3 xyz)
+            jq[rows, :, cols[0]:cols[0] + 3] += sign * r_t
+            jq[rows, :, cols[3]:cols[3] + 3] += sign * (r_t @ np.swapaxes(d_rot, 1, 2))
 
     def _jacobian_plan(self, wrt) -> JacobianPlan:
         """What a Jacobian with respect to ``wrt`` needs from each chain
@@ -507,11 +576,12 @@ class RobotModel:
     def _arm_frames(self, groups, p, q, n):
         """(positions (N, 3), rotations (N, 3, 3)) of each sample's target frame in the base."""
         if len(groups) == 1:
-            fr = forward(self._all_target_ops[groups[0][1]], p, q, keep=False)
+            k = groups[0][1]
+            fr = self._forward(self._all_target_ops[k], self.arms[k], p, q, False)
             return fr.pos, fr.rot
         pos, rot = np.empty((n, 3)), np.empty((n, 3, 3))
         for rows, k in groups:
-            fr = forward(self._all_target_ops[k], p, q[rows], keep=False)
+            fr = self._forward(self._all_target_ops[k], self.arms[k], p, q[rows], False)
             pos[rows], rot[rows] = fr.pos, fr.rot
         return pos, rot
 

@@ -69,6 +69,22 @@ def run_from_urdf(args) -> int:
     return 0
 
 
+def run_from_poses(args) -> int:
+    from viscal.robots import save_model
+    from viscal.robots.poses import model_from_poses
+    m = model_from_poses(args.setup, flange_frame=args.flange_frame, base_frame=args.base_frame,
+                         camera_frame=args.camera_frame, target_frame=args.target_frame,
+                         name=args.name, target_pose=not args.point_target,
+                         vision=not args.no_vision)
+    save_model(m, args.output)
+    print(f"{m.name}: joint columns {', '.join(m.joint_names)} (the flange pose "
+          f"{args.base_frame} -> {args.flange_frame}: m, rotation vector rad), "
+          f"{m.n_params} parameters -> {args.output}")
+    print(f"setup {m.meta['setup']}: " + "; ".join(
+        f"{role} mount {_mount_text(m, role)}" for role in ("camera", "target")))
+    return 0
+
+
 def _mount_text(model, role: str) -> str:
     """The elements whose parameters are group ``role`` (a mount), for a one-line summary."""
     els = list(dict.fromkeys(i.element for i in model.infos if i.group == role))
@@ -169,6 +185,26 @@ def register(sub) -> None:
                         "(angles beyond +-2 pi, infinite or empty limits) instead of refusing")
     u.add_argument("-o", "--output", required=True, help="model file (YAML)")
     u.set_defaults(func=run_from_urdf)
+    f = msub.add_parser("from-poses", help="a hand-eye model of a pose-only robot: the flange "
+                                           "pose each sample reports (no joint angles)")
+    f.add_argument("--setup", choices=("eye-in-hand", "eye-to-hand"), required=True,
+                   help="eye-in-hand: the camera on the flange, the target fixed; eye-to-hand: "
+                        "the camera fixed, the target on the flange")
+    f.add_argument("--flange-frame", default="tool0",
+                   help="the flange (tool) frame the poses give (default tool0)")
+    f.add_argument("--base-frame", default="base_link",
+                   help="the robot base frame the poses are in (default base_link)")
+    f.add_argument("--camera-frame", default="camera_optical_frame",
+                   help="the camera's optical frame (default camera_optical_frame)")
+    f.add_argument("--target-frame", default="target",
+                   help="the target's (board's) frame (default target)")
+    f.add_argument("--point-target", action="store_true",
+                   help="the target is a point (a ball's centre), not a measured pose")
+    f.add_argument("--no-vision", action="store_true",
+                   help="no measurement strain of the camera (group vision)")
+    f.add_argument("--name", help="model name")
+    f.add_argument("-o", "--output", required=True, help="model file (YAML)")
+    f.set_defaults(func=run_from_poses)
     c = msub.add_parser("convert", help="a URDF-joint model as standard DH, or a DH model as URDF")
     c.add_argument("model", help="built-in robot name or model file")
     c.add_argument("--to", choices=("dh", "urdf"), required=True)

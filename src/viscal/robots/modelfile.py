@@ -17,8 +17,8 @@ import yaml
 from viscal.errors import ModelError
 from viscal.fileio import atomic_write_text
 from viscal.yamlfile import YamlDoc, number_hint, parse_yaml, read_yaml
-from viscal.kinematics.elements import (ChainSpec, DHJoint, Fixture, FixedTransform, StereoRig,
-                                        Strain, Tie, URDFJoint)
+from viscal.kinematics.elements import (ChainSpec, DHJoint, Fixture, FixedTransform, FlangePose,
+                                        StereoRig, Strain, Tie, URDFJoint)
 from viscal.kinematics.gravity import STANDARD_GRAVITY, Body, Gravity
 from viscal.kinematics.model import RobotModel, Target
 
@@ -52,6 +52,8 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
                     d["compliance"] = el.compliance
                 if el.group:
                     d["group"] = el.group
+            elif isinstance(el, FlangePose):
+                d = {"pose": el.name, "frame": el.frame, "base_frame": el.base_frame}
             else:
                 d = {"fixed": el.name, "x": el.x, "y": el.y, "z": el.z,
                      "rx": el.rx, "ry": el.ry, "rz": el.rz}
@@ -207,6 +209,7 @@ _DH = {"dh", "convention", "theta", "d", "a", "alpha", "beta", "joint", "type", 
 _FIXED = {"fixed", "x", "y", "z", "rx", "ry", "rz"}
 _URDF = {"urdf", "type", "xyz", "rpy", "axis", "joint", "limits", "offset", "group",
          "dx", "dy", "dz", "drx", "dry", "drz", "compliance"}
+_POSE = {"pose", "frame", "base_frame"}
 _GRAVITY = {"g", "source", "bodies"}
 _BODY = {"mass", "com"}
 _FIXTURE = {"name", "x", "y", "z", "radius", "rx", "ry", "rz", "rpy0", "group"}
@@ -352,6 +355,8 @@ def _chain_length(el) -> float:
         return abs(el.d) + abs(el.a)
     if isinstance(el, URDFJoint):
         return math.hypot(*el.xyz) + math.hypot(el.dx, el.dy, el.dz)
+    if isinstance(el, FlangePose):
+        return 0.0  # read from the samples
     return math.hypot(el.x, el.y, el.z)
 
 
@@ -397,12 +402,20 @@ def _model_of(doc: _Located) -> RobotModel:
         for i, item in enumerate(items):
             w = ("chains", cname, i)
             if not isinstance(item, dict):
-                raise doc.error(w, "an element is a mapping with 'dh', 'fixed' or 'urdf'")
-            kinds = [k for k in ("dh", "fixed", "urdf") if k in item]
+                raise doc.error(w, "an element is a mapping with 'dh', 'fixed', 'urdf' or 'pose'")
+            kinds = [k for k in ("dh", "fixed", "urdf", "pose") if k in item]
             if len(kinds) != 1:
                 raise doc.error(w, "an element needs exactly one of the keys 'dh', 'fixed', "
-                                   f"'urdf' (has {kinds or 'none'})")
-            if kinds[0] == "dh":
+                                   f"'urdf', 'pose' (has {kinds or 'none'})")
+            if kinds[0] == "pose":
+                doc.only(w, _POSE)
+                if i != 0:
+                    raise doc.error(w, "a flange pose ('pose') must be the first element of "
+                                       "its chain (the chain starts at the sample's flange)")
+                elements.append(FlangePose(doc.get(w, "pose", str),
+                                           frame=doc.get(w, "frame", str, "tool0"),
+                                           base_frame=doc.get(w, "base_frame", str, "base_link")))
+            elif kinds[0] == "dh":
                 elements.append(_dh_element(doc, w, item))
             elif kinds[0] == "fixed":
                 elements.append(_fixed_element(doc, w))
