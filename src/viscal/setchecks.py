@@ -21,6 +21,7 @@ SCHEMA_VERSION = "1"
 UNITS = "m, rad"
 FIXED_COLUMNS = ("x", "y", "z", "valid", "reason", "stamp", "source")
 MAX_ANGLE = 2 * math.pi + 0.01  # rad; anything larger is taken to be degrees
+FLANGE_LENGTHS = ("flange.x", "flange.y", "flange.z")  # pose-only joint columns in m
 MAX_LENGTH = 20.0  # m; a fixture centre further from the eye is taken to be millimetres
 
 _WRITER_KEYS = (SCHEMA_KEY, "units", "quality")  # metadata that viscal derives itself
@@ -112,7 +113,14 @@ def _check_values(cs: CalibrationSet, lines=None, offset: int = 0) -> None:
         i, j = np.argwhere(bad)[0]
         fail(i, names[j], f"value {float(block[i, j])!r} in a valid sample; valid samples "
                           f"need finite values")
-    bad = np.isfinite(cs.joints) & (np.abs(cs.joints) > MAX_ANGLE)
+    # a pose-only robot's flange position columns are lengths (docs/poses.md)
+    length = np.array([n in FLANGE_LENGTHS for n in cs.joint_names], dtype=bool)
+    bad = np.isfinite(cs.joints) & (np.abs(cs.joints) > MAX_LENGTH) & length
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        fail(i, names[j], f"flange position {float(cs.joints[i, j])!r} looks like millimetres; "
+                          f"viscal files are in metres")
+    bad = np.isfinite(cs.joints) & (np.abs(cs.joints) > MAX_ANGLE) & ~length
     if bad.any():
         i, j = np.argwhere(bad)[0]
         fail(i, names[j], f"angle {float(cs.joints[i, j])!r} looks like degrees; "

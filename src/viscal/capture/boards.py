@@ -35,6 +35,7 @@ import numpy as np
 from viscal.covariance import columns, to_quality
 from viscal.errors import DataError
 from viscal.kinematics.model import RobotModel
+from viscal.setchecks import FLANGE_LENGTHS, MAX_ANGLE, MAX_LENGTH
 from viscal.setwriter import SetWriter
 from viscal.vision.camera import PinholeCamera
 from viscal.vision.targets import BoardGeometry, BoardPose, make_target
@@ -114,9 +115,15 @@ def read_image_table(path: str | Path, joint_names: list[str]) -> list[dict]:
                 v = float(cells[col[n]])
             except ValueError:
                 v = math.nan
-            if not math.isfinite(v) or abs(v) > 100:
-                raise DataError(f"joint value {cells[col[n]]!r} is not a finite angle in rad",
+            if not math.isfinite(v):
+                raise DataError(f"joint value {cells[col[n]]!r} is not a finite number",
                                 path=str(path), line=line, column=n)
+            if n in FLANGE_LENGTHS and abs(v) > MAX_LENGTH:
+                raise DataError(f"flange position {cells[col[n]]!r} looks like millimetres "
+                                "(pose columns are in m)", path=str(path), line=line, column=n)
+            if n not in FLANGE_LENGTHS and abs(v) > MAX_ANGLE:
+                raise DataError(f"joint value {cells[col[n]]!r} looks like degrees (joint and "
+                                "pose angles are in rad)", path=str(path), line=line, column=n)
             q.append(v)
         stamp = math.nan
         if "stamp" in col and cells[col["stamp"]]:

@@ -229,10 +229,13 @@ def run_import_csv(args) -> int:
     from viscal.robots import load_robot
     model = load_robot(args.robot)
     cs = import_csv(args.foreign, model, parse_mapping(args.map), robot=args.robot,
-                    orientation=args.orientation, session=args.session)
+                    orientation=args.orientation, session=args.session,
+                    flange_orientation=args.flange_orientation)
     write_set(args.output, cs)
     pose = (f" with target orientations (read as {cs.meta['imported-orientation']})"
             if cs.rotations() is not None else "")
+    if "imported-flange" in cs.meta:
+        pose += f", flange poses read as {cs.meta['imported-flange']}"
     labels = "" if cs.sessions is None else f", {_sessions_text(cs.sessions)}"
     print(f"{len(cs)} samples{pose}{labels} -> {args.output}")
     return 0
@@ -374,6 +377,12 @@ def register(sub) -> None:
                         "roll-pitch-yaw (rad), qx, qy, qz, qw (a quaternion), or none (position "
                         "only); default: from the columns (qx..qw: quaternion, rx..rz: rotation "
                         "vector, neither: none; both: refused)")
+    i.add_argument("--flange-orientation", choices=("rotvec", "rpy", "quaternion", "matrix"),
+                   help="a pose-only model's flange pose (base -> flange): flange.x, .y, .z (m) "
+                        "with flange.rx, .ry, .rz as a rotation vector or roll-pitch-yaw "
+                        "(R = Rz(yaw) Ry(pitch) Rx(roll), rad), or flange.qx .. .qw (scalar "
+                        "last), or flange.m00 .. flange.m23 (the 4x4 row-major); default: from "
+                        "the columns (rx..rz: rotation vector)")
     i.add_argument("-o", "--output", required=True, help="calibration set (CSV)")
     i.set_defaults(func=run_import_csv)
 

@@ -58,7 +58,8 @@ def parse_mapping(text: str | None) -> dict[str, str]:
 
 def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | None = None,
                robot: str | None = None, orientation: str | None = None,
-               session: str | None = None) -> CalibrationSet:
+               session: str | None = None,
+               flange_orientation: str | None = None) -> CalibrationSet:
     """The foreign table at ``path`` as a calibration set for ``model``.
 
     ``orientation`` says what the foreign orientation columns hold: ``rotvec`` (rx, ry, rz:
@@ -67,7 +68,9 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
     ``none`` (position only, orientation columns ignored), or ``None``: from the columns
     (see the module doc); the set always stores rotation vectors. ``session``
     labels every row (e.g. the day the table was recorded); ``mapping["session"]`` takes
-    each row's label from a foreign column instead."""
+    each row's label from a foreign column instead. For a pose-only model the flange
+    pose is read as ``flange_orientation`` says (:mod:`viscal.capture.flangecsv`)."""
+    from viscal.capture import flangecsv
     if orientation is not None and orientation not in ORIENTATIONS:
         raise DataError(f"orientation must be one of {', '.join(ORIENTATIONS)}, not "
                         f"{orientation!r}")
@@ -98,13 +101,28 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
             raise DataError("duplicate column name", path=path, line=lines[0], column=h)
     where = {h: k for k, h in enumerate(header)}
     mapping = dict(mapping or {})
+    pose_only = getattr(model, "pose_only", False)
+    own = flangecsv.ALL if pose_only else model.joint_names
     unknown = [k for k in mapping
-               if k not in (*model.joint_names, "x", "y", "z", *POSE, *QUAT, SESSION_COLUMN)]
+               if k not in (*own, "x", "y", "z", *POSE, *QUAT, SESSION_COLUMN)]
     if unknown:
-        raise DataError(f"--map names {unknown}, which are neither joints of {model.name!r} "
-                        "nor x, y, z, rx, ry, rz, qx, qy, qz, qw, session", path=path)
+        raise DataError(f"--map names {unknown}, which are neither "
+                        + ("flange columns (flange.x .. flange.rz, flange.qx .. flange.qw, "
+                           "flange.m00 .. flange.m33)" if pose_only else f"joints of {model.name!r}")
+                        + " nor x, y, z, rx, ry, rz, qx, qy, qz, qw, session", path=path)
+    if flange_orientation is not None and not pose_only:
+        raise DataError(f"--flange-orientation is for pose-only models (viscal model from-poses); "
+                        f"{model.name!r} has joint angles", path=path)
     kind = _orientation(orientation, mapping, where, path, lines[0])
-    wanted = [*model.joint_names, "x", "y", "z"]
+    joint_cols = list(model.joint_names)
+    flange_kind = None
+    if pose_only:
+        present = {k for k in flangecsv.ALL if mapping.get(k, k) in where}
+        flange_kind = flangecsv.infer(flange_orientation, present, path, lines[0])
+        joint_cols = list(flangecsv.columns(flange_kind))
+        if flange_kind == "matrix" and present & set(flangecsv.LAST_ROW):
+            joint_cols += list(flangecsv.LAST_ROW)
+    wanted = [*joint_cols, "x", "y", "z"]
     rot_cols = QUAT if kind == "quaternion" else POSE if kind in ("rotvec", "rpy") else ()
     wanted += list(rot_cols)
     missing = [(name, mapping.get(name, name)) for name in wanted
@@ -115,6 +133,8 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
         shown = ", ".join(f"{src!r}" + (f" (for {name})" if src != name else "")
                           for name, src in missing)
         why = f" ({kind} orientation)" if rot_cols and any(n in rot_cols for n, _ in missing) else ""
+        if flange_kind is not None and any(n in joint_cols for n, _ in missing):
+            why += f" (flange pose as {flange_kind}; --flange-orientation rotvec|rpy|quaternion|matrix)"
         raise DataError(f"missing column{'s' if len(missing) > 1 else ''} {shown}{why} (map "
                         "with --map NAME=COLUMN)", path=path, line=lines[0],
                         column=missing[0][1])
@@ -146,7 +166,13 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
             i = int(np.flatnonzero(bad)[0])
             raise DataError(f"value {column[i].strip()!r} is not finite", path=path,
                             line=lines[i + 1], column=header[cols[name]])
-    nj = len(model.joint_names)
+    nj = len(joint_cols)
+    joints = data[:, :nj]
+    if flange_kind is not None:
+        n_pose = len(flangecsv.columns(flange_kind))
+        joints = flangecsv.flange_poses(
+            flange_kind, data[:, :n_pose], [header[cols[k]] for k in joint_cols[:n_pose]], path,
+            lines[1:], data[:, n_pose:nj] if nj > n_pose else None)
     quality = None
     if kind == "quaternion":
         rot = _quaternion_rotvecs(data[:, nj + 3:nj + 7], [header[cols[k]] for k in QUAT],
@@ -169,10 +195,11 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
         sessions = _labels(table, header, where, mapping[SESSION_COLUMN], path, lines)
     try:
         return CalibrationSet.from_arrays(
-            model.joint_names, data[:, :nj], data[:, nj:nj + 3], quality=quality,
+            model.joint_names, joints, data[:, nj:nj + 3], quality=quality,
             source=[f"{Path(path).name}:{lines[i + 1]}" for i in range(len(data))],
             meta={"robot": robot or model.name, "imported-from": Path(path).name,
-                  **({"imported-orientation": kind} if rot_cols else {})},
+                  **({"imported-orientation": kind} if rot_cols else {}),
+                  **({"imported-flange": flange_kind} if flange_kind else {})},
             sessions=sessions)
     except DataError as exc:
         raise DataError(exc.detail, path=path, column=exc.column) from None
