@@ -138,6 +138,15 @@ def _urdf(model: RobotModel):
         return None
 
 
+MISSING_URDF = "cannot read the model's URDF {path}: frames named after joints"
+
+
+def _missing_urdf(model: RobotModel, urdf) -> str | None:
+    """The note of a model whose ``meta.urdf`` names a file that cannot be read."""
+    path = model.meta.get("urdf")
+    return MISSING_URDF.format(path=path) if path and urdf is None else None
+
+
 def _only_end(urdf, joint: str, end: str) -> bool:
     """Does the child link of ``joint`` carry nothing but the path to ``end`` and what is
     below ``end``?"""
@@ -191,7 +200,7 @@ def mounts(model: RobotModel, initial: RobotModel | None = None) -> dict[str, Mo
         else:
             parent = f"{chain[start - 1].name} (child frame)"
         names = [e.name for e in chain[start:]]
-        notes = []
+        notes = [n for n in (_missing_urdf(model, urdf),) if n]
         if role == "camera":
             child = model.meta.get("camera_link", f"{model.head} eye")
         else:
@@ -291,5 +300,10 @@ def write_tf(path: str, model: RobotModel, initial: RobotModel | None = None) ->
     from viscal.errors import ViscalError
     from viscal.fileio import atomic_write_text
     ms = mounts(model, initial)
+    lost = _missing_urdf(model, _urdf(model))
+    if lost:  # the frame names would be joints' names, not TF frames: never a launch file
+        from viscal.errors import ModelError
+        raise ModelError(f"--tf-yaml: {lost} (the URDF moved? a model file's urdf is relative "
+                         "to its own folder)")
     atomic_write_text(path, tf_text(ms, model.name), ViscalError)
     return ms

@@ -25,8 +25,14 @@ from viscal.kinematics.model import RobotModel, Target
 SCHEMA = 1
 
 
-def model_to_dict(model: RobotModel) -> dict[str, Any]:
-    """The model as plain data, in file layout."""
+# keys of ``meta`` that are paths of other files: written relative to the model file's
+# folder and read back against it (docs/model-file.md, *Paths*)
+PATH_KEYS = ("urdf",)
+
+
+def model_to_dict(model: RobotModel, folder: str | Path | None = None) -> dict[str, Any]:
+    """The model as plain data, in file layout; with ``folder`` (where the file goes) the
+    paths in ``meta`` are written relative to it."""
     chains = {}
     for cname, spec in model.chains.items():
         items = []
@@ -100,14 +106,38 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
         out["priors"] = dict(model.priors)
     if model.meta:
         out["meta"] = dict(model.meta)
+        if folder is not None:
+            for key in PATH_KEYS:
+                if isinstance(out["meta"].get(key), str):
+                    out["meta"][key] = _relative(out["meta"][key], folder)
     return out
+
+
+def _relative(path: str, folder: str | Path) -> str:
+    """``path`` (absolute, or relative to the working directory) relative to ``folder``
+    (forward slashes); absolute when it is on another drive."""
+    import os
+    try:
+        return Path(os.path.relpath(Path(path).resolve(), Path(folder).resolve())).as_posix()
+    except ValueError:
+        return str(Path(path).resolve())
+
+
+def _resolved(model: RobotModel, folder: Path) -> RobotModel:
+    """``model`` with the relative paths in its ``meta`` resolved against ``folder`` (the
+    model file's): the model means the same file from every working directory."""
+    for key in PATH_KEYS:
+        val = model.meta.get(key)
+        if isinstance(val, str) and val and not Path(val).is_absolute():
+            model.meta[key] = str((folder / val).resolve())
+    return model
 
 
 def save_model(model: RobotModel, path: str | Path) -> None:
     """Write ``model`` to a YAML file atomically, after reading the text back with
     :func:`load_model`'s checks: viscal never writes a model file it would refuse."""
     text = _checked_text(model, str(path), "refusing to write a model file viscal would not "
-                                            "read back")
+                                            "read back", folder=Path(path).parent)
     atomic_write_text(path, text, ModelError)
 
 
@@ -123,8 +153,9 @@ def check_model(model: RobotModel, source: str, why: str = "the model would not 
     _checked_text(model, source, why)
 
 
-def _checked_text(model: RobotModel, where: str, why: str) -> str:
-    text = yaml.safe_dump(model_to_dict(model), sort_keys=False, default_flow_style=None, width=100)
+def _checked_text(model: RobotModel, where: str, why: str, folder=None) -> str:
+    text = yaml.safe_dump(model_to_dict(model, folder), sort_keys=False,
+                          default_flow_style=None, width=100)
     try:
         _model_of(_Located(where, text=text))
     except ModelError as exc:
@@ -374,7 +405,7 @@ def load_model(path: str | Path) -> RobotModel:
     Every field that changes the kinematics is required (docs/model-file.md lists the few
     with a documented default); a length sum of a chain above :data:`MAX_CHAIN_LENGTH`
     is refused as centimetres or decimetres."""
-    return _model_of(_Located(str(path)))
+    return _resolved(_model_of(_Located(str(path))), Path(path).parent)
 
 
 def _model_of(doc: _Located) -> RobotModel:

@@ -290,7 +290,7 @@ def model_from_urdf(path: str | Path, camera_link: str, target_link: str | list[
                       group="target" if mounts["target"] is None else "geometry")
     if target_pose:
         fixture.rx = fixture.ry = fixture.rz = 0.0
-    meta = {"urdf": str(path), "base_link": ancestor, "camera_link": camera_link,
+    meta = {"urdf": str(Path(path).resolve()), "base_link": ancestor, "camera_link": camera_link,
             "target_link": target_link, "setup": setup}
     meta.update({f"{role}_joint": j for role, j in mounts.items() if j is not None})
     model = RobotModel(

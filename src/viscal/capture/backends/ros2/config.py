@@ -154,8 +154,8 @@ def _model(doc, robot):
     if not isinstance(robot, str) or not robot:
         raise doc.error(("robot",), "names the viscal model: a built-in robot or a model file")
     spec = robot
-    beside = Path(doc.path).parent / robot
-    if not Path(robot).exists() and beside.exists():
+    beside = Path(doc.path).parent / robot  # a model file: beside the robot file
+    if beside.exists():
         spec = str(beside)
     try:
         return spec, load_robot(spec)
