@@ -2,7 +2,8 @@
 
 The parameter selection (``--mode``, ``--free``, ``--fixed``, ``--tie``, ``--params``) and
 the held-out samples (``--test``, ``--holdout``) are read by the same code as
-``viscal calibrate``'s (:mod:`viscal.calibrate.cli`)."""
+``viscal calibrate``'s (:mod:`viscal.calibrate.cli`), and the calibration goes through the
+same sanity gates (:func:`viscal.calibrate.gates.calibrate_checked`; ``--force``)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,10 @@ from __future__ import annotations
 def run_report(args) -> int:
     from viscal.calibrate.cli import (_test_stats, closed_form_check, selection_from_args,
                                       split_from_args)
-    from viscal.calibrate.engine import Options, calibrate_set
+    import sys
+
+    from viscal.calibrate.engine import Options
+    from viscal.calibrate.gates import calibrate_checked
     from viscal.dataset import read_set
     from viscal.report.html import write_report
     from viscal.robots import load_robot_and_initial
@@ -19,7 +23,16 @@ def run_report(args) -> int:
     cs = read_set(args.data, model.joint_names)
     cs, test = split_from_args(model, cs, args)
     sel = selection_from_args(model, args)
-    res = calibrate_set(model, cs, args.mode, sel, options=Options(loss=args.loss, seed=args.seed))
+
+    def say(kind, text):
+        print(f"viscal report: {kind}: {text}", file=sys.stderr)
+
+    # the same sanity gates as viscal calibrate (exit 2, nothing written; --force goes on)
+    res, warnings = calibrate_checked(model, cs, args.mode, sel,
+                                      Options(loss=args.loss, seed=args.seed), force=args.force,
+                                      note=lambda text: say("note", text))
+    for w in warnings:
+        say("warning", f"{w.message} (--force: calibrated anyway)")
     tb = ta = None
     if test is not None:
         tb, ta = _test_stats(model, res, test)
@@ -50,5 +63,8 @@ def register(sub) -> None:
     p.add_argument("--holdout", type=float, help="fraction of samples held out for testing")
     p.add_argument("--seed", type=int, default=0, help="seed of the holdout split")
     p.add_argument("--loss", choices=LOSSES, default="linear")
+    p.add_argument("--force", action="store_true",
+                   help="report even when a sanity gate refuses the data or the result (as "
+                        "viscal calibrate --force); the failures become warnings")
     p.add_argument("-o", "--output", required=True, help="report folder (created if missing)")
     p.set_defaults(func=run_report)

@@ -551,13 +551,13 @@ class Session(targets.MeasuredTarget):
     def calibrate(self, mode: str = "daily") -> dict:
         """A calibration on the valid samples, starting from the previous calibration;
         its result becomes the updated calibration (green)."""
-        from viscal.calibrate.engine import calibrate_set
+        from viscal.calibrate.gates import calibrate_checked
         from viscal.report.summary import result_dict
 
         with self.lock:
             self._no_job()
             cs = self.read()
-        res = calibrate_set(self.previous, cs, mode)
+        res, _ = calibrate_checked(self.previous, cs, mode)  # the CLI's gates: GateError
         self.updated = res.model
         self.last_result = (res, cs)
         self.updated_note = f"updated = {mode} calibration on {int(cs.valid.sum())} samples"
