@@ -169,6 +169,10 @@ def run_calibrate(args) -> int:
     per_session = tuple(_csv_list(args.per_session))
     ignore = _csv_list(args.ignore_column)
     sets = [read_set(path, model.joint_names, ignore) for path in args.data]
+    from viscal.calibrate.orientations import use_orientations
+    model = use_orientations(model, sets, args.data,
+                             lambda text: print(f"viscal calibrate: note: {text}", file=sys.stderr),
+                             args.position_only)
     from viscal.calibrate.inputs import check_set_targets
     for cs in sets:  # before they are joined: a bad target name's own file and line
         check_set_targets(model, cs, cs.valid.nonzero()[0])
@@ -251,6 +255,9 @@ def run_evaluate(args) -> int:
         print(error_line(f"{model.name} on {args.data}", st))
         if "rotation" in st:
             print(rotation_line("  rotation error", st["rotation"]))
+        elif cs.rotations() is not None:
+            print(f"(the set's target orientations are not evaluated: the target of "
+                  f"{model.name!r} is a point)")
         if (~cs.valid).any():
             print(f"({int((~cs.valid).sum())} invalid samples not evaluated)")
     return 0
@@ -303,6 +310,10 @@ def register(sub) -> None:
     p.add_argument("--tf-yaml", metavar="FILE",
                    help="write the calibrated camera and target mounts as static transforms "
                         "(static_transform_publisher arguments, a ROS 2 launch snippet) here")
+    p.add_argument("--position-only", action="store_true",
+                   help="a set's target orientations (rx, ry, rz) are not used with a model "
+                        "whose target is a point (by default the target gets an orientation "
+                        "and they are used; either way a line says so)")
     p.add_argument("--force", action="store_true",
                    help="calibrate even when a sanity gate refuses the data or the result "
                         "(units, swapped columns, repeated configurations, condition number, "

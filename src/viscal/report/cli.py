@@ -21,6 +21,10 @@ def run_report(args) -> int:
 
     model = load_robot_and_initial(args.robot, args.initial)
     cs = read_set(args.data, model.joint_names)
+    from viscal.calibrate.orientations import use_orientations
+    model = use_orientations(model, [cs], [args.data],
+                             lambda text: print(f"viscal report: note: {text}", file=sys.stderr),
+                             args.position_only)
     cs, test = split_from_args(model, cs, args)
     sel = selection_from_args(model, args)
 
@@ -63,6 +67,8 @@ def register(sub) -> None:
     p.add_argument("--holdout", type=float, help="fraction of samples held out for testing")
     p.add_argument("--seed", type=int, default=0, help="seed of the holdout split")
     p.add_argument("--loss", choices=LOSSES, default="linear")
+    p.add_argument("--position-only", action="store_true",
+                   help="as viscal calibrate --position-only")
     p.add_argument("--force", action="store_true",
                    help="report even when a sanity gate refuses the data or the result (as "
                         "viscal calibrate --force); the failures become warnings")
