@@ -216,3 +216,50 @@ def test_cli_recovers_simulated_mounts_within_3_sigma(tmp_path, setup):
     rep = run("report", tmp_path / "set.csv", "--robot", tmp_path / "m.yaml", "--mode", "custom",
               "--free", "camera,target", "-o", tmp_path / "rep")
     assert rep.returncode == 0, rep.stderr
+
+
+# ----- rendered images through ingest-images -----------------------------------------------------
+
+def test_ingest_images_takes_a_poses_table(tmp_path):
+    """Flange poses + rendered ChArUco images -> ``ingest-images`` with a poses table (the
+    flange columns as a joints table's) -> ``calibrate``: the camera mount within 1 mm /
+    0.2 deg of the truth, the board mount within 2 mm / 0.3 deg."""
+    import cv2
+
+    from viscal.sim.board import BoardRenderer
+    from viscal.vision.camera import PinholeCamera, save_camera
+    from viscal.vision.targets import load_board
+
+    (tmp_path / "board.yaml").write_text("kind: charuco\nrows: 5\ncols: 7\nsquare: 0.04\n"
+                                         "marker: 0.03\ndictionary: DICT_4X4_50\n")
+    cam = PinholeCamera(640, 480, 500.0, 500.0, 319.5, 239.5)
+    save_camera(tmp_path / "cam.yaml", cam)
+    board = load_board(tmp_path / "board.yaml")
+    rot = Rotation.from_euler("xyz", [0, 0, 20], degrees=True).as_matrix()  # face up
+    mc = hom(Rotation.from_euler("xyz", [0, 0, 90], degrees=True).as_matrix(), [0.04, 0.0, 0.06])
+    mt = hom(rot, [0.55, 0.05, 0.01])
+    cs, _ = simulate("eye-in-hand", mc, mt, 14, sigma_position=0.0, sigma_rotation=0.0, seed=5)
+    rng = np.random.default_rng(0)
+    renderer = BoardRenderer(board, cam, supersample=2)
+    q = cs.joint_matrix(model_from_poses("eye-in-hand").joint_names)
+    rows = ["image," + ",".join(f"flange.{k}" for k in ("x", "y", "z", "rx", "ry", "rz"))]
+    for k in range(len(cs)):
+        img = renderer.render(cs.measured[k], Rotation.from_rotvec(cs.rotations()[k]).as_matrix(), rng)
+        assert cv2.imwrite(str(tmp_path / f"view{k:02d}.png"), img)
+        rows.append(f"view{k:02d}.png," + ",".join(repr(float(v)) for v in q[k]))
+    (tmp_path / "poses.csv").write_text("\n".join(rows) + "\n")
+    assert run("model", "from-poses", "--setup", "eye-in-hand", "-o", tmp_path / "m.yaml").returncode == 0
+    r = run("ingest-images", tmp_path / "poses.csv", "--robot", tmp_path / "m.yaml", "--board",
+            tmp_path / "board.yaml", "--camera", tmp_path / "cam.yaml", "-o", tmp_path / "set.csv")
+    assert r.returncode == 0, r.stderr
+    got = read_set(tmp_path / "set.csv")
+    assert got.valid.sum() >= 12, got.reason
+    r = run("calibrate", tmp_path / "set.csv", "--robot", tmp_path / "m.yaml", "--mode", "custom",
+            "--free", "camera,target", "--no-record", "--json", "-o", tmp_path / "cal.yaml")
+    assert r.returncode == 0, r.stderr
+    ms = json.loads(r.stdout)["mounts"]
+    for role, truth, tol in (("camera", mc, (1e-3, 0.2)), ("target", mt, (2e-3, 0.3))):
+        m = hom(Rotation.from_quat(ms[role]["quaternion"]).as_matrix(), ms[role]["xyz"])
+        d = np.linalg.norm(m[:3, 3] - truth[:3, 3])
+        a = np.degrees(Rotation.from_matrix(m[:3, :3].T @ truth[:3, :3]).magnitude())
+        assert d < tol[0] and a < tol[1], (role, d, a)

@@ -54,7 +54,8 @@ def simulate(setup: str, camera_mount: np.ndarray, target_mount: np.ndarray, n: 
     """A pose-only set of ``n`` samples (joint columns ``flange.x`` .. ``flange.rz``) and
     the true flange poses (N, 4, 4). ``camera_mount``: flange -> camera (eye-in-hand) or
     base -> camera (eye-to-hand); ``target_mount``: base -> target (eye-in-hand) or
-    flange -> target (eye-to-hand), 4x4."""
+    flange -> target (eye-to-hand), 4x4. The views aim at the target frame's origin from
+    its +z side (a board of :mod:`viscal.vision.targets.geometry` faces +z)."""
     rng = np.random.default_rng(seed)
     if setup == "eye-in-hand":
         board = target_mount[:3, 3]
@@ -76,12 +77,12 @@ def simulate(setup: str, camera_mount: np.ndarray, target_mount: np.ndarray, n: 
         az = rng.uniform(-math.pi, math.pi, n)
         dist = rng.uniform(0.5, 0.9, n)
         ray = np.column_stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)])
-        centre = eye + dist[:, None] * (ray @ view.T)
         # the board faces the camera: its z towards the camera within ~35 deg
-        back = _look(centre, np.repeat(eye[None], n, axis=0), rng.uniform(-math.pi, math.pi, n))
+        mid = eye + dist[:, None] * (ray @ view.T)
+        back = _look(mid, np.repeat(eye[None], n, axis=0), rng.uniform(-math.pi, math.pi, n))
         wobble = Rotation.from_rotvec(rng.normal(0, 15 * DEG, (n, 3)) * [1, 1, 0]).as_matrix()
         face = back @ wobble
-        board = hom(face, centre)
+        board = hom(face, mid)
         flange = board @ inv(target_mount)
         truth = inv(camera_mount)[None] @ board
     else:
