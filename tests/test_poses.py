@@ -263,3 +263,9 @@ def test_ingest_images_takes_a_poses_table(tmp_path):
         d = np.linalg.norm(m[:3, 3] - truth[:3, 3])
         a = np.degrees(Rotation.from_matrix(m[:3, :3].T @ truth[:3, :3]).magnitude())
         assert d < tol[0] and a < tol[1], (role, d, a)
+
+
+def test_a_pose_only_model_is_not_converted_to_dh():
+    from viscal.robots.convert import dh_from_urdf
+    with pytest.raises(ModelError, match="pose-only: its arm is the flange pose"):
+        dh_from_urdf(model_from_poses("eye-to-hand"))

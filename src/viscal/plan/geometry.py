@@ -80,7 +80,8 @@ def chain_frames_of(model: RobotModel, q: np.ndarray, chain: str, params: np.nda
     with the joints deflected by compliance as the model's prediction sees them."""
     p = model.values if params is None else params
     q, _ = model._deflected(model.check_joints(q), p)
-    return forward(model.ops(chain), p, q, keep=keep)
+    rot0, pos0 = model.start_frames(chain, q)  # a pose-only chain starts at the flange
+    return forward(model.ops(chain), p, q, rot0, pos0, keep=keep)
 
 
 def chain_points(model: RobotModel, q: np.ndarray, chain: str, params: np.ndarray | None = None):

@@ -31,9 +31,14 @@ def run_show(args) -> int:
     print(group_summary(m))
     print(f"  fixture radius {m.fixture.radius * 100:.2f} cm")
     print()
-    print("Joints (limits in deg): " + ", ".join(
-        f"{n} [{lo * 57.29577951308232:.0f}, {hi * 57.29577951308232:.0f}]"
-        for n, (lo, hi) in zip(m.joint_names, m.joint_limits)))
+    if m.pose_only:
+        print("Joint columns (the flange pose each sample reports): " + ", ".join(
+            f"{n} ({'m' if n.rsplit('.', 1)[-1] in ('x', 'y', 'z') else 'rad, rotation vector'})"
+            for n in m.joint_names))
+    else:
+        print("Joints (limits in deg): " + ", ".join(
+            f"{n} [{lo * 57.29577951308232:.0f}, {hi * 57.29577951308232:.0f}]"
+            for n, (lo, hi) in zip(m.joint_names, m.joint_limits)))
     if m.ties:
         print("Designed ties: " + ", ".join(f"{t.follower} = {t.factor:g} * {t.leader}" for t in m.ties))
     return 0

@@ -115,6 +115,9 @@ def _dh_chain(name: str, model: RobotModel, chain: str) -> list:
 def dh_from_urdf(model: RobotModel, name: str | None = None) -> RobotModel:
     """The standard-DH model with the same kinematics as ``model`` (URDF joints; joint
     compliance, which DH rows cannot carry, must be zero and is dropped)."""
+    if model.pose_only:
+        raise ModelError(f"model {model.name!r} is pose-only: its arm is the flange pose each "
+                         "sample reports, which has no joints to write as DH rows")
     bent = [i.name for i, v in zip(model.infos, model.values) if i.group == "compliance" and v != 0]
     if bent:
         raise ModelError(f"model {model.name!r}: DH rows cannot carry joint compliance "
