@@ -269,3 +269,10 @@ def test_a_pose_only_model_is_not_converted_to_dh():
     from viscal.robots.convert import dh_from_urdf
     with pytest.raises(ModelError, match="pose-only: its arm is the flange pose"):
         dh_from_urdf(model_from_poses("eye-to-hand"))
+
+
+def test_to_urdf_points_a_pose_only_model_at_tf_yaml(tmp_path):
+    save_model(model_from_poses("eye-in-hand"), tmp_path / "m.yaml")
+    r = run("model", "to-urdf", tmp_path / "m.yaml", "-o", tmp_path / "out.urdf")
+    assert r.returncode == 2 and "pose-only model has no URDF" in r.stderr
+    assert "--tf-yaml" in r.stderr and not (tmp_path / "out.urdf").exists()

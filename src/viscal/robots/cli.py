@@ -106,6 +106,10 @@ def run_to_urdf(args) -> int:
     source = args.urdf or m.meta.get("urdf")
     if not source:
         from viscal.errors import ModelError
+        if m.pose_only:
+            raise ModelError("a pose-only model has no URDF to write into: its mounts go to ROS "
+                             "as static transforms (viscal calibrate --tf-yaml FILE)",
+                             path=args.model)
         raise ModelError("the model does not name its URDF: give --urdf", path=args.model)
     edited = export_urdf(m, source, args.output, offsets=args.offsets)
     print(f"{len(edited)} joints calibrated ({', '.join(edited) or 'none'}) -> {args.output}")
