@@ -276,3 +276,15 @@ def test_to_urdf_points_a_pose_only_model_at_tf_yaml(tmp_path):
     r = run("model", "to-urdf", tmp_path / "m.yaml", "-o", tmp_path / "out.urdf")
     assert r.returncode == 2 and "pose-only model has no URDF" in r.stderr
     assert "--tf-yaml" in r.stderr and not (tmp_path / "out.urdf").exists()
+
+
+@pytest.mark.parametrize("setup", SETUPS)
+def test_random_configurations_of_a_pose_only_model_see_its_target(setup):
+    """What the history's effect-at-the-hand and the planners draw: flange poses from which
+    the model's own camera sees its target (uniform ones within +-5 m almost never do)."""
+    from viscal.sim.truth import sample_configurations
+    model = with_mounts(model_from_poses(setup), *truth_mounts(setup))
+    q = sample_configurations(model, 30, np.random.default_rng(0))
+    assert q.shape == (30, 6)
+    y = model.predict(q).points
+    assert (y[:, 2] > 0.3).all() and (np.hypot(y[:, 0], y[:, 1]) < 0.8 * y[:, 2]).all()

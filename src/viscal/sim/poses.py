@@ -97,3 +97,19 @@ def simulate(setup: str, camera_mount: np.ndarray, target_mount: np.ndarray, n: 
                                                           "rz": rv[:, 2]},
                                     meta={"robot": robot, "simulated": f"pose-only {setup}"})
     return cs, flange
+
+
+def views(model, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` flange poses (n, 6) of a pose-only ``model`` (``viscal model from-poses``) from
+    which its camera sees its target, drawn as :func:`simulate` draws them at the model's
+    own mounts: the configurations a pose-only robot calibrates in (for the history's
+    effect at the hand and the planners' random draws, where uniform flange poses within
+    +-5 m almost never see the target)."""
+    q0 = np.zeros((1, len(model.joint_names)))
+    head = model.frames(model.head, q0)
+    mc = hom(head.rot[0], head.pos[0])  # at the identity flange: the camera in its parent
+    pred = model.predict(q0, orientation=True)
+    mt = mc @ hom(pred.rotations[0], pred.points[0])
+    setup = model.meta.get("setup", "eye-in-hand")
+    cs, _ = simulate(setup, mc, mt, n, 0.0, 0.0, seed=int(rng.integers(2 ** 31)))
+    return cs.joint_matrix(model.joint_names)

@@ -99,6 +99,9 @@ def sample_configurations(model: RobotModel, n: int, rng: np.random.Generator,
                           max_draws: int = 2_000_000, target: int = 0) -> np.ndarray:
     """``n`` configurations (n, J) rad within joint limits (less ``margin`` rad) for which
     ``model`` puts the fixture (of target ``target``, for several arms) in view."""
+    if getattr(model, "pose_only", False) and target == 0:
+        from viscal.sim.poses import views  # flange poses in view, not uniform ones
+        return views(model, n, rng)
     view = view or View()
     lo = model.joint_limits[:, 0] + margin
     hi = model.joint_limits[:, 1] - margin
