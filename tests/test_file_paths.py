@@ -86,10 +86,10 @@ def test_a_model_whose_urdf_moved_refuses_tf_yaml(franka, tmp_path):
     shutil.copy(franka / "franka" / "model.yaml", tmp_path / "model.yaml")  # robot.urdf not beside
     shutil.copy(franka / "franka" / "set.csv", tmp_path / "set.csv")
     r = run("calibrate", "set.csv", "--robot", "model.yaml", "--mode", "custom", "--free",
-            "camera,target", "--no-record", "--tf-yaml", "tf.yaml", cwd=tmp_path)
+            "camera,target", "--no-record", "--tf-yaml", "tf.yaml", "-o", "cal.yaml", cwd=tmp_path)
     assert r.returncode == 2
     assert "cannot read the model's URDF" in r.stderr and "relative to its own folder" in r.stderr
-    assert not (tmp_path / "tf.yaml").exists()
+    assert not (tmp_path / "tf.yaml").exists() and not (tmp_path / "cal.yaml").exists()
 
 
 def test_a_ros2_robot_file_finds_its_model_beside_it(tmp_path, monkeypatch):

@@ -195,11 +195,11 @@ def run_calibrate(args) -> int:
     check = closed_form_check(res, data)
     from viscal.report.targets import target_errors
     by_target = target_errors(res, data, test)  # several arms: each target's errors
-    if args.output:
-        save_model(res.model, args.output)
-    if args.tf_yaml:
+    if args.tf_yaml:  # first: it refuses a model whose frames it cannot name, before -o
         from viscal.calibrate.mounts import write_tf
         write_tf(args.tf_yaml, res.model, res.initial)
+    if args.output:
+        save_model(res.model, args.output)
     if args.report:
         write_report(res, data, args.report, data_path=data_path,
                      test=None if test is None else (tb, ta), test_set=test, closed_form=check)
