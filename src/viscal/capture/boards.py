@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from viscal.corners import CornerWriter, default_name
 from viscal.covariance import columns, to_quality
 from viscal.errors import DataError
 from viscal.kinematics.model import RobotModel
@@ -78,6 +79,18 @@ def _row(pose: BoardPose) -> tuple[np.ndarray | None, dict, str]:
         return pose.position, q, ""
     q = {k: math.nan for k in QUALITY}
     return None, q, f"{pose.reason}: {pose.detail}"
+
+
+def _corner_writer(out: str, camera: PinholeCamera) -> CornerWriter:
+    """The set ``out``'s corner sidecar (:mod:`viscal.corners`), beside it."""
+    return CornerWriter(Path(out).parent / default_name(out), camera, replace=True)
+
+
+def _append_corners(writer: CornerWriter, sample: int, pose: BoardPose | None) -> None:
+    """A valid detection's corners, as set row ``sample``, into the sidecar (written
+    before the set's row, so a set row never lacks its corners)."""
+    if pose is not None and pose.valid:
+        writer.append(sample, pose.ids, pose.image_points, pose.object_points)
 
 
 def read_image_table(path: str | Path, joint_names: list[str]) -> list[dict]:
@@ -144,11 +157,13 @@ def detect_images(table: str | Path, model: RobotModel, board: BoardGeometry,
     poses = [target.detect(read_image(r["image"], camera), path=str(r["image"])) for r in rows]
     if out is not None:
         writer = SetWriter(out, model.joint_names, {"robot": model.name, "capture": "images",
-                                                     "board": Path(board.path).name or board.kind},
+                                                     "board": Path(board.path).name or board.kind,
+                                                     "corners": default_name(out)},
                            quality_names=QUALITY)
-        with writer:
+        with writer, _corner_writer(out, camera) as corners:
             for r, p in zip(rows, poses):
                 y, q, reason = _row(p)
+                _append_corners(corners, len(writer), p)
                 writer.append(r["joints"], y, valid=p.valid, reason=reason, stamp=r["stamp"],
                               source=f"image {r['image'].name}", quality=q)
     return poses
@@ -214,10 +229,11 @@ def board_poses_from_bag(path: str, model: RobotModel, board: BoardGeometry, out
     periods = still_periods(st, q, still_speed, settle)
     start = utc_session_label()
     writer = SetWriter(out, names, {"robot": model.name, "capture": "bag", "bag": Path(path).name,
-                                    "board": Path(board.path).name or board.kind},
+                                    "board": Path(board.path).name or board.kind,
+                                    "corners": default_name(out)},
                        quality_names=QUALITY, session=session, default_session=start)
     skipped, poses, n_valid = [], [], 0
-    with writer:
+    with writer, _corner_writer(out, camera) as corners:
         for t0, t1, idx in periods:
             qk = np.median(q[idx], axis=0)
             cand = [(s, m) for s, m in frames if t0 + settle <= s <= t1]
@@ -231,6 +247,7 @@ def board_poses_from_bag(path: str, model: RobotModel, board: BoardGeometry, out
             stamp, msg = cand[0]
             pose = target.detect(image_from_msg(msg, path), path=f"{path} {topic} @ {stamp:.3f}")
             y, qual, reason = _row(pose)
+            _append_corners(corners, len(writer), pose)
             writer.append(qk, y, valid=pose.valid, reason=reason, stamp=stamp,
                           source=f"bag {Path(path).name} {topic} @ {stamp:.3f}", quality=qual)
             poses.append(pose)
