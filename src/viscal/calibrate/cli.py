@@ -71,7 +71,9 @@ def selection_from_args(model, args):
     ``--params`` (shared by ``calibrate`` and ``report``)."""
     from viscal.calibrate.selection import read_selection_file, select
 
-    free, fixed = _csv_list(args.free), _csv_list(getattr(args, "fixed", None))
+    from viscal.calibrate.cornercli import split_free
+    free = split_free(_csv_list(args.free))[0]  # the camera's intrinsics: the corner stage's
+    fixed = _csv_list(getattr(args, "fixed", None))
     ties = list(getattr(args, "tie", None) or [])
     if getattr(args, "params", None):
         spec = read_selection_file(args.params)
@@ -185,6 +187,8 @@ def run_calibrate(args) -> int:
                    reject_k=args.reject_k, seed=args.seed, priors=not args.no_priors,
                    prior_files=tuple(args.priors or ()), folds=args.folds)
     res = _gated(model, data, args, sel, opts, per_session, sets)
+    from viscal.calibrate import cornercli
+    res, corner_report = cornercli.run(args, res, data, sel, opts, len(args.data))
     tb = ta = None
     if test is not None:
         tb, ta = _test_stats(model, res, test)
@@ -206,6 +210,8 @@ def run_calibrate(args) -> int:
         out["output"] = args.output
         out["tf_yaml"] = args.tf_yaml
         out["history"] = recorded
+        if corner_report is not None:
+            out["residual"] = corner_report.as_dict()
         json.dump(out, sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
@@ -213,6 +219,8 @@ def run_calibrate(args) -> int:
                  "full": "D-H PARAMETERS AFTER FULL CALIBRATION"}.get(
             args.mode, f"PARAMETERS AFTER {args.mode.upper()} CALIBRATION")
         print(result_text(res, title, tb, ta, closed_form=check, by_target=by_target))
+        if corner_report is not None:
+            print("\n" + "\n".join(corner_report.lines()))
         if args.output:
             print(f"\nCalibrated model written to {args.output}")
         if args.tf_yaml:
@@ -311,6 +319,8 @@ def register(sub) -> None:
                    help="write an HTML report (report.html + PNG figures) into this folder")
     from viscal.history.recorder import add_options as add_history_options
     add_history_options(p)
+    from viscal.calibrate.cornercli import add_options as add_corner_options
+    add_corner_options(p)
     p.set_defaults(func=run_calibrate)
 
     e = sub.add_parser("evaluate", help="distance errors of a model on a calibration set")

@@ -34,7 +34,7 @@ FORMAT_KEY = "viscal_camera"
 FORMAT_VERSION = 1
 _DIST_MODELS = ("plumb_bob", "rational_polynomial", "none")
 _OUR_KEYS = (FORMAT_KEY, "name", "width", "height", "fx", "fy", "cx", "cy", "distortion_model",
-             "distortion", "baseline")
+             "distortion", "baseline", "sigma")  # sigma: intrinsics' prior sd (calibrate.cornercli)
 
 
 @dataclass(frozen=True, eq=False)

@@ -138,13 +138,13 @@ class CornerResidual:
         if not jacobian:
             return r, None
         rb = np.einsum("mij,mj->mi", er[v], self.board)  # exp([w]) R b
-        # dP/dx_f = exp([w]) (w_f x R b) + dt_f = -exp([w]) [R b]x w_f + dt_f
-        rb0 = np.einsum("mij,mj->mi", rot[v], self.board) if nuisance is not None else rb
         jac = {"intrinsics": d_i}
         if d_rot is not None:
-            dp = -np.einsum("mij,mjk,mkf->mif", er[v] if nuisance is not None else
-                            np.broadcast_to(np.eye(3), (len(v), 3, 3)), skew(rb0), d_rot[v])
-            dp = dp + d_pos[v]
+            # dP/dx_f = exp([w]) (w_f x R b) + dt_f = -exp([w]) [R b]x w_f + dt_f
+            rb0 = np.einsum("mij,mj->mi", rot[v], self.board)
+            e = np.broadcast_to(np.eye(3), (len(v), 3, 3)) if nuisance is None else \
+                so3_exp(nuisance[:, 3:])[v]
+            dp = -np.einsum("mij,mjk,mkf->mif", e, skew(rb0), d_rot[v]) + d_pos[v]
             jac["model"] = d_p @ dp
         jl = np.broadcast_to(np.eye(3), (len(v), 3, 3)) if nuisance is None else \
             left_jacobian(nuisance[:, 3:])[v]
