@@ -304,3 +304,37 @@ def test_nuisance_poses_matter_with_robot_joint_errors():
         assert 1e-3 < fit.sigma_t < 2e-2
         assert errs["nuisance"][0] < 1.2 * errs["pose"][0], errs
         assert errs["nuisance"][1] < 1.2 * errs["pose"][1], errs
+
+
+def test_schur_elimination_agrees_with_the_dense_solve():
+    """The nuisance poses eliminated per view (Schur) give the dense LM's solution and its
+    posterior: the same covariance as inverting the whole J^T J."""
+    from scipy.spatial.transform import Rotation
+
+    from viscal.calibrate.cornerfit import CornerProblem, fit_corners, intrinsic_sigmas, \
+        intrinsics_vector
+    from viscal.calibrate.cornerset import _layout, pose_floor
+    from viscal.calibrate.engine import Options, calibrate
+    from viscal.calibrate.selection import select
+
+    nominal, truth, q, poses, res = _projected_set(5, math.radians(0.1), n=10)
+    sel = select(nominal, "custom", ["camera", "target"])
+    opts = Options(folds=0)
+    pr = calibrate(nominal, q, poses[:, :3], "custom", sel, opts, rotations=poses[:, 3:])
+    model, lay, x = _layout(pr, sel, opts)
+    floor = pose_floor(model, pr.model.values, q, Rotation.from_rotvec(poses[:, 3:]).as_matrix(),
+                       poses[:, :3])
+    fits = {s: fit_corners(model, lay, x, q, res, CAM, sigma_n=floor, solver=s, free_intr=True)
+            for s in ("schur", "dense")}
+    a, b = fits["schur"], fits["dense"]
+    assert np.allclose(a.x, b.x, atol=1e-7) and np.allclose(a.nuisance, b.nuisance, atol=1e-8)
+    assert abs(a.sigma_px / b.sigma_px - 1) < 1e-6
+    prob = CornerProblem(model, lay, q, res, intrinsics_vector(CAM), intrinsic_sigmas(CAM),
+                         a.intr_free, a.sigma_px, np.repeat([a.sigma_t, a.sigma_r], 3))
+    z = prob.start(a.x, a.nuisance, a.intr)
+    j = prob.evaluate(z)[1].toarray()
+    full = np.linalg.inv(j.T @ j)
+    cov, var, _ = prob.posterior(z)
+    g = prob.nf + prob.ni
+    assert np.allclose(cov, full[:g, :g], rtol=1e-6, atol=1e-14)
+    assert np.allclose(var, np.diag(full)[g:].reshape(-1, 6), rtol=1e-6, atol=1e-16)

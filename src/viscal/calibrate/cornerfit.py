@@ -149,8 +149,10 @@ class CornerProblem:
         sm = lay.matrices[0][mv]
         return pred.rotations, pred.points, pred.d_rot_params @ sm, pred.d_params @ sm
 
-    def evaluate(self, z: np.ndarray, jacobian: bool = True):
-        """Whitened residuals (R,) and, with ``jacobian``, the CSR Jacobian (R, U)."""
+    def parts(self, z: np.ndarray, jacobian: bool = True):
+        """Whitened residuals (R,) and, with ``jacobian``, the corner rows' blocks: ``jg``
+        (M, 2, G) on ``[x, free intrinsics]`` and ``jn`` (M, 2, 6) on each corner's own
+        view's nuisance (the prior rows' Jacobians are diagonal: :meth:`evaluate`)."""
         x, intr, nu = self.split(z)
         rot, pos, drot, dpos = self.poses(x, jacobian)
         r, jac = self.res.evaluate(rot, pos, intr, nu, drot, dpos, jacobian=jacobian)
@@ -164,12 +166,22 @@ class CornerProblem:
         if not np.isfinite(out).all():
             out = np.where(np.isfinite(out), out, 1e6)  # a corner behind the camera
         if not jacobian:
+            return out, None, None
+        m = self.n_corner_rows // 2
+        jm = jac.get("model", np.zeros((m, 2, 0)))
+        jg = np.nan_to_num(np.concatenate([jm, jac["intrinsics"][:, :, self.intr_free]],
+                                          axis=2) / self.sigma_px)
+        return out, jg, np.nan_to_num(jac["nuisance"] / self.sigma_px)
+
+    def evaluate(self, z: np.ndarray, jacobian: bool = True):
+        """Whitened residuals (R,) and, with ``jacobian``, the CSR Jacobian (R, U)."""
+        out, jg, jn = self.parts(z, jacobian)
+        if not jacobian:
             return out, None
+        lay, pu = self.layout, self.prior_use
         m2 = self.n_corner_rows
-        jm = jac.get("model", np.zeros((m2 // 2, 2, 0)))
-        blocks = np.concatenate([jm, jac["intrinsics"][:, :, self.intr_free],
-                                 jac["nuisance"]], axis=2).reshape(m2, -1) / self.sigma_px
-        vals = [np.nan_to_num(blocks).ravel()]
+        blocks = np.concatenate([jg, jn], axis=2).reshape(m2, -1)
+        vals = [blocks.ravel()]
         rows, cols = [self._rows_c], [self._cols_c]
         g = self.nf + self.ni
         k = m2
@@ -190,6 +202,72 @@ class CornerProblem:
                              shape=(len(out), self.n_unknown))
         return out, jmat
 
+    def _normal(self, z: np.ndarray):
+        """The normal equations ``J^T J``, ``J^T r`` in blocks: ``hgg`` (G, G), ``hgn``
+        (N, G, 6), ``hnn`` (N, 6, 6), ``bg`` (G,), ``bn`` (N, 6); and the residuals."""
+        r, jg, jn = self.parts(z, True)
+        v, nv, g = self.res.view, self.nv, self.nf + self.ni
+        m2 = self.n_corner_rows
+        rc = r[:m2].reshape(-1, 2)
+        hgg = np.einsum("mag,mah->gh", jg, jg)
+        hgn = np.zeros((nv, g, 6))
+        np.add.at(hgn, v, np.einsum("mag,mak->mgk", jg, jn))
+        hnn = np.zeros((nv, 6, 6))
+        np.add.at(hnn, v, np.einsum("mak,mal->mkl", jn, jn))
+        hnn += np.eye(6) / self.sigma_n ** 2
+        bg = np.einsum("mag,ma->g", jg, rc)
+        bn = np.zeros((nv, 6))
+        np.add.at(bn, v, np.einsum("mak,ma->mk", jn, rc))
+        bn += r[m2:m2 + 6 * nv].reshape(nv, 6) / self.sigma_n
+        pu, k = self.prior_use, m2 + 6 * nv
+        w = 1.0 / self.layout.sigma[pu]
+        hgg[pu, pu] += w ** 2
+        bg[pu] += w * r[k:k + len(pu)]
+        k += len(pu)
+        wi = 1.0 / self.intr_sigma[self.intr_free]
+        idx = self.nf + np.arange(self.ni)
+        hgg[idx, idx] += wi ** 2
+        bg[idx] += wi * r[k:k + self.ni]
+        return r, hgg, hgn, hnn, bg, bn
+
+    def _schur(self, z0: np.ndarray, max_iter: int = 200) -> np.ndarray:
+        """Levenberg-Marquardt with the nuisance poses eliminated per view (Schur
+        complement): each iteration solves one (G, G) system and N (6, 6) ones."""
+        z = z0.copy()
+        g = self.nf + self.ni
+        lam = 1e-3
+        r, hgg, hgn, hnn, bg, bn = self._normal(z)
+        cost = float(r @ r)
+        for _ in range(max_iter):
+            dg_h, dn_h = np.diag(hgg).copy(), np.diagonal(hnn, axis1=1, axis2=2).copy()
+            improved = False
+            for _ in range(30):
+                a = hgg + np.diag(lam * np.maximum(dg_h, 1e-12))
+                c = hnn + lam * np.einsum("nk,kl->nkl", np.maximum(dn_h, 1e-12), np.eye(6))
+                ci = np.linalg.inv(c)
+                bc = np.einsum("ngk,nkl->ngl", hgn, ci)  # H_gn C^-1
+                s_mat = a - np.einsum("ngl,nhl->gh", bc, hgn)
+                rhs = bg - np.einsum("ngl,nl->g", bc, bn)
+                dg = -np.linalg.solve(s_mat, rhs) if g else np.zeros(0)
+                dn = -np.einsum("nkl,nl->nk", ci, bn + np.einsum("ngk,g->nk", hgn, dg))
+                step = np.concatenate([dg, dn.ravel()])
+                z_new = z + step
+                r_new = self.parts(z_new, False)[0]
+                cost_new = float(r_new @ r_new)
+                if cost_new < cost:
+                    improved = True
+                    lam = max(lam / 10.0, 1e-12)
+                    break
+                lam *= 10.0
+            if not improved:
+                break
+            rel = (cost - cost_new) / max(cost, 1e-300)
+            z, cost = z_new, cost_new
+            r, hgg, hgn, hnn, bg, bn = self._normal(z)
+            if rel < 1e-12 or np.linalg.norm(step) < 1e-12 * (1 + np.linalg.norm(z)):
+                break
+        return z
+
     def solve(self, z0: np.ndarray, solver: str = "sparse", max_nfev: int | None = None):
         cache: dict = {}
 
@@ -209,19 +287,40 @@ class CornerProblem:
         if solver == "sparse":
             out = least_squares(fun, z0, jac=jac, method="trf", tr_solver="lsmr",
                                 x_scale="jac", **kw)
+        elif solver == "schur":
+            return self._schur(z0)
         elif solver == "dense":
             out = least_squares(fun, z0, jac=jac, method="lm", x_scale="jac", **kw)
         else:
-            raise CalibrationError(f"unknown corner solver {solver!r} (sparse, dense)")
+            raise CalibrationError(f"unknown corner solver {solver!r} (sparse, dense, schur)")
         return out.x
 
-    def covariance(self, z: np.ndarray) -> np.ndarray:
-        """Posterior covariance (U, U) of every unknown (whitened residuals: (J^T J)^-1)."""
-        j = self.evaluate(z, True)[1].toarray()
-        return np.linalg.pinv(j.T @ j)
+    def posterior(self, z: np.ndarray):
+        """The posterior at ``z`` with the nuisance poses eliminated (Schur): covariance
+        (G, G) of ``[x, free intrinsics]``, each nuisance's variances (N, 6), and the
+        effective number of parameters the corners fit (the trace of their hat matrix,
+        ``U - trace(Cov H_prior)``). Whitened residuals: ``Cov = (J^T J)^-1``."""
+        _, hgg, hgn, hnn, _, _ = self._normal(z)
+        ci = np.linalg.inv(hnn)
+        bc = np.einsum("ngk,nkl->ngl", hgn, ci)
+        cov = np.linalg.pinv(hgg - np.einsum("ngl,nhl->gh", bc, hgn))
+        var = np.diagonal(ci, axis1=1, axis2=2) + np.einsum("ngk,gh,nhk->nk", bc, cov, bc)
+        hp = np.zeros(self.nf + self.ni)
+        hp[self.prior_use] = 1.0 / self.layout.sigma[self.prior_use] ** 2
+        hp[self.nf:] = 1.0 / self.intr_sigma[self.intr_free] ** 2
+        dof = self.n_unknown - float(np.diag(cov) @ hp) - float(np.sum(var / self.sigma_n ** 2))
+        return cov, var, dof
 
 
-def fit_corners(model, layout: Layout, x0: np.ndarray, q: np.ndarray, res: CornerResidual,
+def fit_corners(*args, **kw) -> CornerFit:
+    """:func:`_fit_corners` with one BLAS thread (small matrices; a shared machine)."""
+    from viscal.calibrate.problem import one_blas_thread
+
+    with one_blas_thread():
+        return _fit_corners(*args, **kw)
+
+
+def _fit_corners(model, layout: Layout, x0: np.ndarray, q: np.ndarray, res: CornerResidual,
                 camera: PinholeCamera, free_intr: bool = False, intr_sigma=None,
                 sigma_px: float = 0.5, sigma_n=None, estimate_floor: bool = True,
                 solver: str = "sparse", start: CornerFit | None = None,
@@ -242,7 +341,7 @@ def fit_corners(model, layout: Layout, x0: np.ndarray, q: np.ndarray, res: Corne
     nfev = 0
     it = 0
     if solver == "auto":
-        solver = "dense" if len(x0) + len(ifree) + 6 * len(q) <= 1000 else "sparse"
+        solver = "schur"
     for it in range(1, iterations + 1):
         prob = CornerProblem(model, layout, q, res, intr0, isig, ifree, sigma_px, sn)
         if z is None:
@@ -253,25 +352,21 @@ def fit_corners(model, layout: Layout, x0: np.ndarray, q: np.ndarray, res: Corne
         if not estimate_floor:
             break
         x, intr, nu = prob.split(z)
-        cov = prob.covariance(z)
-        r = prob.evaluate(z, False)[0][:prob.n_corner_rows] * sigma_px
-        j = prob.evaluate(z, True)[1][:prob.n_corner_rows].toarray()
-        dof = float(np.sum((j @ cov) * j))  # trace of the corners' hat matrix
+        _, var, dof = prob.posterior(z)
+        r = prob.parts(z, False)[0][:prob.n_corner_rows] * sigma_px
         new_px = math.sqrt(float(r @ r) / max(len(r) - dof, 1.0))
-        g = prob.nf + prob.ni
-        var = np.diag(cov)[g:].reshape(-1, 6)
         new_t = math.sqrt(max((np.sum(nu[:, :3] ** 2) + np.sum(var[:, :3])) / (3 * len(nu)), 1e-12))
         new_r = math.sqrt(max((np.sum(nu[:, 3:] ** 2) + np.sum(var[:, 3:])) / (3 * len(nu)), 1e-14))
-        change = max(abs(new_px / sigma_px - 1), abs(new_t / sn[0] - 1), abs(new_r / sn[3] - 1))
         if floor != "all":  # only the corner noise: the robot's error prior as given
             new_t, new_r = sn[0], sn[3]
+        change = max(abs(new_px / sigma_px - 1), abs(new_t / sn[0] - 1), abs(new_r / sn[3] - 1))
         sigma_px, sn = new_px, np.array([new_t] * 3 + [new_r] * 3)
         if change < 0.02:
             break
     prob = CornerProblem(model, layout, q, res, intr0, isig, ifree, sigma_px, sn)
     x, intr, nu = prob.split(z)
-    r = prob.evaluate(z, False)[0][:prob.n_corner_rows] * sigma_px
-    cov = prob.covariance(z)[:prob.nf + prob.ni, :prob.nf + prob.ni]
+    r = prob.parts(z, False)[0][:prob.n_corner_rows] * sigma_px
+    cov = prob.posterior(z)[0]
     return CornerFit(x, intr, nu, sigma_px, float(sn[0]), float(sn[3]),
                      float(np.sqrt(np.mean(r ** 2))), layout, ifree, cov, nfev, solver, it)
 
