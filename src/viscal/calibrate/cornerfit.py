@@ -109,6 +109,11 @@ class CornerProblem:
     def __init__(self, model, layout: Layout, q: np.ndarray, res: CornerResidual,
                  intr0: np.ndarray, intr_sigma: np.ndarray, intr_free: np.ndarray,
                  sigma_px: float, sigma_n: np.ndarray):
+        order = np.argsort(res.view, kind="stable")  # each view's corners contiguous
+        res = CornerResidual(res.view[order], res.board[order], res.uv[order])
+        if len(q) and not np.array_equal(np.unique(res.view), np.arange(len(q))):
+            raise CalibrationError("every view of a corner fit needs corners")
+        self._starts = 2 * np.searchsorted(res.view, np.arange(len(q)))
         self.model, self.layout, self.q, self.res = model, layout, q, res
         self.intr0, self.intr_free = intr0, np.asarray(intr_free, dtype=int)
         self.intr_sigma = intr_sigma
@@ -206,18 +211,18 @@ class CornerProblem:
         """The normal equations ``J^T J``, ``J^T r`` in blocks: ``hgg`` (G, G), ``hgn``
         (N, G, 6), ``hnn`` (N, 6, 6), ``bg`` (G,), ``bn`` (N, 6); and the residuals."""
         r, jg, jn = self.parts(z, True)
-        v, nv, g = self.res.view, self.nv, self.nf + self.ni
+        nv, g = self.nv, self.nf + self.ni
         m2 = self.n_corner_rows
-        rc = r[:m2].reshape(-1, 2)
-        hgg = np.einsum("mag,mah->gh", jg, jg)
-        hgn = np.zeros((nv, g, 6))
-        np.add.at(hgn, v, np.einsum("mag,mak->mgk", jg, jn))
-        hnn = np.zeros((nv, 6, 6))
-        np.add.at(hnn, v, np.einsum("mak,mal->mkl", jn, jn))
+        rc = r[:m2]
+        jg2, jn2 = jg.reshape(m2, g), jn.reshape(m2, 6)
+        hgg = jg2.T @ jg2
+        bg = jg2.T @ rc
+        # per-view sums over each view's rows (contiguous: the corners are sorted by view)
+        at = self._starts
+        hgn = np.add.reduceat(jg2[:, :, None] * jn2[:, None, :], at, axis=0)
+        hnn = np.add.reduceat(jn2[:, :, None] * jn2[:, None, :], at, axis=0)
         hnn += np.eye(6) / self.sigma_n ** 2
-        bg = np.einsum("mag,ma->g", jg, rc)
-        bn = np.zeros((nv, 6))
-        np.add.at(bn, v, np.einsum("mak,ma->mk", jn, rc))
+        bn = np.add.reduceat(jn2 * rc[:, None], at, axis=0)
         bn += r[m2:m2 + 6 * nv].reshape(nv, 6) / self.sigma_n
         pu, k = self.prior_use, m2 + 6 * nv
         w = 1.0 / self.layout.sigma[pu]

@@ -144,7 +144,7 @@ class CornerResidual:
             rb0 = np.einsum("mij,mj->mi", rot[v], self.board)
             e = np.broadcast_to(np.eye(3), (len(v), 3, 3)) if nuisance is None else \
                 so3_exp(nuisance[:, 3:])[v]
-            dp = -np.einsum("mij,mjk,mkf->mif", e, skew(rb0), d_rot[v]) + d_pos[v]
+            dp = d_pos[v] - e @ (skew(rb0) @ d_rot[v])
             jac["model"] = d_p @ dp
         jl = np.broadcast_to(np.eye(3), (len(v), 3, 3)) if nuisance is None else \
             left_jacobian(nuisance[:, 3:])[v]
