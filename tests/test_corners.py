@@ -222,7 +222,7 @@ def test_rendered_board_set_calibrates_on_corners_through_the_cli(tmp_path):
     assert r.returncode == 2 and "views.csv" in r.stderr and "'corners'" in r.stderr
 
 
-def _projected_set(seed, joint_sigma, n=24, px=0.3):
+def _projected_set(seed, joint_sigma, n=24, px=0.3, offsets=0.0):
     """A Panda eye-in-hand set whose corners are the true board corners projected through
     a distorted camera (px noise ``px``), measured at joints that differ from the reported
     ones by ``joint_sigma`` rad per joint and view (the robot's per-view error); the 6-D
@@ -237,7 +237,7 @@ def _projected_set(seed, joint_sigma, n=24, px=0.3):
     view = View(z_min=0.35, z_max=0.9, half_fov_x=20 * DEG, half_fov_y=15 * DEG,
                 front_min=-math.inf)
     truth, _, sim = scenario(nominal, "camera+offsets+target", "camera_joint", "board_joint",
-                             n=n, seed=seed, view=view, offsets=0.0)
+                             n=n, seed=seed, view=view, offsets=offsets)
     rng = np.random.default_rng([seed, 77])
     q_rep = sim.joints
     q_true = q_rep + rng.normal(0, joint_sigma, q_rep.shape)
@@ -338,3 +338,31 @@ def test_schur_elimination_agrees_with_the_dense_solve():
     g = prob.nf + prob.ni
     assert np.allclose(cov, full[:g, :g], rtol=1e-6, atol=1e-14)
     assert np.allclose(var, np.diag(full)[g:].reshape(-1, 6), rtol=1e-6, atol=1e-16)
+
+
+def test_joint_offsets_matter_on_corners_with_systematic_joint_errors():
+    """Every joint offset wrong by up to 0.5 deg and 0.1 deg of noise per joint and view:
+    the corner fit with the offsets free predicts the board at new configurations several
+    times better than with the mounts alone."""
+    from scipy.spatial.transform import Rotation
+
+    from viscal.calibrate.cornerfit import fit_corners
+    from viscal.calibrate.cornerset import _layout, pose_floor
+    from viscal.calibrate.engine import Options, calibrate
+    from viscal.calibrate.selection import select
+
+    nominal, truth, q, poses, res = _projected_set(6, math.radians(0.1), n=30,
+                                                   offsets=math.radians(0.5))
+    q_new = _projected_set(7, 0.0, n=20, offsets=math.radians(0.5))[2]  # other configurations
+    errs = {}
+    for free in (["camera", "target"], ["offsets", "camera", "target"]):
+        sel = select(nominal, "custom", free)
+        opts = Options(folds=0)
+        pr = calibrate(nominal, q, poses[:, :3], "custom", sel, opts, rotations=poses[:, 3:])
+        model, lay, x = _layout(pr, sel, opts)
+        floor = pose_floor(model, pr.model.values, q, Rotation.from_rotvec(poses[:, 3:]).as_matrix(),
+                           poses[:, :3])
+        f = fit_corners(model, lay, x, q, res, CAM, sigma_n=floor)
+        errs[len(free)] = _mount_error(model.with_values(lay.params(f.x, 0)), truth, q_new)
+    # measured: 2.1 mm / 0.20 deg with the offsets, 11.5 mm / 1.06 deg without
+    assert errs[3][0] < 0.5 * errs[2][0] and errs[3][1] < 0.5 * errs[2][1], errs
