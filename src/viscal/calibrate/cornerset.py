@@ -7,7 +7,10 @@ The corner fit frees what the pose-residual calibration found identifiable (its 
 parameters) and starts from its solution; its views are that calibration's inliers. Both
 fits are cross-validated on the same folds (the engine's k-fold clusters,
 :func:`viscal.calibrate.crossval.fold_labels`, or leave-one-out); each fold's pose fit is a
-full calibration of the training views (:func:`viscal.calibrate.engine.calibrate_set`).
+full calibration of the training views (:func:`viscal.calibrate.engine.calibrate_set`)
+started, like each fold's corner fit, from its own fit on all views (a fold of a few views
+started from scratch can fall into another minimum: on the Franka set's 3 folds the pose
+fit then predicted 228 mm / 30 deg).
 ``auto`` takes the corner fit only where it predicts held-out board poses better: where
 the mean of its held-out translation-RMS and rotation-RMS ratios to the pose fit's is
 below one. With ``free_intrinsics`` the intrinsics are freed (group ``intrinsics``) and the
@@ -162,9 +165,14 @@ def corner_stage(res, cs, sel, opts, residual: str = "auto", camera=None,
     fold_opts = replace(opts, folds=0)
     pose_model = res.initial
 
-    def pose_fit(train):
-        r = calibrate_set(pose_model, cs.subset(rows[train]), res.mode, sel, fold_opts)
-        return r.model.values
+    done: dict = {}
+
+    def pose_fit(train):  # each fold's pose calibration, once (intrinsics reuse them)
+        key = tuple(int(t) for t in train)
+        if key not in done:
+            done[key] = calibrate_set(pose_model, cs.subset(rows[train]), res.mode, sel,
+                                      fold_opts, start=res.model).model.values
+        return done[key]
 
     h = held_out(model, lay, pose_fit, q, cres, rot, pos, cam, labels, kw, fit)
     n_folds = len(np.unique(labels))
