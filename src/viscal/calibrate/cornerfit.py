@@ -15,13 +15,16 @@ is twice the negative log posterior:
 * intrinsics priors: ``(c - c0) / sigma_c`` from the camera file's ``sigma`` mapping, or
   :data:`INTRINSIC_SIGMA` (stated defaults).
 
-The noise levels ``sigma_px``, ``sigma_t``, ``sigma_r`` are estimated with the fit (variance
-components): ``sigma_px^2 = RSS / (m - dof)`` over the corners and
-``sigma_t^2 = (sum dt^2 + trace Cov(dt)) / 3N`` (likewise ``sigma_r``), the fit repeated until
-they settle. The Jacobian is sparse -- each view's corners see only its own six nuisance
-columns -- and is solved either as a ``scipy.sparse`` matrix by trust-region reflective
-(``solver='sparse'``) or dense by Levenberg-Marquardt (``'dense'``); ``bench/corners.py``
-measures both.
+The corner noise ``sigma_px`` is estimated with the fit, ``sigma_px^2 = RSS / (m - dof)``
+over the corners (dof the trace of their hat matrix), the fit repeated until it settles;
+the nuisance sigmas are given (the pose fit's floor, :func:`viscal.calibrate.cornerset.
+pose_floor`) or, with ``floor='all'``, estimated too (variance components,
+``sigma_t^2 = (sum dt^2 + trace Cov(dt)) / 3N``, likewise ``sigma_r``; on the Franka set
+that predicted held-out corners worse, 1.08 px against 1.05). The Jacobian is sparse --
+each view's corners see only their own six nuisance columns: ``solver='schur'`` (the
+default) eliminates them per view in a Levenberg-Marquardt of its own, ``'dense'`` is
+scipy's ``lm`` on the whole Jacobian, ``'sparse'`` scipy's ``trf``/``lsmr`` on a
+``scipy.sparse`` one (docs/calibration.md measures them).
 
 Held-out prediction (:func:`held_out`): each fold is left out, the fit repeated on the
 rest, and each held-out view predicted with its nuisance at zero (what a new view gets):
@@ -97,7 +100,7 @@ class CornerFit:
     intr_free: np.ndarray
     cov: np.ndarray | None = None
     nfev: int = 0
-    solver: str = "sparse"
+    solver: str = "schur"
     iterations: int = 0
     extra: dict = field(default_factory=dict)
 
@@ -273,7 +276,7 @@ class CornerProblem:
                 break
         return z
 
-    def solve(self, z0: np.ndarray, solver: str = "sparse", max_nfev: int | None = None):
+    def solve(self, z0: np.ndarray, solver: str = "schur", max_nfev: int | None = None):
         cache: dict = {}
 
         def fun(z):
