@@ -71,6 +71,8 @@ def main(argv=None) -> int:
     ap.add_argument("--intrinsics", action="store_true", help="also free the intrinsics")
     ap.add_argument("--solver", default="auto", choices=("auto", "sparse", "dense"))
     ap.add_argument("--folds", type=int, default=-1, help="k-fold (default: leave-one-out)")
+    ap.add_argument("--every4", action="store_true",
+                    help="hold out every 4th view once instead (the issue's split)")
     a = ap.parse_args(argv)
     from viscal.calibrate.cornerset import corner_stage
     from viscal.calibrate.engine import Options, calibrate_set
@@ -87,11 +89,15 @@ def main(argv=None) -> int:
         res = calibrate_set(model, cs, "custom", sel, opts)
         t_pose = time.perf_counter() - t0
         t0 = time.perf_counter()
+        n_in = int(np.asarray(res.inliers).sum())
+        split = (np.arange(n_in) % 4 == 3) if a.every4 else None
         _, rep = corner_stage(res, cs, sel, opts, "corners", free_intrinsics=a.intrinsics,
-                              folds=a.folds, solver=a.solver)
+                              folds=a.folds, solver=a.solver, split=split)
         t_corner = time.perf_counter() - t0
+    how = "every 4th view held out" if a.every4 else \
+        f"{rep.folds} folds ({'leave-one-out' if a.folds < 2 else 'k-fold'})"
     print(f"Franka eye-in-hand, {int(cs.valid.sum())} of {len(cs)} views detected; --free "
-          f"{a.free}; {rep.folds} folds ({'leave-one-out' if a.folds < 2 else 'k-fold'})")
+          f"{a.free}; {how}")
     print("\n".join(rep.lines()))
     print(f"  time: pose calibration {t_pose:.2f} s; corner fit + both cross-validations "
           f"{t_corner:.2f} s ({a.solver}; corner fit alone {rep.fit.nfev} evaluations)")

@@ -126,6 +126,24 @@ def test_image_folder_and_joints_table_to_a_set(tmp_path):
     assert (cs.quality["sigma_pos"][:3] > 0).all() and poses[0].cov.shape == (6, 6)
     cov = cs.covariances(6)                        # the set's covariance columns
     np.testing.assert_allclose(cov[:3], np.stack([p.cov for p in poses[:3]]), rtol=1e-9)
+    _check_sidecar(cs, poses)
+
+
+def _check_sidecar(cs, poses):
+    """The set names its corner sidecar, which holds every valid detection's corners."""
+    from viscal.corners import set_corners
+
+    assert cs.meta["corners"] == "s.corners.csv"
+    side = set_corners(cs)
+    assert side.camera == CAM and side.distorted == CAM.has_distortion
+    for k, p in enumerate(poses):
+        rows = side.sample == k
+        if p is None or not p.valid:
+            assert not rows.any()
+            continue
+        np.testing.assert_allclose(side.uv[rows], p.image_points, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(side.board[rows], p.object_points, rtol=0, atol=1e-12)
+        assert side.ids[rows].tolist() == list(p.ids)
 
 
 def test_joints_table_errors_name_line_and_column(tmp_path):
@@ -199,6 +217,7 @@ def test_bag_with_a_colour_image_topic_to_board_samples(tmp_path):
         assert (np.abs(cs.measured[k] - t) < 5 * poses[k].sigma[:3]).all()
         np.testing.assert_allclose(cs.joints[k], [0.3 * k, -0.1 * k], atol=1e-3)
     assert all(p.valid for p in poses)
+    _check_sidecar(cs, poses)
 
 
 def test_ingest_images_and_ingest_board_bag_commands(tmp_path):

@@ -416,17 +416,20 @@ def rms_summary(dt, dr, sq, cnt) -> dict:
 
 def held_out(model, layout: Layout, pose_fit, q, res, rot_meas, pos_meas,
              camera: PinholeCamera, folds: np.ndarray, corner_kw: dict,
-             full: CornerFit) -> dict:
+             full: CornerFit, only=None) -> dict:
     """Cross-validated held-out errors of the pose-residual and the corner-residual fit on
     the same ``folds`` (N,) labels (module doc). ``pose_fit(train)`` returns the
     pose-residual calibration's parameter vector (P,) on views ``train``; the corner fit of
     each fold starts from ``full``. Returns ``{"pose": summary, "corners": summary}``
-    (:func:`rms_summary`) and ``"per_view"``: each method's (dt, dr, sq, cnt) arrays."""
+    (:func:`rms_summary`) and ``"per_view"``: each method's (dt, dr, sq, cnt) arrays.
+    ``only``: the fold labels to hold out (default all; e.g. one train/test split)."""
     n = len(q)
     out = {k: [np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)] for k in ("pose", "corners")}
     intr0 = intrinsics_vector(camera)
-    for f in np.unique(folds):
+    tested = np.zeros(n, dtype=bool)
+    for f in np.unique(folds) if only is None else sorted(only):
         test = np.flatnonzero(folds == f)
+        tested[test] = True
         train = np.flatnonzero(folds != f)
         cres = subset(res, test)
         vals = predict_views(model, pose_fit(train), intr0, q[test], cres, rot_meas[test],
@@ -443,4 +446,4 @@ def held_out(model, layout: Layout, pose_fit, q, res, rot_meas, pos_meas,
                              rot_meas[test], pos_meas[test])
         for a, v in zip(out["corners"], vals):
             a[test] = v
-    return {k: rms_summary(*v) for k, v in out.items()} | {"per_view": out}
+    return {k: rms_summary(*(a[tested] for a in v)) for k, v in out.items()} | {"per_view": out}

@@ -116,14 +116,16 @@ def pose_floor(model, params, q, rot, pos) -> tuple[float, float]:
 def corner_stage(res, cs, sel, opts, residual: str = "auto", camera=None,
                  camera_path: str | None = None, free_intrinsics: bool = False,
                  folds: int | None = None, solver: str = "auto",
-                 intrinsic_sigma: dict | None = None) -> tuple[object, CornerReport | None]:
+                 intrinsic_sigma: dict | None = None,
+                 split: np.ndarray | None = None) -> tuple[object, CornerReport | None]:
     """Run the corner stage on pose-residual result ``res`` of set ``cs`` (selection
     ``sel``, engine options ``opts``). ``residual``: 'pose' (nothing done), 'corners' or
     'auto' (module doc); ``camera`` (with its file ``camera_path``) overrides the sidecar's;
     ``folds``: k of the cross-validation (default the engine's ``opts.folds``, at least
     2; 0 or None with a negative count: leave-one-out). Returns the result to use (``res``,
     or it with the corner fit's model) and the report (None when the set has no corners
-    and ``residual`` is 'auto')."""
+    and ``residual`` is 'auto'). ``split``: a boolean (N_inliers,) mask of the views to
+    hold out once instead of the folds (e.g. every 4th)."""
     import time
 
     from viscal.calibrate.crossval import fold_labels
@@ -174,8 +176,11 @@ def corner_stage(res, cs, sel, opts, residual: str = "auto", camera=None,
                                       fold_opts, start=res.model).model.values
         return done[key]
 
-    h = held_out(model, lay, pose_fit, q, cres, rot, pos, cam, labels, kw, fit)
-    n_folds = len(np.unique(labels))
+    only = None
+    if split is not None:
+        labels, only = np.asarray(split, dtype=int), {1}
+    h = held_out(model, lay, pose_fit, q, cres, rot, pos, cam, labels, kw, fit, only)
+    n_folds = len(np.unique(labels)) if only is None else 1
     ratio = 0.5 * (h["corners"]["translation_rms"] / max(h["pose"]["translation_rms"], 1e-12)
                    + h["corners"]["rotation_rms"] / max(h["pose"]["rotation_rms"], 1e-12))
     if residual == "corners":
@@ -191,7 +196,7 @@ def corner_stage(res, cs, sel, opts, residual: str = "auto", camera=None,
         fit_i = fit_corners(model, lay, fit.x, q, cres, cam, free_intr=True, start=fit,
                             sigma_n=(fit.sigma_t, fit.sigma_r), sigma_px=fit.sigma_px, **kw)
         hi = held_out(model, lay, pose_fit, q, cres, rot, pos, cam, labels,
-                      dict(kw, free_intr=True), fit_i)
+                      dict(kw, free_intr=True), fit_i, only)
         nf = len(lay)
         sig = np.sqrt(np.clip(np.diag(fit_i.cov)[nf:], 0, None))
         intr = {"names": [INTRINSICS[i] for i in fit_i.intr_free],
