@@ -207,6 +207,13 @@ def test_rendered_board_set_calibrates_on_corners_through_the_cli(tmp_path):
     assert out["residual"]["noise"]["corner_px"] < 0.5
     dt, dr = _mount_error(load_model(tmp_path / "cal.yaml"), truth, sim.joints)
     assert dt < 0.002 and dr < math.radians(0.1), (dt, math.degrees(dr))
+    # the default, auto: both fits cross-validated on the same folds, the choice printed
+    r = run(*base[:-1])
+    assert r.returncode == 0, r.stderr
+    assert "Residual: " in r.stdout and "auto: the corner fit's held-out pose errors" in r.stdout
+    auto = json.loads(run(*base).stdout)["residual"]
+    assert auto["used"] in ("pose", "corners") and auto["folds"] == 3
+    assert set(auto["heldout"]) == {"pose", "corners"}
     # a camera without distortion for raw pixels of a distorted lens: exit 2, one line
     save_camera(tmp_path / "flat.yaml", PinholeCamera(640, 480, 500.0, 500.0, 319.5, 239.5))
     r = run(*base, "--residual", "corners", "--camera", tmp_path / "flat.yaml")
