@@ -43,7 +43,7 @@ import scipy.sparse as sp
 from scipy.optimize import least_squares
 
 from viscal.calibrate.problem import Layout
-from viscal.calibrate.residuals.corners import INTRINSICS, CornerResidual, project
+from viscal.calibrate.residuals.corners import INTRINSICS, CornerResidual
 from viscal.errors import CalibrationError
 from viscal.vision.camera import PinholeCamera
 

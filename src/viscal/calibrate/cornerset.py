@@ -129,7 +129,7 @@ def corner_stage(res, cs, sel, opts, residual: str = "auto", camera=None,
     import time
 
     from viscal.calibrate.crossval import fold_labels
-    from viscal.calibrate.engine import Options, calibrate_set
+    from viscal.calibrate.engine import calibrate_set
     from viscal.corners import set_corners
 
     if residual not in RESIDUALS:
@@ -218,7 +218,6 @@ def with_corner_fit(res, model, lay, fit: CornerFit):
     """``res`` with the corner fit's parameter values and posterior sigmas (the errors
     after it recomputed at the new model)."""
     from viscal.calibrate.engine import ParameterEstimate
-    from viscal.calibrate.evaluate import stats
 
     values = lay.params(fit.x, 0)
     sd = np.sqrt(np.clip(np.diag(fit.cov)[:len(lay)], 0, None))
