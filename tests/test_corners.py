@@ -214,6 +214,19 @@ def test_rendered_board_set_calibrates_on_corners_through_the_cli(tmp_path):
     auto = json.loads(run(*base).stdout)["residual"]
     assert auto["used"] in ("pose", "corners") and auto["folds"] == 3
     assert set(auto["heldout"]) == {"pose", "corners"}
+    # --free intrinsics: their priors from the camera file's sigma mapping, the verdict printed
+    text = (tmp_path / "cam.yaml").read_text() + "sigma: {fx: 0.2, fy: 0.2}\n"
+    (tmp_path / "cam_sigma.yaml").write_text(text)
+    r = run(*base[:-1], "--free", "offsets,camera,intrinsics", "--camera",
+            tmp_path / "cam_sigma.yaml", "--json")
+    assert r.returncode == 0, r.stderr
+    intr = json.loads(r.stdout)["residual"]["intrinsics"]
+    assert intr["names"] == ["fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"]
+    assert intr["sigmas"][0] < 0.2 and intr["sigmas"][2] > 0.2  # fx's prior given, cx's default
+    assert isinstance(intr["freeing_helps"], bool)
+    (tmp_path / "cam_bad.yaml").write_text(text.replace("fx: 0.2", "fz: 0.2"))
+    r = run(*base, "--free", "offsets,camera,intrinsics", "--camera", tmp_path / "cam_bad.yaml")
+    assert r.returncode == 2 and "cam_bad.yaml" in r.stderr and "'sigma'" in r.stderr
     # a camera without distortion for raw pixels of a distorted lens: exit 2, one line
     save_camera(tmp_path / "flat.yaml", PinholeCamera(640, 480, 500.0, 500.0, 319.5, 239.5))
     r = run(*base, "--residual", "corners", "--camera", tmp_path / "flat.yaml")
