@@ -15,6 +15,12 @@ in the world, both mounts free (their starts from the closed form).
 
 Printed: for the pose-residual and the corner-residual fit, the held-out board pose
 translation RMS (mm), rotation RMS (deg) and corner reprojection RMS (px), and the times.
+
+    python bench/corners.py --solvers [--views 12,50,200]
+
+times the corner fit's solvers (schur, dense, sparse) on simulated Panda sets instead
+(tests/test_corners.py's projected corners, 0.3 px, 0.05 deg joint noise per view; one
+solve with the noise fixed).
 """
 
 from __future__ import annotations
@@ -64,7 +70,49 @@ def build_set(root: Path, out: Path):
     return model, camera
 
 
+def solvers(views: list[int], skip_dense_above: int = 100) -> None:
+    """Time each solver on projected sets of ``views`` views (module doc)."""
+    import math
+
+    from scipy.spatial.transform import Rotation
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    import test_corners as t
+
+    from viscal.calibrate.cornerfit import fit_corners
+    from viscal.calibrate.cornerset import _layout, pose_floor
+    from viscal.calibrate.engine import Options, calibrate
+    from viscal.calibrate.selection import select
+
+    for n in views:
+        nominal, _, q, poses, res = t._projected_set(4, math.radians(0.05), n=n)
+        sel = select(nominal, "custom", ["offsets", "camera", "target"])
+        opts = Options(folds=0)
+        pr = calibrate(nominal, q, poses[:, :3], "custom", sel, opts, rotations=poses[:, 3:])
+        model, lay, x = _layout(pr, sel, opts)
+        floor = pose_floor(model, pr.model.values, q,
+                           Rotation.from_rotvec(poses[:, 3:]).as_matrix(), poses[:, :3])
+        for solver in ("schur", "dense", "sparse"):
+            if solver == "dense" and n > skip_dense_above:
+                continue
+            t0 = time.perf_counter()
+            f = fit_corners(model, lay, x, q, res, t.CAM, sigma_n=floor, solver=solver,
+                            estimate_floor=False)
+            print(f"{n:4d} views {len(res.view):5d} corners  {solver:<6} "
+                  f"{time.perf_counter() - t0:7.3f} s  {f.nfev:3d} evaluations  "
+                  f"training RMS {f.rms_px:.5f} px", flush=True)
+
+
 def main(argv=None) -> int:
+    if argv is None:
+        argv = sys.argv[1:]
+    if "--solvers" in argv:
+        sp = argparse.ArgumentParser()
+        sp.add_argument("--solvers", action="store_true")
+        sp.add_argument("--views", default="12,50,200")
+        b = sp.parse_args(argv)
+        solvers([int(v) for v in b.views.split(",")])
+        return 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("root", type=Path)
     ap.add_argument("--free", default="offsets,camera,target")
