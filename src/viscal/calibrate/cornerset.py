@@ -5,8 +5,9 @@ choice ``--residual corners|pose|auto``.
 
 The corner fit frees what the pose-residual calibration found identifiable (its free
 parameters) and starts from its solution; its views are that calibration's inliers. Both
-fits are cross-validated on the same folds (the engine's k-fold clusters,
-:func:`viscal.calibrate.crossval.fold_labels`, or leave-one-out); each fold's pose fit is a
+fits are cross-validated on the same folds (leave-one-out up to ``LOO_VIEWS`` views,
+random k-folds beyond: k-means regions of a dozen views leave too few to train on); each
+fold's pose fit is a
 full calibration of the training views (:func:`viscal.calibrate.engine.calibrate_set`)
 started, like each fold's corner fit, from its own fit on all views (a fold of a few views
 started from scratch can fall into another minimum: on the Franka set's 3 folds the pose
@@ -30,6 +31,7 @@ from viscal.calibrate.cornerfit import (INTRINSICS, CornerFit, fit_corners, held
 from viscal.calibrate.residuals.corners import CornerResidual
 from viscal.errors import CalibrationError
 
+LOO_VIEWS = 20  # up to this many views the residuals are compared by leave-one-out
 RESIDUALS = ("auto", "corners", "pose")
 
 
@@ -128,7 +130,6 @@ def corner_stage(res, cs, sel, opts, residual: str = "auto", camera=None,
     hold out once instead of the folds (e.g. every 4th)."""
     import time
 
-    from viscal.calibrate.crossval import fold_labels
     from viscal.calibrate.engine import calibrate_set
     from viscal.corners import set_corners
 
@@ -162,8 +163,10 @@ def corner_stage(res, cs, sel, opts, residual: str = "auto", camera=None,
     kw = dict(intr_sigma=isig, solver=solver)
     fit = fit_corners(model, lay, x_pose, q, cres, cam, sigma_n=floor, **kw)
     k = opts.folds if folds is None else folds
-    labels = np.arange(len(q)) if k is None or k < 2 or k >= len(q) else \
-        fold_labels(q, np.zeros(len(q), int), k, opts.seed, False)
+    # leave-one-out on small sets (k-means regions of a dozen views leave 5 to train on, a
+    # contest of extrapolation no calibration wins), random folds otherwise
+    labels = (np.arange(len(q)) if k is None or k < 2 or k >= len(q) or len(q) <= LOO_VIEWS
+              else np.random.default_rng(opts.seed).permutation(len(q)) % k)
     fold_opts = replace(opts, folds=0)
     pose_model = res.initial
 
