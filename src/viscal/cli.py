@@ -37,6 +37,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
                   "estimate kinematic parameters from a calibration set"),
     "evaluate": ("viscal.calibrate.cli", "distance errors of a model on a calibration set"),
     "model": ("viscal.robots.cli", "show or export a robot model"),
+    "reach": ("viscal.reach.cli", "the joint angles that put the hand where the camera sees a point"),
     "plan": ("viscal.plan.cli", "plan calibration configurations (optimal design)"),
     "study": ("viscal.study.cli",
               "Monte-Carlo study: error against the number of configurations"),

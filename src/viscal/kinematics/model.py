@@ -267,6 +267,10 @@ class RobotModel:
     def ops(self, chain: str) -> list[Op]:
         return self._ops[chain]
 
+    def target_ops(self, target: int = 0) -> list[Op]:
+        """The operations from the base to target ``target``'s point (its arm, its fixture)."""
+        return self._all_target_ops[target]
+
     # ----- values ----------------------------------------------------------------------
     def value(self, name: str) -> float:
         return float(self.values[self._idx(name)])
