@@ -10,7 +10,11 @@
    full calibration, then a daily calibration started from it (Table III's counterpart).
 4. IV-C: as in the paper, IV-B's 150 configurations in halves: a daily calibration on the
    first half (Table IV's counterpart), errors on both halves.
-5. IV-D, the paper's future work (:mod:`viscal.demo_both`): both arms and the stereo
+5. IV-D, the paper's wrench-grasping experiment (:mod:`viscal.demo_grasp`): objects seen
+   by the head, the hand sent there by inverse kinematics (:mod:`viscal.reach`) with the
+   nominal model, the paper's workspace correction (nine taught locations), the daily and
+   the full calibration; the simulated truth says where the hand went.
+6. Beyond the paper, its future work (:mod:`viscal.demo_both`): both arms and the stereo
    head's rig calibrated together, against each arm alone with the rig at its factory
    calibration.
 
@@ -175,7 +179,7 @@ def demo_head(args) -> str:
 
 def _head_json(name: str, seed: int, kinematic: bool) -> dict:
     """The simulated head of a run, for results.json (with ``--kinematic`` it only sets the
-    true rig of IV-D's simulated robot)."""
+    true rig of the both-arms section's simulated robot)."""
     from viscal.sim.head import head_preset
     from viscal.vision.camera import StereoRig
     h = head_preset(name)
@@ -185,7 +189,8 @@ def _head_json(name: str, seed: int, kinematic: bool) -> dict:
             "baseline_m": StereoRig(h.camera, h.baseline).baseline,
             "disparity_sigma_px": noise.disparity_sigma, "pixel_lock_px": noise.pixel_lock_px,
             "window_px": noise.window_px, "rig_error": h.rig_error(seed).as_dict(),
-            "used_for": "IV-D's true rig only (kinematic measurements)" if kinematic
+            "used_for": "the both-arms section's true rig only (kinematic measurements)"
+            if kinematic
             else "every measurement"}
 
 
@@ -216,6 +221,35 @@ def _reports(out: Path, items) -> None:
     for name, res, cs, test in items:
         write_report(res, cs, out / name, test=test)
     print(f"HTML reports: {', '.join(str(out / name / 'report.html') for name, *_ in items)}")
+
+
+def _grasping(src, nominal, full, daily, seed: int) -> dict:
+    """IV-D (:mod:`viscal.demo_grasp`): prints its table, returns its results."""
+    from viscal.demo_grasp import TOLERANCE, experiment, table
+    head = getattr(getattr(src, "robot", None), "head", None)  # the rendered mode's head
+    t0 = time.perf_counter()
+    res = experiment(nominal, {
+        1: (src.truth(1), {"(a) nominal (Table I)": nominal,
+                           "(b) workspace correction": "correction",
+                           "(c) daily (IV-B)": daily,
+                           "(d) full (IV-A), a day old": full}),
+        0: (src.truth(0), {"(d) full (IV-A), its own day": full})}, seed, head=head)
+    print("\n=== IV-D: grasping what the head sees (day 1, the IV-B day; the full "
+          "calibration also on day 0) ===\n")
+    print("  Objects at the 9 taught locations and at 50 random ones across the workspace, "
+          "seen as\n  their true grasp point" + (" through the head's rig error" if head is not None
+                                                else "") + " plus 2 mm per axis; the hand sent "
+          "there by `reach`;\n  the simulated truth says where it went (miss distance of the "
+          f"grasp point; ok within {100 * TOLERANCE:g} cm).")
+    print("\n".join(table(res)))
+    print("  (b): the nominal model with the mismatch recorded at 9 taught locations (a 3 x 3 "
+          "grid over\n  the middle of the workspace), interpolated bilinearly; (d) a day old: "
+          "day 0's full\n  calibration on day 1, without the daily (the joint offsets moved "
+          "1-4 deg at the power cycle).")
+    print(f"  paper: the workspace correction was not enough to grasp the wrench; with Table II "
+          f"in the\n  inverse kinematics the robot grasped it at several positions. "
+          f"({time.perf_counter() - t0:.1f} s)")
+    return res
 
 
 def run_demo(args) -> int:
@@ -273,10 +307,13 @@ def run_demo(args) -> int:
                    ("report-IV-B-daily", daily, day1, None),
                    ("report-IV-C-daily", split, first, (_err(full.model, second),
                                                           _err(split.model, second)))])
+    iv_d_grasp = _grasping(src, nominal, full.model, daily.model, args.seed)
+    results["IV-D"] = iv_d_grasp
     from viscal import demo_both
-    iv_d_rows, iv_d = demo_both.run(out, args.seed, args.kinematic, args.noise, args.quiet,
+    both_rows, both = demo_both.run(out, args.seed, args.kinematic, args.noise, args.quiet,
                                     head=head)
-    results.update(iv_d)
+    results.update(both)
+    from viscal.demo_grasp import demo_rows
     complete = calibrate_set(nominal, train, "complete")
     rows = [("IV-A nominal, training", full.before["mean"], PAPER["IV-A before"]),
             ("IV-A full, training", full.after["mean"], PAPER["IV-A after"]),
@@ -290,9 +327,10 @@ def run_demo(args) -> int:
             ("IV-C daily, training", split.after["mean"], PAPER["IV-C train"]),
             ("IV-C daily, held-out", _err(split.model, second)["mean"], PAPER["IV-C test"]),
             ("IV-C true model, held-out (floor)", _err(src.truth(1), second)["mean"], None),
-            *iv_d_rows]
+            *demo_rows(iv_d_grasp), *both_rows]
     lines = [f"=== Summary (mean distance error, cm; {src.note}"
-             + (f"; IV-D's true rig from the {head} head" if args.kinematic else "") + ") ===",
+             + (f"; the both-arms section's true rig from the {head} head" if args.kinematic
+                else "") + ") ===",
              f"  {'experiment':<48}{'viscal':>8}{'paper':>8}"]
     lines += [f"  {label:<48}{v * 100:8.2f}{'' if p is None else f'{p:8.2f}'}" for label, v, p in rows]
     ratio = lambda m, ref, cs: _err(m, cs)["mean"] / _err(ref, cs)["mean"]  # noqa: E731

@@ -1,4 +1,6 @@
-"""The demo's section IV-D (the paper's future work): both arms and the stereo head's rig
+"""The demo's section "Beyond the paper: both arms and the stereo head" (the paper's future
+work, its section V; until the paper's own IV-D joined the demo, this section was labelled
+IV-D): both arms and the stereo head's rig
 calibrated together, against each arm alone with the rig as calibrated at the factory.
 
 The simulated robot is ``robonaut-a+both`` (the left arm assumed the mirror of Table I; its
@@ -77,31 +79,31 @@ class _Sets:
             finder = BallFinder(self.robot.camera, model.fixtures[k].radius, seed_error=0.25,
                                 noise=self.robot.depth_noise, **self.robot.finder_params)
             if not self.quiet:
-                sys.stderr.write(f"IV-D {target}: collecting {len(q)} configurations\n")
-            collect(self.robot, model, q, str(path), finder, meta={"demo": "IV-D"},
+                sys.stderr.write(f"both arms, {target}: collecting {len(q)} configurations\n")
+            collect(self.robot, model, q, str(path), finder, meta={"demo": "both arms + stereo head"},
                     on_sample=None if self.quiet else terminal_progress, target=target)
         return read_set(path, model.joint_names)
 
 
 def run(out: Path, seed: int, kinematic: bool, noise: float, quiet: bool,
         ideal_head: bool = False, n_train: int = 60, n_test: int = 30, head: str | None = None):
-    """Section IV-D: prints its table; returns (summary rows, JSON results). ``head``: the
+    """The both-arms section: prints its table; returns (summary rows, JSON results). ``head``: the
     simulated head preset (:data:`viscal.sim.head.HEADS`; default ``factory``, or ``ideal``
     with ``ideal_head``)."""
     src = _Sets(seed, kinematic, noise, quiet, ideal_head, head)
     nominal = load_robot(ROBOT)
-    train = {t: src.collect(nominal, t, n_train, 11, out / f"iv-d-{t}-train.csv") for t in TARGETS}
-    test = {t: src.collect(nominal, t, n_test, 12, out / f"iv-d-{t}-test.csv") for t in TARGETS}
+    train = {t: src.collect(nominal, t, n_train, 11, out / f"both-arms-{t}-train.csv") for t in TARGETS}
+    test = {t: src.collect(nominal, t, n_test, 12, out / f"both-arms-{t}-test.csv") for t in TARGETS}
     with_rig = _with_rig(nominal, src.nominal_rig)
     full = select(with_rig, "full")
     rig_names = [n for n in with_rig.names if n.startswith(f"{src.nominal_rig.name}.")]
     sel = Selection(with_rig, [*full.free, *rig_names], list(full.ties))
     both = calibrate_set(with_rig, concat_sets([train[t] for t in TARGETS]), "custom", sel)
-    save_model(both.model, out / "iv-d-both-vision.yaml")
+    save_model(both.model, out / "both-arms-vision.yaml")
     alone = {t: calibrate_set(nominal, train[t], "full") for t in TARGETS}
     test_all = concat_sets([test[t] for t in TARGETS])
-    rows = [("IV-D both arms + vision, held-out", _err(both.model, test_all)["mean"], None)]
-    lines = ["=== IV-D: both arms and the stereo rig together (the paper's future work) ===", "",
+    rows = [("Beyond: both arms + vision, held-out", _err(both.model, test_all)["mean"], None)]
+    lines = ["=== Beyond the paper: both arms and the stereo head calibrated together (its future work) ===", "",
              f"  {ROBOT}: {n_train} training and {n_test} held-out configurations per arm; "
              + (f"kinematic, σ = {noise * 100:g} cm per axis" if kinematic
                 else f"rendered depth + BallFinder, {src.robot.head_name} head"),
@@ -113,12 +115,12 @@ def run(out: Path, seed: int, kinematic: bool, noise: float, quiet: bool,
         e = [_err(models[t], test[t])["mean"] for t in TARGETS]
         lines.append(f"  {label:<44}{e[0] * 100:8.2f}{e[1] * 100:8.2f}")
         if label.startswith("each"):
-            rows += [(f"IV-D {arm} arm alone, rig at factory, held-out", v, None)
+            rows += [(f"Beyond: {arm} arm alone, rig at factory, held-out", v, None)
                      for arm, v in zip(("right", "left"), e)]
         if label.startswith("both"):
-            rows += [(f"IV-D both arms + vision, {arm} arm held-out", v, None)
+            rows += [(f"Beyond: both arms + vision, {arm} arm held-out", v, None)
                      for arm, v in zip(("right", "left"), e)]
-    rows.append(("IV-D true model, held-out (floor)", _err(src.truth, test_all)["mean"], None))
+    rows.append(("Beyond: true model, held-out (floor)", _err(src.truth, test_all)["mean"], None))
     est = {p.name.split(".", 1)[1]: p for p in both.parameters if p.name in rig_names}
     truth_rig = dataclasses.asdict(src.true_rig)
     lines.append("  rig errors, true / estimated ± σ: " + ", ".join(
@@ -127,4 +129,4 @@ def run(out: Path, seed: int, kinematic: bool, noise: float, quiet: bool,
         for k in StereoRig.FIELDS))
     print("\n" + "\n".join(lines))
     from viscal.report.summary import result_dict
-    return rows, {"IV-D": result_dict(both, None, _err(both.model, test_all))}
+    return rows, {"both arms + stereo head": result_dict(both, None, _err(both.model, test_all))}
