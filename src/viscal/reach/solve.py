@@ -39,6 +39,9 @@ from viscal.kinematics.chain import forward, point_jacobian
 from viscal.kinematics.model import RobotModel
 
 
+GRACE = 10  # steps the others get once one restart has met the tolerances
+
+
 class ReachError(ViscalError):
     """The goal cannot be reached: ``gap`` m is the closest the arm gets (and ``rot_gap``
     rad the rotation left, for a pose); ``limits`` names the joints held at a limit at
@@ -287,16 +290,20 @@ def _solve(prob, x, lo, hi, near, opts: Options, pose: bool):
     """Damped least squares from starts ``x`` (R, n) together: (x, residuals, Jacobians,
     steps taken). A restart stops when it meets the tolerances or stalls (its damping at
     the maximum, or five steps in a row that lower its squared error by less than 1e-6 of
-    itself); all stop when the first (the start at ``near``) meets them."""
+    itself); all stop when the first (the start at ``near``) meets them, or ``GRACE``
+    steps after any other did."""
     x = x.copy()
     e, jac, _ = prob(x, True)
     cost = _cost(e, pose)
     lam = np.full(len(x), float(opts.damping))
     done = _converged(e, opts)
     slow = np.zeros(len(x), dtype=int)
-    it = 0
+    it, first = 0, None
     for it in range(1, opts.max_iter + 1):
-        if done[0] or (done | (lam >= 1e3) | (slow >= 5)).all():
+        if done.any() and first is None:
+            first = it
+        if done[0] or (done | (lam >= 1e3) | (slow >= 5)).all() or (
+                first is not None and it >= first + GRACE):
             break
         step = _steps(jac, e, x, lo, hi, lam, near, opts.gain * (~done))
         x_new = np.clip(x + step, lo, hi)
