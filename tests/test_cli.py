@@ -162,6 +162,12 @@ def test_kinematic_demo_reports_honest_numbers(tmp_path):
     assert vals["IV-A nominal, training"] > 8
     assert vals["IV-A full, held-out"] < 1.1 * 1.596 * 1.0 + 0.2
     assert vals["IV-C daily, held-out"] < 2.0
+    # IV-D, the paper's grasping: the full calibration's hand misses by far less than the
+    # nominal model's; the both-arms section keeps its rows under its own name
+    assert vals["IV-D miss, full (IV-A), its own day"] < 0.2 * vals["IV-D miss, nominal (Table I)"]
+    assert res["experiments"]["IV-D"]["(d) full (IV-A), its own day"]["random"]["n"] == 50
+    assert "both arms + stereo head" in res["experiments"]
+    assert "Beyond: both arms + vision, held-out" in vals
     # the demo reproduces Unit A of 2003: its default head is the era's (with --kinematic it
     # only sets IV-D's true rig), and results.json says so
     assert res["head"]["name"] == "era" and res["head"]["camera"]["width"] == 320

@@ -66,7 +66,7 @@ class Options:
     rot_tol: float = 1e-6
     max_iter: int = 200
     damping: float = 0.001
-    gain: float = 0.2
+    gain: float = 0.05
 
 
 @dataclass
