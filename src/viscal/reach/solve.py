@@ -314,7 +314,7 @@ def _solve(prob, x, lo, hi, near, opts: Options, pose: bool):
                         np.where(better, 0, slow))
         x[better], e[better], jac[better], cost[better] = (x_new[better], e_new[better],
                                                            jac_new[better], cost_new[better])
-        lam = np.where(better, np.maximum(lam / 10, 1e-9), np.minimum(lam * 10, 1e3))
+        lam = np.where(better, np.maximum(lam / 10, 1e-5), np.minimum(lam * 10, 1e3))
         done = done | _converged(e, opts)
     return x, e, jac, it
 
@@ -360,7 +360,10 @@ def _steps(jac, e, x, lo, hi, lam, near, gain) -> np.ndarray:
     z = (gain * fade)[:, None] * (near[None] - x) * free
     rhs = e - np.einsum("rij,rj->ri", jf, z)
     a = jf @ np.swapaxes(jf, 1, 2) + (lam ** 2)[:, None, None] * np.eye(e.shape[1])
-    u = np.linalg.solve(a, rhs[:, :, None])[:, :, 0]
+    try:
+        u = np.linalg.solve(a, rhs[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:  # a singular arm (a rank-deficient J and tiny damping)
+        u = (np.linalg.pinv(a) @ rhs[:, :, None])[:, :, 0]
     return np.einsum("rij,ri->rj", jf, u) + z
 
 
