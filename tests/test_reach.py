@@ -260,3 +260,10 @@ def test_cli_tool_link_and_target(tmp_path, capsys):
     assert main(["reach", "--robot", "robonaut-a", "--tool-link", "x", "--point",
                  "0.1,0.1,0.5"]) == 2
     assert "not made from a URDF" in capsys.readouterr().err
+
+
+def test_a_pose_only_model_is_refused():
+    from viscal.robots.poses import model_from_poses
+    m = model_from_poses("eye-to-hand")
+    with pytest.raises(ReachError, match="pose-only"):
+        reach(m, [0.1, 0.0, 0.8])

@@ -15,7 +15,9 @@ problem is OpenCV's:
   ``A_i^-1 H M_c Y_i``.
 
 Methods: TSAI, PARK, HORAUD, ANDREFF, DANIILIDIS (``calibrateHandEye``) and SHAH, LI
-(``calibrateRobotWorldHandEye``, which estimates both mounts at once). ``H`` and ``A`` come
+(``calibrateRobotWorldHandEye``, which estimates both mounts at once), and PAIRS, viscal's
+robust consensus over a linear number of motion pairs (:mod:`viscal.calibrate.pairs`: every
+view, bad views' pairs dropped). ``H`` and ``A`` come
 from the model's *nominal* kinematics, so joint offsets the model has wrong bias every
 closed-form answer -- which the full calibration then removes. The setup is
 ``model.meta['setup']`` when given, else inferred from which chain has moving joints; a
@@ -32,15 +34,19 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from viscal.calibrate.mounts import difference, mount_elements, segment
-from viscal.kinematics.chain import forward
 from viscal.kinematics.elements import FixedTransform, URDFJoint
 from viscal.kinematics.model import RobotModel
 
 HAND_EYE = ("TSAI", "PARK", "HORAUD", "ANDREFF", "DANIILIDIS")
 ROBOT_WORLD = ("SHAH", "LI")
-METHODS = HAND_EYE + ROBOT_WORLD
+CONSENSUS = "PAIRS"  # viscal.calibrate.pairs: a linear number of motion pairs, robust
+METHODS = (CONSENSUS,) + HAND_EYE + ROBOT_WORLD
 SETUPS = ("eye-in-hand", "eye-to-hand")
 ROTATION_WEIGHT = 0.1  # m per rad: how a rotation residual counts against a position one
+# OpenCV's solvers use every pair of views (their time grows with the square of the views:
+# ~0.2 s per method at 160 views); beyond this many views they see this many, evenly spread
+# over the set, and every view is used for the residuals that rank them
+MAX_SOLVE_VIEWS = 20
 
 
 @dataclass
@@ -93,7 +99,7 @@ def _prefix(model: RobotModel, role: str, start: int, q: np.ndarray) -> np.ndarr
     """(N, 4, 4) poses of the frame before element ``start`` of the role's chain."""
     chain = model.head if role == "camera" else model.arm
     n_ops = sum(len(e.op_specs()) for e in model.chains[chain].elements[:start])
-    f = forward(list(model.ops(chain)[:n_ops]), model.values, q, keep=False)
+    f = model.frames(chain, q, n_ops=n_ops)  # from the chain's start (a pose-only flange)
     t = np.repeat(np.eye(4)[None], len(q), axis=0)
     t[:, :3, :3], t[:, :3, 3] = f.rot, f.pos
     return t
@@ -140,15 +146,23 @@ def _solve(method: str, setup: str, h, a, y) -> tuple[np.ndarray, np.ndarray]:
         moving, fixed_end = h, a[0]
     else:
         moving, fixed_end = _inv(a), _inv(h[0])
-    if method in HAND_EYE:
-        r, t = cv2.calibrateHandEye(*_cv(moving), *_cv(y), method=getattr(cv2, f"CALIB_HAND_EYE_{method}"))
-        x = _hom(r, t)  # eye-in-hand: M_c; eye-to-hand: H M_c (the camera in the base)
+    if method in HAND_EYE or method == CONSENSUS:
+        keep = slice(None)
+        if method == CONSENSUS:
+            from viscal.calibrate import pairs
+            got = pairs.solve(moving, y)
+            if got is None:
+                raise ValueError("the motion pairs do not determine the rotation")
+            x, keep = got
+        else:
+            r, t = cv2.calibrateHandEye(*_cv(moving), *_cv(y), method=getattr(cv2, f"CALIB_HAND_EYE_{method}"))
+            x = _hom(r, t)  # eye-in-hand: M_c; eye-to-hand: H M_c (the camera in the base)
         if setup == "eye-in-hand":
             mc = x
-            mt = _inv(fixed_end) @ _mean(h @ mc @ y)  # A^-1 (the target in the base)
+            mt = _inv(fixed_end) @ _mean((h @ mc @ y)[keep])  # A^-1 (the target in the base)
         else:
             mc = fixed_end @ x
-            mt = _mean(moving @ x @ y)
+            mt = _mean((moving @ x @ y)[keep])
         return mc, mt
     if setup == "eye-in-hand":  # cTw = cTg gTb bTw: world = target, gripper = mount parent
         rb, tb, rg, tg = cv2.calibrateRobotWorldHandEye(*_cv(y), *_cv(_inv(h)), method=getattr(cv2, f"CALIB_ROBOT_WORLD_HAND_EYE_{method}"))
@@ -164,11 +178,14 @@ def _solve(method: str, setup: str, h, a, y) -> tuple[np.ndarray, np.ndarray]:
 
 
 def estimate(model: RobotModel, q: np.ndarray, measured: np.ndarray, rotations: np.ndarray,
-             methods=METHODS) -> ClosedForm | None:
+             methods=METHODS, max_views: int = MAX_SOLVE_VIEWS) -> ClosedForm | None:
     """Closed-form mounts of ``model`` (its kinematics taken as they are) from
     configurations ``q`` (N, J) rad and measured target poses: positions ``measured``
     (N, 3) m and rotations ``rotations`` (N, 3, 3) or rotation vectors (N, 3), eye frame.
-    None when the setup has no closed form (see the module doc) or fewer than 3 samples."""
+    None when the setup has no closed form (see the module doc) or fewer than 3 samples.
+    With more than ``max_views`` samples the solvers see ``max_views`` of them, evenly
+    spread over the set (so the time stays linear in the views); the residuals that rank
+    the methods are those of every sample."""
     setup = setup_of(model)
     if setup is None or rotations is None or len(q) < 3:
         return None
@@ -184,9 +201,12 @@ def estimate(model: RobotModel, q: np.ndarray, measured: np.ndarray, rotations: 
     h = _prefix(model, "camera", starts[0], q)
     a = _prefix(model, "target", starts[1], q)
     out, failed = [], {}
+    sub = (np.arange(len(q)) if len(q) <= max_views else
+           np.unique(np.linspace(0, len(q) - 1, max_views).round().astype(int)))
     for m in methods:
+        part = slice(None) if m == CONSENSUS else sub  # the pairs use every view
         try:
-            mc, mt = _solve(m, setup, h, a, y)
+            mc, mt = _solve(m, setup, h[part], a[part], y[part])
         except Exception as exc:  # noqa: BLE001 -- OpenCV raises cv2.error on degenerate data
             failed[m] = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
             continue
@@ -295,4 +315,14 @@ def cross_check_lines(check: dict) -> list[str]:
         for k, v in check["methods"].items()))
     for k, why in check.get("failed", {}).items():
         out.append(f"  {k} failed: {why}")
+    own = check.get("calibrated")
+    if own:
+        b = check["methods"][check["method"]]
+        out.append(f"  this calibration's training residual: {own['rms_position'] * 1000:.2f} mm / "
+                   f"{math.degrees(own['rms_rotation']):.3f} deg")
+        if b["rms_position"] < own["rms_position"] and b["rms_rotation"] < own["rms_rotation"]:
+            out.append(f"  note: the closed form ({check['method']}) fits the training poses better "
+                       "in both translation and rotation: the calibration's weighting or its "
+                       "priors pull it away from them (see 'weighting' above; --weights floor "
+                       "weighs every view alike)")
     return out

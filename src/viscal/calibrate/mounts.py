@@ -23,7 +23,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from viscal.kinematics.chain import forward
-from viscal.kinematics.elements import URDFJoint
+from viscal.kinematics.elements import FlangePose, URDFJoint
 from viscal.kinematics.model import RobotModel
 
 ROLES = ("camera", "target")
@@ -108,7 +108,8 @@ def mount_elements(model: RobotModel, role: str) -> list[int]:
     ``role`` mount ('camera': the head chain, 'target': the arm chain)."""
     chain = model.head if role == "camera" else model.arm
     els = model.chains[chain].elements
-    last = max((k for k, e in enumerate(els) if getattr(e, "joint", None) is not None), default=-1)
+    last = max((k for k, e in enumerate(els)
+                if getattr(e, "joint", None) is not None or isinstance(e, FlangePose)), default=-1)
     return list(range(last + 1, len(els)))
 
 
@@ -135,6 +136,15 @@ def _urdf(model: RobotModel):
         return URDF(path, force=True)
     except Exception:  # noqa: BLE001 -- the file moved: name frames by joints instead
         return None
+
+
+MISSING_URDF = "cannot read the model's URDF {path}: frames named after joints"
+
+
+def _missing_urdf(model: RobotModel, urdf) -> str | None:
+    """The note of a model whose ``meta.urdf`` names a file that cannot be read."""
+    path = model.meta.get("urdf")
+    return MISSING_URDF.format(path=path) if path and urdf is None else None
 
 
 def _only_end(urdf, joint: str, end: str) -> bool:
@@ -185,10 +195,12 @@ def mounts(model: RobotModel, initial: RobotModel | None = None) -> dict[str, Mo
             parent = urdf.joints[chain[-1].name].find("child").get("link")
         elif start == 0:
             parent = model.meta.get("base_link", "base")
+        elif isinstance(chain[start - 1], FlangePose):
+            parent = chain[start - 1].frame  # a pose-only robot's flange frame
         else:
             parent = f"{chain[start - 1].name} (child frame)"
         names = [e.name for e in chain[start:]]
-        notes = []
+        notes = [n for n in (_missing_urdf(model, urdf),) if n]
         if role == "camera":
             child = model.meta.get("camera_link", f"{model.head} eye")
         else:
@@ -288,5 +300,10 @@ def write_tf(path: str, model: RobotModel, initial: RobotModel | None = None) ->
     from viscal.errors import ViscalError
     from viscal.fileio import atomic_write_text
     ms = mounts(model, initial)
+    lost = _missing_urdf(model, _urdf(model))
+    if lost:  # the frame names would be joints' names, not TF frames: never a launch file
+        from viscal.errors import ModelError
+        raise ModelError(f"--tf-yaml: {lost} (the URDF moved? a model file's urdf is relative "
+                         "to its own folder)")
     atomic_write_text(path, tf_text(ms, model.name), ViscalError)
     return ms

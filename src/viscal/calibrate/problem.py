@@ -53,6 +53,11 @@ class Data:
     white: np.ndarray | None = None
     s0: float = 1.0  # m, the scale of ``white``
     target: np.ndarray | None = None  # (N,) each sample's target index (None: all the primary)
+    # the noise model (viscal.calibrate.noisemodel): each sample's own covariance (N, w, w)
+    # as measured, the weighting in use, and the noise floor estimated with the fit
+    cov: np.ndarray | None = None
+    weights: str = "covariance"
+    floor: object | None = None
 
     def __post_init__(self):
         if self.session is None:
@@ -66,7 +71,8 @@ class Data:
         return Data(self.q[idx], self.measured[idx], None if self.rot is None else self.rot[idx],
                     self.w_rot, self.session[idx],
                     None if self.white is None else self.white[idx], self.s0,
-                    None if self.target is None else self.target[idx])
+                    None if self.target is None else self.target[idx],
+                    None if self.cov is None else self.cov[idx], self.weights, self.floor)
 
     def targets(self, idx: np.ndarray) -> np.ndarray | None:
         """The target indices of samples ``idx`` (None: every sample the primary's)."""
@@ -134,7 +140,23 @@ class Layout:
 
 
 def rotvec(r: np.ndarray) -> np.ndarray:
-    return Rotation.from_matrix(r).as_rotvec() if len(r) else np.zeros((0, 3))
+    """Rotation vectors (N, 3) rad of rotation matrices ``r`` (N, 3, 3): the log map,
+    ``theta / (2 sin theta) * vee(R - R^T)``, in numpy (residual rotations are near the
+    identity); rows within 1e-3 rad of half a turn, where that formula loses its axis, go
+    through scipy's quaternion route."""
+    r = np.asarray(r, dtype=float)
+    c = np.clip((np.trace(r, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    theta = np.arccos(c)
+    v = np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1)
+    s = np.sin(theta)
+    small = theta < 1e-4
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(small, 0.5 + theta ** 2 / 12.0, theta / (2.0 * np.where(small, 1.0, s)))
+    out = v * k[:, None]
+    far = theta > np.pi - 1e-3
+    if far.any():
+        out[far] = Rotation.from_matrix(r[far]).as_rotvec()
+    return out
 
 
 class Problem:

@@ -97,6 +97,9 @@ class Reached:
 
 def arm_joints(model: RobotModel, target: int = 0) -> np.ndarray:
     """Indices (into the model's joints) of target ``target``'s arm chain."""
+    if model.pose_only:
+        raise ReachError(f"model {model.name!r} is pose-only (its 'joints' are the flange "
+                         "pose): there are no joint angles to solve for")
     names = model.joints_of(model.arms[target])
     if not names:
         raise ReachError(f"model {model.name!r}: the chain {model.arms[target]!r} carrying "
@@ -154,7 +157,7 @@ class _Problem:
             self.is_rot[k] = op.kind == "r"
         self.fast = not model._compliance
         q_near, _ = model._deflected(near[None], p)
-        head = forward(model.ops(model.head), p, q_near, keep=False)
+        head = model.frames(model.head, q_near, p)
         self.head_rot, self.head_pos = head.rot[0], head.pos[0]
         self.strain = None if model.strain is None else np.eye(3) + model._strain_matrix(p)
         self.rig = None
@@ -162,6 +165,13 @@ class _Problem:
             from viscal.kinematics.elements import StereoRig
             idx = [model.index[f"{model.rig.name}.{f}"] for f in StereoRig.FIELDS]
             self.rig = (model.rig.nominal, p[idx])
+
+    def _arm(self, q: np.ndarray, keep: bool):
+        """The target's chain at configurations ``q`` from its start frame (a pose-only
+        arm's flange), its joint frames recorded with ``keep``."""
+        rot0, pos0 = self.model.start_frames(self.model.arms[self.target], q)
+        return forward(self.ops, self.model.values, q, rot0, pos0,
+                       keep=self.joint_ops if keep else False)
 
     def full(self, x: np.ndarray) -> np.ndarray:
         q = self.near[None].repeat(len(x), axis=0)
@@ -173,8 +183,7 @@ class _Problem:
         if not self.fast:
             return self._predicted(x, jacobian)
         pose = self.goal_rot is not None
-        fr = forward(self.ops, self.model.values, self.full(x),
-                     keep=self.joint_ops if (jacobian or pose) else False)
+        fr = self._arm(self.full(x), jacobian or pose)
         r_t = self.head_rot.T
         y = (fr.pos - self.head_pos) @ self.head_rot  # R_h^T (p - o_h), row by row
         jac = None
@@ -210,7 +219,7 @@ class _Problem:
             e = np.concatenate([e, w], axis=1)
             if jacobian:
                 qd, _ = m._deflected(q, m.values)
-                fr = forward(self.ops, m.values, qd, keep=self.joint_ops)
+                fr = self._arm(qd, True)
                 axes = (self.head_rot.T @ np.swapaxes(fr.axis, 1, 2)) * self.is_rot
                 jac = np.concatenate([jac, axes @ self.to_joint], axis=1)
         return e, jac, pred.points
