@@ -315,6 +315,10 @@ class RobotModel:
         rot0, pos0 = self.start_frames(chain, q)
         return forward(ops, p, q, rot0, pos0, keep=keep)
 
+    def target_ops(self, target: int = 0) -> list[Op]:
+        """The operations from the base to target ``target``'s point (its arm, its fixture)."""
+        return self._all_target_ops[target]
+
     # ----- values ----------------------------------------------------------------------
     def value(self, name: str) -> float:
         return float(self.values[self._idx(name)])
