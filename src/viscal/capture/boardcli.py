@@ -56,14 +56,28 @@ def run_ingest_images(args) -> int:
     from viscal.capture.boards import detect_images
     from viscal.vision.targets import load_board
 
+    from viscal.capture.boards import read_image_table
+
     board = load_board(args.board)
-    poses = detect_images(args.table, _model(args), board, _camera(args, True), out=args.output,
-                          **_options(args))
+    model = _model(args)
+    rows = read_image_table(args.table, model.joint_names)
+    poses = detect_images(args.table, model, board, _camera(args, True), out=args.output,
+                          resume=args.resume, **_options(args))
+    done = len(rows) - len(poses)  # resumed: samples already in the set
+    rows = rows[done:]
     valid = sum(p.valid for p in poses)
-    print(f"{len(poses)} images -> {len(poses)} board samples ({valid} valid) in {args.output}")
-    for k, p in enumerate(poses):
+    kept = f" (resumed: {done} already there)" if args.resume else ""
+    print(f"{len(poses)} images -> {len(poses)} board samples ({valid} valid) in "
+          f"{args.output}{kept}")
+    by = {}
+    for p in poses:
+        if p.valid and p.detector:
+            by[p.detector] = by.get(p.detector, 0) + 1
+    if len(by) > 1 or (by and board.kind == "chessboard"):
+        print("  found by " + ", ".join(f"{name} {n}" for name, n in by.items()))
+    for r, p in zip(rows, poses):
         if not p.valid:
-            print(f"  image {k}: {p.reason}: {p.detail}")
+            print(f"  {r['name']}: {p.reason}: {p.detail}")
     return 0
 
 
@@ -90,4 +104,7 @@ def register_ingest_images(sub) -> None:
     p.add_argument("--max-rms", type=float, metavar="PX",
                    help="largest reprojection RMS of a valid pose (default 2 px)")
     p.add_argument("-o", "--output", required=True, help="calibration set (CSV)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an existing set: its samples are the table's first images, "
+                        "the rest are detected and appended")
     p.set_defaults(func=run_ingest_images)

@@ -8,6 +8,13 @@ columns -- with the quality columns ``n_points`` (corners), ``rms`` (px), ``sigm
 (m) and ``sigma_rot`` (rad) (root-mean-square standard deviations from the pose
 covariance). An image without a board is an invalid sample with the reason.
 
+Marker boards (``grid``, ``marker``) add the quality columns ``alt_x .. alt_rz``: the other
+PnP solution of a view where it fits too (a single square marker), NaN elsewhere; the
+calibration chooses between the two by the robot's motion
+(:mod:`viscal.calibrate.ambiguity`). Chessboards add ``detector``: the index of the
+detector of the fallback chain that found the board (:mod:`viscal.vision.targets.chessboard`;
+the set's metadata ``detectors`` lists them, e.g. ``0 sb, 1 sb+exhaustive, ...``).
+
 Each sample's full 6x6 covariance is written too, as the set's covariance columns
 ``cov_x_x ... cov_rz_rz`` (:mod:`viscal.covariance`): ``BoardPose.cov``, the position
 error and the rotation error ``log(R_meas R_true^T)`` in the camera frame -- the form of
@@ -17,7 +24,9 @@ also returned by :func:`detect_images` and :func:`board_poses_from_bag`.
 
 **Images from files.** A CSV table (``joints.csv``) with a column ``image`` (the file name,
 relative to the table's folder) and one column per joint of the model (rad); optional
-``stamp`` (s). Lines starting with ``#`` are comments.
+``stamp`` (s). Lines starting with ``#`` are comments. Each sample's ``source`` is its image
+file as the table names it; ``resume=True`` continues a set file whose first rows are the
+table's first images (those images are not read again).
 
 **Bags.** As :mod:`viscal.capture.ingest` (still periods of the joints; the first image
 after settling in each), with the board detector instead of the BallFinder.
@@ -41,7 +50,26 @@ from viscal.vision.targets import BoardGeometry, BoardPose, make_target
 
 COV = tuple(columns(6))
 QUALITY = ("rx", "ry", "rz", "n_points", "rms", "sigma_pos", "sigma_rot", *COV)
+ALT = ("alt_x", "alt_y", "alt_z", "alt_rx", "alt_ry", "alt_rz")
 IMAGE = "sensor_msgs/msg/Image"
+
+
+def quality_names(board: BoardGeometry) -> tuple[str, ...]:
+    """The set's quality columns for samples of ``board`` (module doc)."""
+    from viscal.vision.targets.geometry import MARKERS
+
+    if board.kind in MARKERS:
+        return (*QUALITY, *ALT)
+    return (*QUALITY, "detector") if board.kind == "chessboard" else QUALITY
+
+
+def _board_meta(board: BoardGeometry, target) -> dict:
+    """The set's metadata of the board (its file name; the chessboard's detectors)."""
+    meta = {"board": Path(board.path).name or board.kind}
+    chain = getattr(target, "chain", None)
+    if chain:
+        meta["detectors"] = ", ".join(f"{k} {name}" for k, (name, _) in enumerate(chain))
+    return meta
 
 
 def image_from_msg(msg, path: str = "") -> np.ndarray:
@@ -71,12 +99,17 @@ def image_from_msg(msg, path: str = "") -> np.ndarray:
     return np.ascontiguousarray(img)
 
 
-def _row(pose: BoardPose) -> tuple[np.ndarray | None, dict, str]:
+def _row(pose: BoardPose, names=QUALITY, target=None) -> tuple[np.ndarray | None, dict, str]:
     if pose.valid:
         q = pose.quality()
         q.update({k: float(v[0]) for k, v in to_quality(pose.cov[None]).items()})
+        if "alt_x" in names:
+            q.update(pose.alt_quality())
+        if "detector" in names:
+            found = [n for n, _ in getattr(target, "chain", ())]
+            q["detector"] = float(found.index(pose.detector)) if pose.detector in found else math.nan
         return pose.position, q, ""
-    q = {k: math.nan for k in QUALITY}
+    q = {k: math.nan for k in names}
     return None, q, f"{pose.reason}: {pose.detail}"
 
 
@@ -127,30 +160,56 @@ def read_image_table(path: str | Path, joint_names: list[str]) -> list[dict]:
                                 path=str(path), line=line, column="stamp") from None
         if not cells[col["image"]]:
             raise DataError("empty image name", path=str(path), line=line, column="image")
-        out.append({"image": path.parent / cells[col["image"]], "joints": np.array(q),
-                    "stamp": stamp, "line": line})
+        out.append({"image": path.parent / cells[col["image"]], "name": cells[col["image"]],
+                    "joints": np.array(q), "stamp": stamp, "line": line})
     return out
 
 
+def check_output(out, resume: bool) -> None:
+    """An existing set at ``out`` needs ``resume``; a folder is never a set (DataError)."""
+    import os
+
+    if out is None:
+        return
+    if os.path.isdir(out):
+        raise DataError("is a folder, not a calibration set file: give a file name with -o",
+                        path=str(out))
+    if os.path.lexists(out) and not resume:
+        raise DataError("the calibration set already exists: use --resume to continue it, "
+                        "or choose another output", path=str(out))
+
+
 def detect_images(table: str | Path, model: RobotModel, board: BoardGeometry,
-                  camera: PinholeCamera, out: str | None = None, **options) -> list[BoardPose]:
+                  camera: PinholeCamera, out: str | None = None, resume: bool = False,
+                  **options) -> list[BoardPose]:
     """Detect the board in every image of the joints table ``table`` and (with ``out``)
     write the calibration set; returns the detections (with their covariances) in the
-    table's order. ``options`` go to the detector (:class:`BoardTarget`)."""
+    table's order -- with ``resume``, of the images not yet in the set only. ``options``
+    go to the detector (:class:`BoardTarget`)."""
     from viscal.vision.depth import read_image
 
     rows = read_image_table(table, model.joint_names)
     target = make_target(board, camera, **options)
-    poses = [target.detect(read_image(r["image"], camera), path=str(r["image"])) for r in rows]
-    if out is not None:
-        writer = SetWriter(out, model.joint_names, {"robot": model.name, "capture": "images",
-                                                     "board": Path(board.path).name or board.kind},
-                           quality_names=QUALITY)
-        with writer:
-            for r, p in zip(rows, poses):
-                y, q, reason = _row(p)
-                writer.append(r["joints"], y, valid=p.valid, reason=reason, stamp=r["stamp"],
-                              source=f"image {r['image'].name}", quality=q)
+    check_output(out, resume)
+    if out is None:
+        return [target.detect(read_image(r["image"], camera), path=str(r["image"]))
+                for r in rows]
+    names = quality_names(board)
+    writer = SetWriter(out, model.joint_names, {"robot": model.name, "capture": "images",
+                                                 **_board_meta(board, target)},
+                       quality_names=names, resume=resume)
+    poses = []
+    with writer:
+        done = len(writer)
+        if done > len(rows):
+            raise DataError(f"the set has {done} samples, the joints table only {len(rows)} "
+                            "images: resume it with its own table", path=str(out))
+        for r in rows[done:]:
+            p = target.detect(read_image(r["image"], camera), path=str(r["image"]))
+            y, q, reason = _row(p, names, target)
+            writer.append(r["joints"], y, valid=p.valid, reason=reason, stamp=r["stamp"],
+                          source=r["name"], quality=q)
+            poses.append(p)
     return poses
 
 
@@ -213,9 +272,10 @@ def board_poses_from_bag(path: str, model: RobotModel, board: BoardGeometry, out
     target = make_target(board, camera, **options)
     periods = still_periods(st, q, still_speed, settle)
     start = utc_session_label()
+    qnames = quality_names(board)
     writer = SetWriter(out, names, {"robot": model.name, "capture": "bag", "bag": Path(path).name,
-                                    "board": Path(board.path).name or board.kind},
-                       quality_names=QUALITY, session=session, default_session=start)
+                                    **_board_meta(board, target)},
+                       quality_names=qnames, session=session, default_session=start)
     skipped, poses, n_valid = [], [], 0
     with writer:
         for t0, t1, idx in periods:
@@ -225,12 +285,12 @@ def board_poses_from_bag(path: str, model: RobotModel, board: BoardGeometry, out
                 skipped.append(f"still period {t0:.2f}-{t1:.2f} s has no image")
                 writer.append(qk, None, valid=False, reason="no image in the still period",
                               stamp=t0, source=f"bag {Path(path).name} still {t0:.3f}-{t1:.3f}",
-                              quality={k: math.nan for k in QUALITY})
+                              quality={k: math.nan for k in qnames})
                 poses.append(None)
                 continue
             stamp, msg = cand[0]
             pose = target.detect(image_from_msg(msg, path), path=f"{path} {topic} @ {stamp:.3f}")
-            y, qual, reason = _row(pose)
+            y, qual, reason = _row(pose, qnames, target)
             writer.append(qk, y, valid=pose.valid, reason=reason, stamp=stamp,
                           source=f"bag {Path(path).name} {topic} @ {stamp:.3f}", quality=qual)
             poses.append(pose)

@@ -156,7 +156,14 @@ def _find_board(args: argparse.Namespace) -> int:
           f"vector {rx:+.4f} {ry:+.4f} {rz:+.4f} rad")
     print(f"sigma: position {s[0] * 1e3:.2f} {s[1] * 1e3:.2f} {s[2] * 1e3:.2f} mm, rotation "
           f"{np.degrees(s[3]):.3f} {np.degrees(s[4]):.3f} {np.degrees(s[5]):.3f} deg; "
-          f"{result.n_corners} corners, reprojection rms {result.rms_px:.3f} px")
+          f"{result.n_corners} corners, reprojection rms {result.rms_px:.3f} px"
+          + (f", found by {result.detector}" if result.detector else ""))
+    if np.isfinite(result.alt_rotvec).all():
+        ax, ay, az = result.alt_position
+        arx, ary, arz = result.alt_rotvec
+        print(f"other PnP solution (a single square: the robot's motion decides): position "
+              f"{ax:+.4f} {ay:+.4f} {az:.4f} m, rotation vector {arx:+.4f} {ary:+.4f} "
+              f"{arz:+.4f} rad, reprojection rms {result.alt_rms_px:.3f} px")
     return 0
 
 

@@ -28,6 +28,8 @@ class Charuco(BoardTarget):
     """ChArUco corners by ``cv2.aruco.CharucoDetector.detectBoard`` (sub-pixel corner
     refinement of the markers)."""
 
+    detector_name = "charuco"
+
     def __init__(self, board, camera, **kw):
         import cv2
 

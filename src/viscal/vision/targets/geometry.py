@@ -10,7 +10,7 @@ top-left corner, y down, z into the board) is converted here, once, so a pose is
 The file (read with the hardened reader :mod:`viscal.yamlfile`)::
 
     viscal_board: 1            # format version (optional)
-    kind: chessboard           # chessboard | charuco | grid
+    kind: chessboard           # chessboard | charuco | grid | marker
     rows: 7                    # squares (chessboard, charuco) or markers (grid) top to bottom
     cols: 10                   # squares / markers left to right
     square: 0.025              # m: side of a square (chessboard, charuco)
@@ -21,6 +21,20 @@ The file (read with the hardened reader :mod:`viscal.yamlfile`)::
     legacy_pattern: false      # optional, charuco: OpenCV < 4.6 layout for even row counts
     corner_sigma: 0.25         # optional, px: corner noise for the covariance (else from the
                                #   PnP residuals)
+    detector_flags: [exhaustive]  # optional, chessboard: findChessboardCornersSB's flags
+                               #   (normalize, exhaustive, accuracy; [] = none) -- only
+                               #   that one detector; absent = the fallback chain
+
+A single marker (``kind: marker``) is one ArUco / AprilTag of known size::
+
+    kind: marker
+    dictionary: DICT_APRILTAG_36h11
+    id: 3                      # the marker's id in the dictionary
+    size: 0.08                 # m: side of the marker's black square (outer border)
+
+It is a 1 x 1 marker grid (a 1 x 1 ``kind: grid`` is the same target): the board frame's
+origin is the marker's centre. Four corners of one square have two PnP solutions; both are
+kept (:mod:`.pnp`, :mod:`viscal.calibrate.ambiguity`).
 
 A chessboard counts *squares* (``rows x cols`` squares have ``(rows-1) x (cols-1)`` inner
 corners, OpenCV's ``patternSize``); its top-left square is black, and one of ``rows``,
@@ -38,9 +52,14 @@ import numpy as np
 
 from viscal.errors import VisionError
 
-KINDS = ("chessboard", "charuco", "grid")
+KINDS = ("chessboard", "charuco", "grid", "marker")
 FIELDS = {"viscal_board", "kind", "rows", "cols", "square", "marker", "separation",
-          "dictionary", "first_id", "legacy_pattern", "corner_sigma"}
+          "dictionary", "first_id", "legacy_pattern", "corner_sigma", "detector_flags",
+          "id", "size"}
+MARKERS = ("grid", "marker")  # kinds whose pattern is a grid of markers
+# findChessboardCornersSB flags a board file may name (OpenCV's CALIB_CB_*)
+DETECTOR_FLAGS = {"normalize": "CALIB_CB_NORMALIZE_IMAGE", "exhaustive": "CALIB_CB_EXHAUSTIVE",
+                  "accuracy": "CALIB_CB_ACCURACY"}
 MAX_SIZE = 2.0  # m: a larger square or marker is a unit mistake (millimetres?)
 
 # OpenCV's predefined dictionaries: name -> (constant name, number of markers)
@@ -79,19 +98,20 @@ class BoardGeometry:
     first_id: int = 0
     legacy_pattern: bool = False
     corner_sigma: float | None = None
+    detector_flags: tuple[str, ...] | None = None  # chessboard: None = the fallback chain
     path: str = field(default="", compare=False)
 
     @property
     def size(self) -> tuple[float, float]:
         """(width, height) of the pattern in m (squares, or markers and their gaps)."""
-        if self.kind == "grid":
+        if self.kind in MARKERS:
             return (self.cols * self.marker + (self.cols - 1) * self.separation,
                     self.rows * self.marker + (self.rows - 1) * self.separation)
         return self.cols * self.square, self.rows * self.square
 
     @property
     def n_markers(self) -> int:
-        if self.kind == "grid":
+        if self.kind in MARKERS:
             return self.rows * self.cols
         if self.kind == "charuco":
             return self.rows * self.cols // 2
@@ -100,7 +120,7 @@ class BoardGeometry:
     @property
     def n_corners(self) -> int:
         """Corners a full view of the board gives (inner corners, or 4 per marker)."""
-        if self.kind == "grid":
+        if self.kind in MARKERS:
             return 4 * self.rows * self.cols
         return (self.rows - 1) * (self.cols - 1)
 
@@ -118,6 +138,16 @@ class BoardGeometry:
         left (OpenCV's order), m."""
         r, c = np.mgrid[1:self.rows, 1:self.cols]
         return self.from_opencv(np.stack([c.ravel() * self.square, r.ravel() * self.square], 1))
+
+    @property
+    def ids(self) -> range:
+        """The board's marker ids (empty for a chessboard)."""
+        return range(self.first_id, self.first_id + self.n_markers)
+
+    def ids_text(self) -> str:
+        """The ids for a message: ``id 3`` or ``ids 0-34``."""
+        ids = self.ids
+        return f"id {ids[0]}" if len(ids) == 1 else f"ids {ids[0]}-{ids[-1]}"
 
     def opencv_dictionary(self):
         import cv2
@@ -171,8 +201,22 @@ def board_from_dict(data, path: str = "", lines: dict | None = None) -> BoardGeo
             if key in data:
                 raise fail(key, f"field {key!r} does not apply to a {kind}")
 
-    low = 1 if kind == "grid" else 3  # 3 squares: inner corners not on one line
-    rows, cols = integer("rows", low), integer("cols", low)
+    flags = data.get("detector_flags")
+    if flags is not None:
+        if kind != "chessboard":
+            raise fail("detector_flags", "field 'detector_flags' applies to a chessboard only")
+        if not isinstance(flags, list) or not all(isinstance(f, str) for f in flags) \
+                or sorted(set(flags) - set(DETECTOR_FLAGS)):
+            raise fail("detector_flags", "field 'detector_flags' must be a list of "
+                       f"{', '.join(DETECTOR_FLAGS)} (or [] for none), got {flags!r}")
+        flags = tuple(sorted(set(flags)))
+    if kind == "marker":
+        unused("rows", "cols", "square", "marker", "separation", "first_id", "legacy_pattern")
+        marker_id, size = integer("id", 0), length("size")
+    else:
+        unused("id", "size")
+    low = 1 if kind in MARKERS else 3  # 3 squares: inner corners not on one line
+    rows, cols = (1, 1) if kind == "marker" else (integer("rows", low), integer("cols", low))
     sigma = data.get("corner_sigma")
     if sigma is not None and (isinstance(sigma, bool) or not isinstance(sigma, (int, float))
                               or not math.isfinite(sigma) or not 0 < sigma <= 10):
@@ -187,7 +231,7 @@ def board_from_dict(data, path: str = "", lines: dict | None = None) -> BoardGeo
         if (rows + cols) % 2 == 0:
             raise fail("rows", f"a {rows} x {cols} chessboard looks the same turned by half a "
                                "turn: make one of rows, cols even and the other odd (squares)")
-        return BoardGeometry(square=length("square"), **common)
+        return BoardGeometry(square=length("square"), detector_flags=flags, **common)
     name = data.get("dictionary")
     if name is None:
         raise fail("dictionary", f"missing field 'dictionary' (a {kind} needs it)")
@@ -195,8 +239,10 @@ def board_from_dict(data, path: str = "", lines: dict | None = None) -> BoardGeo
     if key is None:
         raise fail("dictionary", f"unknown dictionary {name!r} (e.g. DICT_5X5_100, "
                                  "DICT_APRILTAG_36h11; see docs/vision.md)")
-    first = integer("first_id", 0, default=0)
-    if kind == "charuco":
+    first = marker_id if kind == "marker" else integer("first_id", 0, default=0)
+    if kind == "marker":
+        geo = BoardGeometry(marker=size, dictionary=key, first_id=first, **common)
+    elif kind == "charuco":
         unused("separation")
         square, marker = length("square"), length("marker")
         if marker >= square:
@@ -210,6 +256,8 @@ def board_from_dict(data, path: str = "", lines: dict | None = None) -> BoardGeo
                             dictionary=key, first_id=first, **common)
     available = _DICTS[key][1]
     if first + geo.n_markers > available:
+        if kind == "marker":
+            raise fail("id", f"marker id {first} is not in {name} (ids 0-{available - 1})")
         raise fail("rows", f"the board needs {geo.n_markers} markers from id {first}, but "
                            f"{name} has only {available}")
     return geo

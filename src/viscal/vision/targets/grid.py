@@ -4,6 +4,13 @@
 Every detected marker of the board gives its four corners; markers of other ids are
 ignored. OpenCV's marker corners (sub-pixel refinement) are refined again from the
 markers' edges (:mod:`.edges`: OpenCV's are biased inwards by a quarter to half a pixel).
+
+A single marker (``kind: marker``, a 1 x 1 grid) -- or a grid of which one marker is seen
+-- gives four corners: enough for a pose (``min_corners`` is 4 here), solved by
+``SOLVEPNP_IPPE_SQUARE`` with its second solution kept (:mod:`.pnp`). Several tags of
+known ids on one rigid plate are a grid when they sit on a regular grid with consecutive
+ids (``first_id``); markers of other ids in the image are ignored, and when none of the
+board's is found the ids seen are named.
 """
 
 from __future__ import annotations
@@ -19,17 +26,21 @@ def opencv_board(board):
     import cv2
 
     ids = np.arange(board.first_id, board.first_id + board.n_markers, dtype=np.int32)
-    return cv2.aruco.GridBoard((board.cols, board.rows), board.marker, board.separation,
+    # OpenCV refuses a zero separation (a single marker has none): a negligible one instead
+    separation = board.separation or board.marker * (1 if board.n_markers == 1 else 1e-9)
+    return cv2.aruco.GridBoard((board.cols, board.rows), board.marker, separation,
                                board.opencv_dictionary(), ids)
 
 
 class MarkerGrid(BoardTarget):
     """Marker corners by ``cv2.aruco.ArucoDetector``, matched to the board by id."""
 
-    def __init__(self, board, camera, **kw):
+    detector_name = "aruco"
+
+    def __init__(self, board, camera, min_corners: int = 4, **kw):
         import cv2
 
-        super().__init__(board, camera, **kw)
+        super().__init__(board, camera, min_corners=min_corners, **kw)
         self.cv_board = opencv_board(board)
         params = cv2.aruco.DetectorParameters()
         params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX  # then edges.py
@@ -45,7 +56,10 @@ class MarkerGrid(BoardTarget):
         k = ids.ravel().astype(int) - self.board.first_id
         mine = (k >= 0) & (k < self.board.n_markers)
         if not mine.any():
-            return "no_board: markers found, none of them on this board"
+            seen = sorted(set(ids.ravel().astype(int).tolist()))
+            return (f"no_board: {'marker' if len(seen) == 1 else 'markers'} "
+                    f"{', '.join(map(str, seen))} found, none on this board "
+                    f"({self.board.ids_text()})")
         img = np.asarray(corners, float).reshape(-1, 4, 2)[mine]
         img = refine_marker_corners(gray, img, self.bits).reshape(-1, 2)
         obj = self.marker_points[k[mine]].reshape(-1, 3)
