@@ -244,6 +244,8 @@ def calibrate_checked(model, cs, mode: str = "full", selection=None, options=Non
                 raise GateError(f)
             warnings.append(f)
 
+    from viscal.calibrate.ambiguity import resolve_set  # single markers: the motion chooses
+    cs, ambiguous = resolve_set(model, cs)
     q, measured, width = _data_arrays(model, cs)
     if selection is None:
         from viscal.calibrate.selection import select
@@ -272,6 +274,7 @@ def calibrate_checked(model, cs, mode: str = "full", selection=None, options=Non
     if text:
         note(text)
     gate(check_result(res, q, width))
+    res.rejected = sorted(res.rejected + ambiguous)
     if text:
         res.message = "; ".join(t for t in (res.message, text) if t)
     return res, warnings

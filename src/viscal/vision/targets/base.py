@@ -176,6 +176,7 @@ class BoardTarget:
         best = max(failures, key=lambda f: STAGES.index(f.reason))
         if len(tried) > 1 and best.reason == "no_board":
             best.detail += f" (tried {', '.join(tried)})"
+            best.detector = ""  # none found a board
         return best
 
     def _pose(self, found, name: str, t0: float) -> BoardPose:
