@@ -65,38 +65,43 @@ class Resolution:
     reasons: dict[int, str] = field(default_factory=dict)
 
 
-def _kabsch(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """The rotation X minimising sum w |a - X b|^2 over (M, 3) vectors."""
-    h = (b * w[:, None]).T @ a
-    u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
-    return vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+def _project(m: np.ndarray) -> np.ndarray:
+    """The nearest rotations (..., 3, 3) to matrices ``m`` (the chordal mean of a sum)."""
+    u, _, vt = np.linalg.svd(m)
+    d = np.sign(np.linalg.det(u @ vt))
+    d = np.where(d == 0, 1.0, d)
+    return u @ (np.eye(3) * np.stack([np.ones_like(d), np.ones_like(d), d], -1)[..., None, :]) @ vt
 
 
 def _fit(meas: np.ndarray, pred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(X, Z) of ``meas_i = X pred_i Z`` from (M, 3, 3) rotations (module doc)."""
-    i, j = np.triu_indices(len(meas), 1)
-    a = Rotation.from_matrix(meas[i] @ np.swapaxes(meas[j], 1, 2)).as_rotvec()
-    b = Rotation.from_matrix(pred[i] @ np.swapaxes(pred[j], 1, 2)).as_rotvec()
-    la, lb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
-    ok = (la > 1e-3) & (lb > 1e-3)
-    if ok.sum() < 2:
-        return np.eye(3), Rotation.from_matrix(np.swapaxes(pred, 1, 2) @ meas).mean().as_matrix()
-    w = np.minimum(la, lb)[ok]  # small relative rotations have ill-defined axes
-    x = _kabsch(a[ok] / la[ok, None], b[ok] / lb[ok, None], w)
-    z = Rotation.from_matrix(np.swapaxes(pred, 1, 2) @ x.T @ meas).mean().as_matrix()
+    """(X, Z) (T, 3, 3) of ``meas_i = X pred_i Z`` from T sets of M rotations (T, M, 3, 3)
+    (module doc): X aligns the angle-weighted axes of every pair (Kabsch), Z is the
+    chordal mean of ``pred_i^T X^T meas_i``."""
+    t, m = meas.shape[:2]
+    i, j = np.triu_indices(m, 1)
+    rel = np.concatenate([meas[:, i] @ np.swapaxes(meas[:, j], -1, -2),
+                          pred[:, i] @ np.swapaxes(pred[:, j], -1, -2)], axis=1)
+    v = Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec().reshape(t, 2, len(i), 3)
+    a, b = v[:, 0], v[:, 1]
+    la, lb = np.linalg.norm(a, axis=-1), np.linalg.norm(b, axis=-1)
+    w = np.where((la > 1e-3) & (lb > 1e-3), np.minimum(la, lb), 0.0)  # small: no axis
+    h = np.einsum("tp,tpi,tpj->tij", w, b / np.maximum(lb, 1e-12)[..., None],
+                  a / np.maximum(la, 1e-12)[..., None])
+    x = _project(np.swapaxes(h, -1, -2))  # argmin sum w |a - X b|^2
+    z = _project(np.einsum("tmji,tkj,tmkl->til", pred, x, meas))
     return x, z
 
 
 def _angles(x, z, pred, sols) -> np.ndarray:
-    """(N, S) angles between ``X P_i Z`` and each solution (S, N, 3, 3)."""
-    ref = x @ pred @ z
-    out = np.empty((len(pred), len(sols)))
-    for s, r in enumerate(sols):
-        rel = ref @ np.swapaxes(np.nan_to_num(r), 1, 2)
-        tr = np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)
-        out[:, s] = np.where(np.isfinite(r).all(axis=(1, 2)), np.arccos(tr), np.nan)
-    return out
+    """(T, N, S) angles between ``X_t P_i Z_t`` and each solution (S of (N, 3, 3); NaN
+    rows: none)."""
+    ref = np.einsum("tij,njk,tkl->tnil", x, pred, z)
+    out = []
+    for r in sols:
+        tr = np.einsum("tnij,nij->tn", ref, np.nan_to_num(r))
+        ang = np.arccos(np.clip((tr - 1) / 2, -1, 1))
+        out.append(np.where(np.isfinite(r).all(axis=(1, 2)), ang, np.nan))
+    return np.stack(out, axis=-1)
 
 
 def resolve(predicted: np.ndarray, rotvec: np.ndarray, alt_rotvec: np.ndarray,
@@ -115,17 +120,13 @@ def resolve(predicted: np.ndarray, rotvec: np.ndarray, alt_rotvec: np.ndarray,
         alt[has] = Rotation.from_rotvec(alt_rotvec[has]).as_matrix()
     sols = (main, alt)
     rng = np.random.default_rng(seed)
-    best = None
-    for _ in range(TRIALS):
-        pick = rng.choice(n, 4, replace=False)
-        x, z = _fit(main[pick], predicted[pick])
-        e = np.nanmin(_angles(x, z, predicted, sols), axis=1)
-        score = float(np.median(e))
-        if best is None or score < best[0]:
-            best = (score, x, z)
-    _, x, z = best
+    picks = np.stack([rng.choice(n, 4, replace=False) for _ in range(TRIALS)])
+    x, z = _fit(main[picks], predicted[picks])
+    score = np.median(np.nanmin(_angles(x, z, predicted, sols), axis=2), axis=1)
+    best = int(np.argmin(score))
+    x, z = x[best:best + 1], z[best:best + 1]
     for _ in range(2):  # refit on the consistent views, each with its nearer solution
-        err = _angles(x, z, predicted, sols)
+        err = _angles(x, z, predicted, sols)[0]
         near = np.where(np.nan_to_num(err[:, 1], nan=np.inf) < err[:, 0], 1, 0)
         e = err[np.arange(n), near]
         sigma = float(np.median(e)) / CHI3_MEDIAN
@@ -133,8 +134,8 @@ def resolve(predicted: np.ndarray, rotvec: np.ndarray, alt_rotvec: np.ndarray,
         if keep.sum() < 4:
             break
         chosen = np.where(near[:, None, None] == 1, alt, main)
-        x, z = _fit(chosen[keep], predicted[keep])
-    err = _angles(x, z, predicted, sols)
+        x, z = _fit(chosen[keep][None], predicted[keep][None])
+    err = _angles(x, z, predicted, sols)[0]
     near = np.where(np.nan_to_num(err[:, 1], nan=np.inf) < err[:, 0], 1, 0)
     sigma = float(np.median(err[np.arange(n), near])) / CHI3_MEDIAN
     thr = min(max(K * sigma, FLOOR), CEILING)
