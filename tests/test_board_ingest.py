@@ -323,3 +323,127 @@ def test_board_bag_reads_joints_like_the_depth_ingester(tmp_path):
     with pytest.raises(DataError, match="non-finite position") as exc:
         board_poses_from_bag(str(tmp_path / "nan"), _Model(), board, str(tmp_path / "u.csv"))
     assert str(tmp_path / "nan") in str(exc.value)
+
+
+# ----- issue 24: image files in messages and sources, --resume, marker ids, detectors ------
+
+TAG = "kind: marker\ndictionary: DICT_APRILTAG_36h11\nid: 3\nsize: 0.08\n"
+
+
+def _tag_folder(tmp_path, n=3, seed=6):
+    """n rendered views of one AprilTag in sub-folders (every file named image.png, as a
+    real set had them), an empty image at the end; the joints table."""
+    board = _files(tmp_path, TAG)
+    rng = np.random.default_rng(seed)
+    rows = ["image,j1,j2"]
+    for k in range(n):
+        t, R = random_pose(rng, board, CAM, distance=(0.5, 0.7), tilt=0.6)
+        (tmp_path / f"{k}").mkdir()
+        _png(tmp_path / f"{k}" / "image.png", BoardRenderer(board, CAM, supersample=2).render(t, R, rng))
+        rows.append(f"{k}/image.png,{0.1 * k},0.2")
+    _png(tmp_path / "images9.jpg", np.full((480, 640, 3), 128, np.uint8))
+    rows.append("images9.jpg,0.5,0.5")
+    (tmp_path / "j.csv").write_text("\n".join(rows) + "\n")
+    return board
+
+
+def test_single_tag_set_names_each_image_file_and_keeps_both_solutions(tmp_path):
+    """Before: a 1x1 board gave "too_few_corners: 4 corners (at least 6)" and 0 valid;
+    messages said "image 3" for images9.jpg; every source read "image image.png". Now one
+    tag is a target, its other PnP solution is in alt_*, each source is the image file as
+    the table names it, and the failure names the file."""
+    board = _tag_folder(tmp_path)
+    poses = detect_images(tmp_path / "j.csv", _Model(), board, CAM, out=tmp_path / "s.csv")
+    assert [p.valid for p in poses] == [True, True, True, False]
+    cs = read_set(tmp_path / "s.csv")
+    assert cs.source == ["0/image.png", "1/image.png", "2/image.png", "images9.jpg"]
+    assert all(f"alt_{c}" in cs.quality for c in ("x", "y", "z", "rx", "ry", "rz"))
+    assert np.isfinite(cs.quality["alt_rx"][:3]).any()
+    r = run("ingest-images", tmp_path / "j.csv", "--robot", _model_file(tmp_path), "--board",
+            tmp_path / "board.yaml", "--camera", tmp_path / "cam.yaml", "-o", tmp_path / "t.csv")
+    assert r.returncode == 0, r.stderr
+    assert "4 board samples (3 valid)" in r.stdout
+    assert "  images9.jpg: no_board: no marker of the board's dictionary found" in r.stdout
+    assert "image 3" not in r.stdout
+
+
+def _model_file(tmp_path):
+    """A two-joint URDF model file (joints j1, j2) for the CLI."""
+    from viscal.robots import save_model
+    from viscal.robots.urdf import model_from_urdf
+
+    urdf = tmp_path / "rig.urdf"
+    urdf.write_text("""<robot name="rig">
+  <link name="base"/><link name="l1"/><link name="l2"/><link name="cam"/><link name="tag"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0 0 0.3"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="cam_joint" type="fixed"><parent link="l2"/><child link="cam"/><origin xyz="0.1 0 0"/></joint>
+  <joint name="tag_joint" type="fixed"><parent link="base"/><child link="tag"/><origin xyz="1 0 0"/></joint>
+</robot>""")
+    model = model_from_urdf(urdf, "cam", "tag", target_pose=True, name="two-joint rig")
+    save_model(model, tmp_path / "rig.yaml")
+    return tmp_path / "rig.yaml"
+
+
+def test_ingest_images_onto_an_existing_set_says_use_resume_and_resumes(tmp_path):
+    """Before: "file exists; pass resume=True to continue it" (the Python argument; the
+    command had no --resume). Now the message names --resume, a folder is called a
+    folder, and --resume detects only the images not yet in the set."""
+    _tag_folder(tmp_path)
+    model = _model_file(tmp_path)
+    args = ["ingest-images", tmp_path / "j.csv", "--robot", model, "--board",
+            tmp_path / "board.yaml", "--camera", tmp_path / "cam.yaml", "-o"]
+    lines = (tmp_path / "j.csv").read_text().splitlines()
+    (tmp_path / "j2.csv").write_text("\n".join(lines[:3]) + "\n")   # the first two images
+    r = run(*args[:1], tmp_path / "j2.csv", *args[2:], tmp_path / "s.csv")
+    assert r.returncode == 0 and "2 board samples (2 valid)" in r.stdout, r.stderr
+    r = run(*args, tmp_path / "s.csv")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1
+    assert "s.csv" in r.stderr and "use --resume to continue it" in r.stderr
+    assert "resume=True" not in r.stderr
+    r = run(*args, tmp_path / "0")
+    assert r.returncode == 2 and "is a folder, not a calibration set file" in r.stderr
+    assert "file exists" not in r.stderr
+    r = run(*args, tmp_path / "s.csv", "--resume")
+    assert r.returncode == 0, r.stderr
+    assert "2 images -> 2 board samples (1 valid)" in r.stdout and "2 already there" in r.stdout
+    cs = read_set(tmp_path / "s.csv")
+    assert cs.source == ["0/image.png", "1/image.png", "2/image.png", "images9.jpg"]
+    assert cs.valid.tolist() == [True, True, True, False]
+
+
+def test_find_board_with_the_wrong_marker_id_names_the_ids_it_saw(tmp_path):
+    """Before: "markers found, none of them on this board". Now the ids seen and the
+    board's are named; a right board prints its other PnP solution and the detector."""
+    _tag_folder(tmp_path, n=1)
+    (tmp_path / "other.yaml").write_text(TAG.replace("id: 3", "id: 12"))
+    img = tmp_path / "0" / "image.png"
+    r = run("find-board", img, "--board", tmp_path / "other.yaml", "--camera", tmp_path / "cam.yaml")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1
+    assert "image.png" in r.stderr and "marker 3 found, none on this board (id 12)" in r.stderr
+    r = run("find-board", img, "--board", tmp_path / "board.yaml", "--camera", tmp_path / "cam.yaml")
+    assert r.returncode == 0, r.stderr
+    assert "found by aruco" in r.stdout and "4 corners" in r.stdout
+    r = run("find-board", img, "--board", tmp_path / "board.yaml", "--camera",
+            tmp_path / "cam.yaml", "--json")
+    out = json.loads(r.stdout)
+    assert out["detector"] == "aruco" and len(out["alt_rotvec"]) == 3
+
+
+def test_chessboard_set_records_which_detector_found_each_board(tmp_path):
+    board = _files(tmp_path, "kind: chessboard\nrows: 6\ncols: 9\nsquare: 0.04\n")
+    rng = np.random.default_rng(2)
+    rows = ["image,j1,j2"]
+    for k in range(2):
+        t, R = random_pose(rng, board, CAM, distance=(0.6, 0.8), tilt=0.5)
+        _png(tmp_path / f"c{k}.png", BoardRenderer(board, CAM, supersample=2).render(t, R, rng))
+        rows.append(f"c{k}.png,0.1,0.2")
+    (tmp_path / "j.csv").write_text("\n".join(rows) + "\n")
+    poses = detect_images(tmp_path / "j.csv", _Model(), board, CAM, out=tmp_path / "s.csv")
+    cs = read_set(tmp_path / "s.csv")
+    assert cs.meta["detectors"] == "0 sb, 1 sb+exhaustive, 2 sb+normalize+exhaustive, 3 classic"
+    names = ["sb", "sb+exhaustive", "sb+normalize+exhaustive", "classic"]
+    assert [names[int(d)] for d in cs.quality["detector"]] == [p.detector for p in poses]
+    assert "alt_x" not in cs.quality
