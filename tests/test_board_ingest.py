@@ -412,6 +412,10 @@ def test_ingest_images_onto_an_existing_set_says_use_resume_and_resumes(tmp_path
     cs = read_set(tmp_path / "s.csv")
     assert cs.source == ["0/image.png", "1/image.png", "2/image.png", "images9.jpg"]
     assert cs.valid.tolist() == [True, True, True, False]
+    (tmp_path / "j3.csv").write_text("\n".join([lines[0], lines[2], lines[1], *lines[3:]]) + "\n")
+    r = run(*args[:1], tmp_path / "j3.csv", *args[2:], tmp_path / "s.csv", "--resume")
+    assert r.returncode == 2 and "sample 0 of the set is image '0/image.png'" in r.stderr
+    assert "resume with the table the set was made from" in r.stderr
 
 
 def test_find_board_with_the_wrong_marker_id_names_the_ids_it_saw(tmp_path):

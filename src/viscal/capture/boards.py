@@ -179,6 +179,18 @@ def check_output(out, resume: bool) -> None:
                         "or choose another output", path=str(out))
 
 
+def _check_resumed(out, model: RobotModel, rows: list[dict]) -> None:
+    """The resumed set's samples must be the table's first images (by their sources)."""
+    from viscal.dataset import read_set
+
+    have = read_set(out, model.joint_names).source
+    for k, (r, name) in enumerate(zip(rows, have)):
+        if name != r["name"]:
+            raise DataError(f"sample {k} of the set is image {name!r}, line {r['line']} of the "
+                            f"joints table names {r['name']!r}: resume with the table the set "
+                            "was made from", path=str(out))
+
+
 def detect_images(table: str | Path, model: RobotModel, board: BoardGeometry,
                   camera: PinholeCamera, out: str | None = None, resume: bool = False,
                   **options) -> list[BoardPose]:
@@ -204,6 +216,8 @@ def detect_images(table: str | Path, model: RobotModel, board: BoardGeometry,
         if done > len(rows):
             raise DataError(f"the set has {done} samples, the joints table only {len(rows)} "
                             "images: resume it with its own table", path=str(out))
+        if done:
+            _check_resumed(out, model, rows[:done])
         for r in rows[done:]:
             p = target.detect(read_image(r["image"], camera), path=str(r["image"]))
             y, q, reason = _row(p, names, target)
