@@ -136,6 +136,21 @@ def test_a_board_with_the_wrong_ids_names_the_ids_it_saw(spec, words):
     assert not p.valid and p.reason == "no_board" and words in p.detail, p.detail
 
 
+def test_a_charuco_board_with_the_wrong_first_id_names_the_ids_it_saw():
+    """Before: "too_few_corners: 17 markers but no ChArUco corner interpolated"."""
+    spec = dict(kind="charuco", rows=5, cols=7, square=0.04, marker=0.03,
+                dictionary="DICT_4X4_100")
+    board = board_from_dict(spec)
+    rng = np.random.default_rng(3)
+    t, R = random_pose(rng, board, CAM, distance=(0.6, 0.6), tilt=0.3)
+    img = BoardRenderer(board, CAM, supersample=2).render(t, R, rng)
+    p = make_target(board_from_dict(dict(spec, first_id=40)), CAM).detect(img)
+    assert p.reason == "no_board"
+    assert p.detail == "markers 0-16 found, none on this board (ids 40-56)", p.detail
+    assert board.foreign_markers([3, 7, 8, 9, 12, 13]) == \
+        "markers 3, 7-9, 12, 13 found, none on this board (ids 0-16)"
+
+
 # ----- the chessboard's detector chain -------------------------------------------------------
 
 CHESS = dict(kind="chessboard", rows=7, cols=10, square=0.03)

@@ -47,6 +47,8 @@ class Charuco(BoardTarget):
             n = 0 if marker_ids is None else len(marker_ids)
             if n == 0:
                 return "no_board: no marker of the board's dictionary found"
+            if not np.isin(np.ravel(marker_ids), self.board.ids).any():
+                return f"no_board: {self.board.foreign_markers(marker_ids)}"
             return f"too_few_corners: {n} markers but no ChArUco corner interpolated"
         ids = ids.ravel().astype(int)
         return corners.reshape(-1, 2).astype(float), self.corner_points[ids], ids

@@ -149,6 +149,19 @@ class BoardGeometry:
         ids = self.ids
         return f"id {ids[0]}" if len(ids) == 1 else f"ids {ids[0]}-{ids[-1]}"
 
+    def foreign_markers(self, seen) -> str:
+        """The message for markers ``seen`` (ids) none of which is on this board:
+        ``markers 3, 7 found, none on this board (ids 0-34)``."""
+        ids = sorted(set(int(i) for i in np.ravel(seen)))
+        runs, start = [], 0
+        for k in range(1, len(ids) + 1):
+            if k == len(ids) or ids[k] != ids[k - 1] + 1:
+                a, b = ids[start], ids[k - 1]
+                runs.append(str(a) if a == b else f"{a}, {b}" if b == a + 1 else f"{a}-{b}")
+                start = k
+        return (f"{'marker' if len(ids) == 1 else 'markers'} {', '.join(runs)} found, none on "
+                f"this board ({self.ids_text()})")
+
     def opencv_dictionary(self):
         import cv2
 

@@ -56,10 +56,7 @@ class MarkerGrid(BoardTarget):
         k = ids.ravel().astype(int) - self.board.first_id
         mine = (k >= 0) & (k < self.board.n_markers)
         if not mine.any():
-            seen = sorted(set(ids.ravel().astype(int).tolist()))
-            return (f"no_board: {'marker' if len(seen) == 1 else 'markers'} "
-                    f"{', '.join(map(str, seen))} found, none on this board "
-                    f"({self.board.ids_text()})")
+            return f"no_board: {self.board.foreign_markers(ids)}"
         img = np.asarray(corners, float).reshape(-1, 4, 2)[mine]
         img = refine_marker_corners(gray, img, self.bits).reshape(-1, 2)
         obj = self.marker_points[k[mine]].reshape(-1, 3)
