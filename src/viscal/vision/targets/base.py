@@ -134,8 +134,8 @@ def to_gray(image: np.ndarray, path: str | None = None) -> np.ndarray:
 class BoardTarget:
     """A board detector for one :class:`BoardGeometry` and one camera (see module doc).
 
-    ``min_corners``: fewest corners for a pose (default 6, at least 4); ``max_rms_px``:
-    largest reprojection RMS of a valid pose (px)."""
+    ``min_corners``: fewest corners for a pose (default 6, 4 for marker grids: one marker;
+    at least 4); ``max_rms_px``: largest reprojection RMS of a valid pose (px)."""
 
     def __init__(self, board: BoardGeometry, camera: PinholeCamera, min_corners: int = 6,
                  max_rms_px: float = 2.0):
