@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.spatial.transform import Rotation
 
@@ -89,14 +90,18 @@ def test_too_few_views_or_no_other_solution_leave_the_set_alone():
 
 # ----- a rendered single-tag set ---------------------------------------------------------
 
-def test_rendered_single_apriltag_set_flips_resolved_and_wrong_views_listed(tmp_path):
-    """Panda eye-in-hand, the camera mount 8 mm / 1.5 deg and the joint offsets up to
-    0.5 deg off; one 3 cm AprilTag (36h11, id 5) on the table rendered at 60 reachable
-    configurations, ingested by ``viscal ingest-images`` (both PnP solutions kept), two
-    views made wrong (both solutions turned by 15 deg), calibrated by ``viscal
-    calibrate``. Measured: 52 views detected, 11 with the wrong solution first -- every
-    one set right; the two wrong views rejected as flipped and listed; the camera frame
-    within 0.1 mm / 0.01 deg of the truth."""
+@pytest.mark.parametrize("setup, case, free", [("eye-in-hand", "camera+offsets", "offsets,camera"),
+                                               ("eye-to-hand", "camera", "camera")])
+def test_rendered_single_apriltag_set_flips_resolved_and_wrong_views_listed(tmp_path, setup,
+                                                                            case, free):
+    """Panda, the camera mount 8 mm / 1.5 deg off (eye-in-hand: and the joint offsets up
+    to 0.5 deg); one 3 cm AprilTag (36h11, id 5) on the table (eye-in-hand) or the hand
+    (eye-to-hand) rendered at 60 reachable configurations by a noisy camera (read noise 6
+    grey levels), ingested by ``viscal ingest-images`` (both PnP solutions kept), two
+    views made wrong (both solutions turned by 15 deg), calibrated by ``viscal calibrate``.
+    Measured: eye-in-hand 50 views detected, 2 with the wrong solution first; eye-to-hand
+    42 and 4 -- every one set right; the two wrong views rejected as flipped and listed;
+    the camera frame within 0.03 mm / 0.004 deg of the truth."""
     import cv2
 
     from handeye_sim import exported_vs_truth, panda
@@ -112,15 +117,15 @@ def test_rendered_single_apriltag_set_flips_resolved_and_wrong_views_listed(tmp_
                                        "id: 5\nsize: 0.03\n")
     from viscal.vision.targets import load_board
     board = load_board(tmp_path / "tag.yaml")
-    nominal = panda("eye-in-hand")
+    nominal = panda(setup)
     save_model(nominal, tmp_path / "m.yaml")
     view = View(z_min=0.35, z_max=1.0, half_fov_x=20 * DEG, half_fov_y=15 * DEG,
                 front_min=-math.inf)
-    truth, _, sim = scenario(nominal, "camera+offsets", "camera_joint", "board_joint", n=60,
+    truth, _, sim = scenario(nominal, case, "camera_joint", "board_joint", n=60,
                              seed=2, view=view)
     pred = truth.predict(sim.joints, orientation=True)
     rng = np.random.default_rng(9)
-    renderer = BoardRenderer(board, cam, supersample=2)
+    renderer = BoardRenderer(board, cam, supersample=2, read_noise=6.0)
     rows = ["image," + ",".join(nominal.joint_names)]
     for k, q in enumerate(sim.joints):
         assert cv2.imwrite(str(tmp_path / f"f{k:02d}.png"),
@@ -132,7 +137,7 @@ def test_rendered_single_apriltag_set_flips_resolved_and_wrong_views_listed(tmp_
                         "-o", tmp_path / "s.csv"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     cs = read_set(tmp_path / "s.csv", nominal.joint_names)
-    assert cs.valid.sum() >= 45
+    assert cs.valid.sum() >= 35
     true_rot = Rotation.from_matrix(pred.rotations)
 
     def err(cols):
@@ -142,7 +147,7 @@ def test_rendered_single_apriltag_set_flips_resolved_and_wrong_views_listed(tmp_
     e_first, e_other = err(("rx", "ry", "rz")), err(("alt_rx", "alt_ry", "alt_rz"))
     has = cs.valid & np.isfinite(cs.quality["alt_rx"])
     flipped = np.flatnonzero(has & (e_other < e_first))
-    assert len(flipped) >= 5                               # the ambiguity is there
+    assert len(flipped) >= 1                               # the ambiguity is there
     # two wrong views: both solutions turned by 15 deg
     bad = np.flatnonzero(cs.valid & ~np.isin(np.arange(len(cs)), flipped))[[4, 17]]
     turn = Rotation.from_rotvec([15 * DEG, 0, 0])
@@ -160,19 +165,19 @@ def test_rendered_single_apriltag_set_flips_resolved_and_wrong_views_listed(tmp_
     tellable = np.flatnonzero(has & (np.minimum(e_first, e_other) < 4 * DEG)
                               & (np.maximum(e_first, e_other) > 10 * DEG))
     tellable = np.setdiff1d(tellable, bad)
-    assert len(tellable) >= 40 and set(flipped) - set(tellable) == set()
+    assert len(tellable) >= 30 and set(flipped) - set(tellable) == set()
     assert out.valid[tellable].all()
     assert (e_chosen[tellable] < 4 * DEG).all()            # every one set right
     assert sorted(i for i, _ in rejected) == sorted(bad.tolist())
 
     r = subprocess.run([VISCAL, "calibrate", tmp_path / "s2.csv", "--robot", tmp_path / "m.yaml",
-                        "--mode", "custom", "--free", "offsets,camera", "-o", tmp_path / "cal.yaml",
+                        "--mode", "custom", "--free", free, "-o", tmp_path / "cal.yaml",
                         "--json", "--no-record"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     listed = {d["index"]: d["reason"] for d in json.loads(r.stdout)["rejected"]}
     for k in bad:
         assert "flipped marker pose: no PnP solution agrees with the robot's motion" in listed[k]
-    after, _ = exported_vs_truth(load_model(tmp_path / "cal.yaml"), truth, "eye-in-hand",
+    after, _ = exported_vs_truth(load_model(tmp_path / "cal.yaml"), truth, setup,
                                  links=["camera_optical_frame"], workdir=str(tmp_path))
-    assert after["camera_optical_frame"][0] < 0.5e-3
-    assert after["camera_optical_frame"][1] < 0.05 * DEG
+    assert after["camera_optical_frame"][0] < 0.2e-3
+    assert after["camera_optical_frame"][1] < 0.02 * DEG

@@ -25,9 +25,11 @@ robot's motion decides between them:
   ``max(K * sigma, FLOOR)``, ``sigma`` the per-axis standard deviation the chosen
   solutions' angles imply robustly (their median over 1.538, the median of a chi
   distribution of 3 degrees of freedom). A view with exactly one consistent solution takes it; a view with
-  both is *ambiguous* (its two solutions are closer than the noise can tell apart), a
-  view with neither is *flipped or wrong*: both are rejected, with the reason, and listed
-  with the calibration's other rejected samples.
+  both is *ambiguous* (its two solutions are closer than the noise can tell apart); a
+  view with neither, but one within twice the threshold and the other beyond, takes that
+  one (a noisy view, left to the calibration's outlier rejection); any other view with
+  neither is *flipped or wrong*. Ambiguous and flipped views are rejected, with the
+  reason, and listed with the calibration's other rejected samples.
 
 Only rotations decide: the two solutions' positions differ far less than their
 orientations. The kinematics are taken as the model has them (like the closed form):
@@ -47,6 +49,8 @@ ALT = ("alt_x", "alt_y", "alt_z", "alt_rx", "alt_ry", "alt_rz")
 K = 5.0                       # consistency threshold in robust standard deviations
 FLOOR = math.radians(0.25)    # the smallest threshold (rad): below it noise is not Gaussian
 CEILING = math.radians(10.0)  # the largest: beyond it the kinematics are not the robot's
+LOOSE = 2.0                   # a view's nearer solution within LOOSE x threshold, the
+                              #   other beyond: still decided (module doc)
 MIN_VIEWS = 6                 # fewer views: no consensus, the set is left as it is
 TRIALS = 300                  # random quadruples of the consensus
 CHI3_MEDIAN = 1.5382          # median of |e| / sigma for e ~ N(0, sigma^2 I_3)
@@ -141,6 +145,12 @@ def resolve(predicted: np.ndarray, rotvec: np.ndarray, alt_rotvec: np.ndarray,
     thr = min(max(K * sigma, FLOOR), CEILING)
     ok = err <= thr  # NaN (no other solution) is never consistent
     choice = np.where(ok[:, 0] & ok[:, 1], -1, np.where(ok[:, 0], 0, np.where(ok[:, 1], 1, -2)))
+    # neither within the threshold, but one within LOOSE times it and the other beyond:
+    # a noisy view that still tells its solution (the calibration's outlier rejection
+    # judges it like any other sample)
+    loose = np.nan_to_num(err, nan=np.inf) <= LOOSE * thr
+    choice = np.where((choice == -2) & (loose[:, 0] != loose[:, 1]), np.where(loose[:, 0], 0, 1),
+                      choice)
     reasons = {}
     for i in np.flatnonzero(choice < 0):
         a = f"{math.degrees(err[i, 0]):.2f}"

@@ -13,7 +13,12 @@ edge itself), at points along the middle 70 % of the side; a straight line is fi
 each side (total least squares) and adjacent lines are intersected. Two passes; the
 profiles reach 0.8 of a border cell either side (the cell measured along the neighbouring
 sides, so a foreshortened border is not overshot), so the marker's own bits do not enter.
-Vectorised over markers, sides and profile points. Units: px.
+A small marker's border (cells under 4 px) is not resolved by a blurred image: there the
+black level is a low percentile over the whole marker (measured on rendered 36h11 tags at
+0.5-0.9 m with a 0.7 px blur: 3 cm tags, 2-3 px cells, depth error -0.80 % mean, 0.98 %
+RMS with each profile's own black, +0.11 % / 0.46 % with the marker's; OpenCV's
+sub-pixel corners +2.09 % / 2.39 %). Vectorised over markers, sides and profile points.
+Units: px.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import numpy as np
 
 N_ALONG = 12   # profile points per side
 N_ACROSS = 17  # samples per profile
+SMALL_CELL = 4.0  # px: a border cell narrower than this is not resolved (see _pass)
 
 
 def _bilinear(gray: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -54,6 +60,12 @@ def _pass(gray: np.ndarray, corners: np.ndarray, cells: int) -> np.ndarray:
     pts = base[..., None, :] + offs[..., None] * normal[:, :, None, None, :]
     g = _bilinear(gray, pts[..., 0], pts[..., 1])          # (M, 4, K, O)
     inner = np.median(g[..., : N_ACROSS // 4], axis=-1)
+    # a small marker's one-cell border (cells under SMALL_CELL px) is not resolved: the
+    # inner end of a profile is lifted by the white bits next to it and the edge read too
+    # far out -- its black is then a low percentile over the whole marker's inner halves
+    black = np.percentile(g[..., : N_ACROSS // 2].reshape(len(g), -1), 5, axis=1)
+    small = cell < SMALL_CELL                              # (M, 4, 1)
+    inner = np.where(small, np.minimum(inner, black[:, None, None]), inner)
     outer = np.median(g[..., -(N_ACROSS // 4):], axis=-1)
     level = (inner + outer) / 2
     above = g > level[..., None]
