@@ -18,14 +18,14 @@ robot's motion decides between them:
   mean of ``P_i^T X^T R_i``;
 * **consensus.** Hypotheses ``(X, Z)`` from random quadruples of views (their
   lower-residual solutions) are scored by the median over all views of the smaller of
-  the two solutions' angles from ``X P_i Z`` (least median of squares: no threshold, and
-  it survives up to half the views flipped); the best is refitted twice on its
+  the two solutions' angles from ``X P_i Z`` (least median: no threshold, and it
+  survives up to half the views flipped); the best is refitted twice on its
   consistent views, each with its consistent solution;
 * **the choice.** A solution is consistent when its angle from the reference is within
   ``max(K * sigma, FLOOR)``, ``sigma`` the per-axis standard deviation the chosen
   solutions' angles imply robustly (their median over 1.538, the median of a chi
-  distribution of 3 degrees of freedom). A view with exactly one consistent solution takes it; a view with
-  both is *ambiguous* (its two solutions are closer than the noise can tell apart); a
+  distribution of 3 degrees of freedom). A view with exactly one consistent solution
+  takes it; a view with both is *ambiguous* (its two solutions are closer than the noise can tell apart); a
   view with neither, but one within twice the threshold and the other beyond, takes that
   one (a noisy view, left to the calibration's outlier rejection); any other view with
   neither is *flipped or wrong*. Ambiguous and flipped views are rejected, with the
@@ -33,7 +33,7 @@ robot's motion decides between them:
 
 Only rotations decide: the two solutions' positions differ far less than their
 orientations. The kinematics are taken as the model has them (like the closed form):
-joint offsets far off widen ``sigma`` and make more views ambiguous, never flip one.
+joint offsets far off widen ``sigma`` and so make more views ambiguous.
 Units: rad.
 """
 
