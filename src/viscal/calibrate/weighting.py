@@ -10,14 +10,16 @@ Candidates (``Options.weights``; :mod:`viscal.calibrate.noisemodel` defines them
 * ``none`` -- no measured covariance; rotations weighed against positions by the ratio of
   the first fit's robust residual spreads (viscal's behaviour before the floor existed).
 
-``auto`` (the default) fits the first candidate that applies (``floor``), re-fits its
-solution lightly under each other one (same parameters and inliers, a few solves), keeps
-the one whose predicted held-out error is smallest and fits it fully. For pose measurements that error is the geometric mean of the
+``auto`` (the default) fits the first candidate that applies (``covariance+floor``, or
+``floor`` without covariances), re-fits its solution lightly under each other one (same
+parameters and inliers, a few solves), and keeps the first unless another predicts a
+held-out error at least 5 % smaller (``MARGIN``), which it then fits fully. For pose measurements that error is the geometric mean of the
 held-out translation RMS and rotation RMS (a scale-free product: no metre-per-radian
 exchange rate is assumed), predicted by leave-one-out (up to 60 inliers, else 10 random
 folds) with one Gauss-Newton step per fold from the full fit, evaluated with the nonlinear
-model on the raw (unweighted) errors. So no weighting can be chosen that predicts worse
-than the others tried, the plain one among them. For point measurements ``auto`` keeps
+model on the raw (unweighted) errors. So no weighting is kept that predicts clearly
+(5 %) worse than another tried, the plain one (``floor``: all views alike) among them.
+For point measurements ``auto`` keeps
 the measured covariance when there is one (the stereo head's covariances model their
 depth-dependent noise, `docs/calibration.md`), else ``none``.
 """
@@ -36,6 +38,11 @@ from viscal.errors import CalibrationError
 
 LOO_MAX = 60
 FOLDS = 10
+# another weighting replaces the first (the most general noise model: the covariance
+# plus a floor by maximum likelihood, which becomes the covariance alone when that is
+# right) only when it predicts held-out samples clearly better: differences of a few per
+# cent between predictions from a dozen views are noise (rendered single tags: 1 %)
+MARGIN = 0.95
 
 
 def candidates(data, weights: str) -> list[str]:
@@ -52,7 +59,7 @@ def candidates(data, weights: str) -> list[str]:
         return ["covariance" if has_cov else "none"]
     # without covariances the floor alone is the plain weighting (all samples alike, the
     # rotation-to-translation ratio the data show), by maximum likelihood
-    return ["floor", "covariance+floor", "covariance"] if has_cov else ["floor"]
+    return ["covariance+floor", "floor", "covariance"] if has_cov else ["floor"]
 
 
 def configured(data, weights: str):
@@ -147,6 +154,9 @@ def choose(data, weights: str, run, seed: int = 0):
             pred[name] = held_out(*_light(*fit, d, name), seed=seed)
         scored = {k: v for k, v in pred.items() if v is not None}
         chosen = min(scored, key=lambda k: scored[k]["score"]) if scored else names[0]
+        if (chosen != names[0] and names[0] in scored
+                and scored[chosen]["score"] > MARGIN * scored[names[0]]["score"]):
+            chosen = names[0]
         d = first
         if chosen != names[0]:
             d = configured(data, chosen)
