@@ -57,30 +57,45 @@ def normalize_depth(raw: np.ndarray, *, depth_scale: float = 0.001,
 
 
 def _quiet_imread(cv2, path: Path, flags: int | None = None) -> tuple[np.ndarray | None, str]:
-    """``cv2.imread`` with what libpng, libtiff and OpenCV print on the process's stderr
-    caught (so a bad file gives one line, not C-library chatter before it): the image (or
-    None) and the first line the libraries printed."""
+    """The image file decoded by OpenCV, after :func:`viscal.vision.imagefile.read_image_bytes`
+    checked what the path is, the header's size and truncation (VisionError), with what
+    libpng, libtiff and OpenCV print on the process's stderr caught (so a bad file gives one
+    line, not C-library chatter before it): the image (or None) and the first line the
+    libraries printed (or OpenCV's error)."""
     import os
     import sys
     import tempfile
 
+    from viscal.vision.imagefile import check_size, read_image_bytes
+
+    buf = np.frombuffer(read_image_bytes(path), np.uint8)
     if flags is None:
         flags = cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH
+
+    def decode():
+        try:
+            return cv2.imdecode(buf, flags), ""
+        except cv2.error as exc:  # e.g. a TIFF header beyond CV_IO_MAX_IMAGE_PIXELS
+            return None, (str(exc).strip().splitlines() or [""])[-1]
+
     try:
         sys.stderr.flush()
         saved = os.dup(2)
     except (OSError, ValueError, AttributeError):  # no usable fd 2: read without capturing
-        return cv2.imread(str(path), flags), ""
-    with tempfile.TemporaryFile() as sink:
-        os.dup2(sink.fileno(), 2)
-        try:
-            raw = cv2.imread(str(path), flags)
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-        sink.seek(0)
-        said = sink.read(4096).decode("utf-8", "replace")
-    first = next((line.strip() for line in said.splitlines() if line.strip()), "")
+        raw, first = decode()
+    else:
+        with tempfile.TemporaryFile() as sink:
+            os.dup2(sink.fileno(), 2)
+            try:
+                raw, err = decode()
+            finally:
+                os.dup2(saved, 2)
+                os.close(saved)
+            sink.seek(0)
+            said = sink.read(4096).decode("utf-8", "replace")
+        first = err or next((line.strip() for line in said.splitlines() if line.strip()), "")
+    if raw is not None:
+        check_size(raw.shape[1], raw.shape[0], str(path))
     return raw, first[:200]
 
 
@@ -92,9 +107,9 @@ def read_depth(path: str | Path, *, depth_scale: float = 0.001) -> np.ndarray:
     ext = p.suffix.lower()
     if not p.exists():
         raise VisionError("depth file not found", path=str(path))
-    if not p.is_file():
-        raise VisionError("depth path is not a file", path=str(path))
     if ext in _NPY:
+        if not p.is_file():
+            raise VisionError("depth path is not a regular file", path=str(path))
         try:
             raw = np.load(p, allow_pickle=False)
         except Exception as exc:  # noqa: BLE001 - any failure is unreadable input
@@ -153,8 +168,6 @@ def read_image(path: str | Path, camera: PinholeCamera | None = None) -> np.ndar
     import cv2
 
     p = Path(path)
-    if not p.is_file():
-        raise VisionError("image file not found", path=str(path))
     img, said = _quiet_imread(cv2, p, cv2.IMREAD_UNCHANGED)
     if img is None:
         raise VisionError("cannot decode image" + (f" ({said})" if said else ""),

@@ -128,6 +128,9 @@ class BoardTarget(abc.ABC):
         self.camera = camera
         self.min_corners = max(4, int(min_corners))
         self.max_rms_px = float(max_rms_px)
+        if not (math.isfinite(self.max_rms_px) and self.max_rms_px > 0):
+            raise VisionError("the largest reprojection RMS (max_rms_px, --max-rms) must be a "
+                              f"positive number of px, got {max_rms_px!r}")
 
     @abc.abstractmethod
     def _corners(self, gray: np.ndarray):

@@ -15,7 +15,7 @@ The file (read with the hardened reader :mod:`viscal.yamlfile`)::
     cols: 10                   # squares / markers left to right
     square: 0.025              # m: side of a square (chessboard, charuco)
     marker: 0.018              # m: side of a marker (charuco, grid)
-    separation: 0.005          # m: gap between markers (grid)
+    separation: 0.005          # m: gap between markers (grid; positive)
     dictionary: DICT_5X5_100   # charuco, grid: an OpenCV ArUco or AprilTag dictionary
     first_id: 0                # optional: id of the first marker (grid, charuco)
     legacy_pattern: false      # optional, charuco: OpenCV < 4.6 layout for even row counts
@@ -171,7 +171,9 @@ def board_from_dict(data, path: str = "", lines: dict | None = None) -> BoardGeo
             if key in data:
                 raise fail(key, f"field {key!r} does not apply to a {kind}")
 
-    low = 1 if kind == "grid" else 3  # 3 squares: inner corners not on one line
+    # a chessboard needs 3 inner corners a side (OpenCV's pattern must be > 2 each way); a
+    # ChArUco board 3 squares (inner corners not on one line); a grid one marker
+    low = {"grid": 1, "charuco": 3}.get(kind, 4)
     rows, cols = integer("rows", low), integer("cols", low)
     sigma = data.get("corner_sigma")
     if sigma is not None and (isinstance(sigma, bool) or not isinstance(sigma, (int, float))
@@ -206,7 +208,7 @@ def board_from_dict(data, path: str = "", lines: dict | None = None) -> BoardGeo
                             legacy_pattern=legacy, **common)
     else:
         unused("square", "legacy_pattern")
-        geo = BoardGeometry(marker=length("marker"), separation=length("separation", True),
+        geo = BoardGeometry(marker=length("marker"), separation=length("separation"),
                             dictionary=key, first_id=first, **common)
     available = _DICTS[key][1]
     if first + geo.n_markers > available:
