@@ -35,6 +35,11 @@ FORMAT_VERSION = 1
 _DIST_MODELS = ("plumb_bob", "rational_polynomial", "none")
 _OUR_KEYS = (FORMAT_KEY, "name", "width", "height", "fx", "fy", "cx", "cy", "distortion_model",
              "distortion", "baseline")
+# a ROS camera_info YAML (camera_calibration's file, or a ROS 1 / ROS 2 message dump)
+_ROS_KEYS = ("image_width", "image_height", "width", "height", "camera_name", "camera_matrix",
+             "K", "k", "distortion_model", "distortion_coefficients", "D", "d",
+             "rectification_matrix", "R", "r", "projection_matrix", "P", "p", "header",
+             "binning_x", "binning_y", "roi")
 
 
 @dataclass(frozen=True, eq=False)
@@ -423,6 +428,10 @@ def camera_from_dict(data: Mapping[str, Any], *, path: str | None = None,
     if len(dist_list) > 5 and any(dist_list[5:]):
         raise VisionError("field 'distortion': only plumb_bob (k1, k2, p1, p2, k3) is supported",
                           path=path, line=lines.get("distortion"), column="distortion")
+    if model == "none" and any(dist_list):
+        raise VisionError("field 'distortion' holds non-zero coefficients but "
+                          "'distortion_model' is none (which is it?)", path=path,
+                          line=lines.get("distortion"), column="distortion")
     name = _field(data, "name", str, path=path, lines=lines, required=False, default="")
     baseline = _field(data, "baseline", float, path=path, lines=lines, required=False)
     if baseline is not None and baseline <= 0:
@@ -438,6 +447,15 @@ def camera_from_dict(data: Mapping[str, Any], *, path: str | None = None,
 
 def _ros_from_dict(data: Mapping[str, Any], *, path: str | None, lines: Mapping[str, int],
                    rectified: bool | None) -> tuple[PinholeCamera, float | None]:
+    unknown = [k for k in data if k not in _ROS_KEYS]
+    if unknown:  # e.g. our fx beside a ROS camera_matrix: which one holds the camera?
+        key = unknown[0]
+        why = (f"field {key!r} is viscal's camera format, but this file is a ROS camera_info "
+               "(camera_matrix, image_width, ...): one format per file" if key in _OUR_KEYS
+               else f"unknown field {key!r} in a ROS camera_info (expected one of "
+                    f"{', '.join(_ROS_KEYS)})")
+        raise VisionError(why, path=path, line=lines.get(key), column=key)
+
     def pick(*keys: str) -> tuple[str, Any]:
         for k in keys:
             if k in data and data[k] is not None:
@@ -474,7 +492,30 @@ def _ros_from_dict(data: Mapping[str, Any], *, path: str | None, lines: Mapping[
         return from_camera_info(K=K, D=D, R=R, P=P, width=width, height=height,
                                 rectified=rectified, name=str(name))
     except VisionError as exc:
-        raise VisionError(exc.detail, path=path, column=exc.column) from None
+        key = {"K": k_key, "P": p_key, "D": d_key, "R": r_key}.get(exc.column or "", exc.column)
+        raise VisionError(exc.detail, path=path, line=lines.get(key or ""), column=key) from None
+
+
+def _check_matrix(M: np.ndarray, name: str, focal: tuple[int, int], zero: tuple[int, ...],
+                  one: int) -> None:
+    """A pinhole matrix (row-major K 3x3 or P 3x4): positive focal lengths, no skew, a last
+    row of (0, 0, 1[, 0]); VisionError naming the element otherwise."""
+    cols = 3 if M.size == 9 else 4
+    where = lambda i: f"{name}[{i // cols},{i % cols}]"  # noqa: E731
+    for i in focal:
+        if not M[i] > 0:
+            raise VisionError(f"{where(i)} (a focal length) must be positive (px), got {M[i]:g}",
+                              column=name)
+    if M[1] != 0.0:
+        raise VisionError(f"skewed cameras ({where(1)} != 0) are not supported, got {M[1]:g}",
+                          column=name)
+    for i in zero:
+        if M[i] != 0.0:
+            raise VisionError(f"{where(i)} must be 0 (a pinhole matrix), got {M[i]:g}",
+                              column=name)
+    if M[one] != 1.0:
+        raise VisionError(f"{where(one)} must be 1 (a pinhole matrix), got {M[one]:g}",
+                          column=name)
 
 
 def from_camera_info(K: Sequence[float], D: Sequence[float] | None = None,
@@ -496,21 +537,23 @@ def from_camera_info(K: Sequence[float], D: Sequence[float] | None = None,
     Pm = None if P is None else np.asarray(P, dtype=float).reshape(-1)
     if Pm is not None and Pm.size != 12:
         raise VisionError(f"P must hold 12 numbers, got {Pm.size}", column="P")
-    if Pm is not None and Pm[0] == 0.0:
+    _check_matrix(K, "K", (0, 4), (3, 6, 7), 8)  # checked even when P is used: a bad file
+    if Pm is not None and not Pm.any():
         Pm = None  # an unset P (all zero) as some drivers publish
+    if Pm is not None:
+        _check_matrix(Pm, "P", (0, 5), (4, 8, 9), 10)
     if R is not None and np.asarray(R, dtype=float).size != 9:
         raise VisionError("R must hold 9 numbers", column="R")
     use_p = rectified if rectified is not None else (Pm is not None and not any(D))
     if use_p and Pm is None:
-        raise VisionError("rectified camera requested but P is missing", column="P")
+        raise VisionError("rectified camera requested but P is missing (or all zero)",
+                          column="P")
     baseline = None
     if use_p:
         fx, fy, cx, cy = Pm[0], Pm[5], Pm[2], Pm[6]
         cam = PinholeCamera(int(width), int(height), fx, fy, cx, cy, (), name)
     else:
         fx, fy, cx, cy = K[0], K[4], K[2], K[5]
-        if K[1] != 0.0:
-            raise VisionError("skewed cameras (K[0,1] != 0) are not supported", column="K")
         cam = PinholeCamera(int(width), int(height), fx, fy, cx, cy, tuple(D[:5]), name)
         if len(D) > 5 and any(D[5:]):
             raise VisionError("only plumb_bob distortion (5 coefficients) is supported",
