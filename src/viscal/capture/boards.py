@@ -17,7 +17,10 @@ also returned by :func:`detect_images` and :func:`board_poses_from_bag`.
 
 **Images from files.** A CSV table (``joints.csv``) with a column ``image`` (the file name,
 relative to the table's folder) and one column per joint of the model (rad); optional
-``stamp`` (s). Lines starting with ``#`` are comments.
+``stamp`` (s). Lines starting with ``#`` are comments. Refused (DataError with file,
+line, column): an empty or duplicated column name, a missing column, a header without
+data rows (no empty set is written), a row of the wrong length, a joint value that is not
+a finite angle.
 
 **Bags.** As :mod:`viscal.capture.ingest` (still periods of the joints; the first image
 after settling in each), with the board detector instead of the BallFinder.
@@ -96,6 +99,14 @@ def read_image_table(path: str | Path, joint_names: list[str]) -> list[dict]:
         raise DataError("the joints table is empty", path=str(path))
     header_line, header = lines[0]
     names = [c.strip() for c in next(csv.reader(io.StringIO(header)))]
+    for k, n in enumerate(names):
+        if not n:
+            raise DataError(f"column {k + 1} has no name", path=str(path), line=header_line)
+        if n in names[:k]:  # which of the two would hold the joint?
+            raise DataError("duplicate column name", path=str(path), line=header_line,
+                            column=n)
+    if len(lines) == 1:
+        raise DataError("no data rows (only a header)", path=str(path), line=header_line)
     missing = [c for c in ["image", *joint_names] if c not in names]
     if missing:
         raise DataError(f"missing columns {', '.join(map(repr, missing))} (columns: image, "

@@ -14,7 +14,9 @@ column) is tolerated. Every number and label is checked; a bad cell is reported 
 file, line and column. Refused: duplicate or empty column names, missing columns (all
 listed at once), a partial orientation, an orientation angle beyond 2 pi rad (degrees), a
 quaternion of zero norm or more than :data:`QUAT_TOL` from unit norm, a file with a
-header and no rows. Quaternions are normalised; q and -q are the same rotation.
+header and no rows, one foreign column feeding two set columns (``--map x=y`` while the
+table also has a ``y`` that maps itself: map ``y`` elsewhere, or swap with ``x=y,y=x``).
+Quaternions are normalised; q and -q are the same rotation.
 """
 
 from __future__ import annotations
@@ -119,6 +121,16 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
                         "with --map NAME=COLUMN)", path=path, line=lines[0],
                         column=missing[0][1])
     cols = {name: where[mapping.get(name, name)] for name in wanted}
+    fed = {}  # one foreign column feeds one set column: --map x=y must not feed y to both
+    for name in [*wanted, *([SESSION_COLUMN] if SESSION_COLUMN in mapping else [])]:
+        src = mapping.get(name, name)
+        if src in fed:
+            first = fed[src]
+            fix = (f"map {src} elsewhere too (--map {src}=COLUMN)" if src in (first, name)
+                   else "map one of them to another column")
+            raise DataError(f"column {src!r} would feed both {first} and {name}: {fix}",
+                            path=path, line=lines[0], column=src)
+        fed[src] = name
     body = []
     for i, row in enumerate(rows[1:]):
         cells = row[:len(header)] if len(row) > len(header) and not any(c.strip() for c in row[len(header):]) else row
