@@ -7,12 +7,24 @@ interrupt (Ctrl-C, and SIGTERM, which the CLI turns into an exit that unwinds). 
 killed outright (SIGKILL, a power cut) cannot clean up: its temporary file is named
 ``.NAME.PID.XXXX.tmp`` and the next write of the same destination removes the ones whose
 process is gone.
+
+What is at the destination decides how it is written (:func:`atomic_write_bytes`):
+
+* nothing, or a regular file: the atomic replacement above;
+* a symbolic link: the file it points to is replaced atomically (the link stays a link,
+  pointing at the new data) -- a rename over the link itself would turn it into a file;
+* a device (``/dev/null``, ``/dev/full``), a FIFO, a terminal, or a path under ``/dev``
+  or ``/proc`` (``/dev/stdout``): written directly (appended), never replaced (a FIFO without a reader is refused rather than waited for; a device that
+  refuses the data, e.g. ``/dev/full``, is an error naming it);
+* a folder or a socket: refused, nothing written.
 """
 
 from __future__ import annotations
 
+import errno
 import glob
 import os
+import stat
 import tempfile
 from pathlib import Path
 
@@ -27,6 +39,59 @@ def _mode_for(path: Path) -> int:
         mask = os.umask(0)
         os.umask(mask)
         return 0o666 & ~mask
+
+
+def kind_of(path: str | Path) -> str | None:
+    """What ``path`` (symlinks followed) is when it exists and is not a regular file -- "a
+    folder", "a FIFO (named pipe)", "a device", "a socket" -- else None (a regular file,
+    or nothing there)."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):
+        return None
+    if stat.S_ISREG(mode):
+        return None
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO (named pipe)"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return "not a regular file"
+
+
+def _is_stream(path: Path) -> bool:
+    """``/dev/stdout``, ``/proc/self/fd/1`` and the like: a link to an open file of a
+    process, which a rename would replace (the shell's redirect target, or the link)."""
+    text = os.path.abspath(path)
+    return text.startswith(("/dev/", "/proc/")) and os.path.lexists(path)
+
+
+def _write_special(path: Path, data: bytes, kind: str) -> None:
+    """Write ``data`` straight into a device, FIFO or stream (never replace it)."""
+    if kind in ("a folder", "a socket", "not a regular file"):
+        raise OSError(errno.EISDIR if kind == "a folder" else errno.EINVAL,
+                      f"is {kind}, not a file to write")
+    # O_APPEND: /dev/stdout redirected to a file continues it instead of overwriting
+    flags = os.O_WRONLY | os.O_APPEND | getattr(os, "O_NOCTTY", 0)
+    if kind.startswith("a FIFO"):
+        flags |= os.O_NONBLOCK  # no reader: ENXIO at once instead of blocking
+    try:
+        fd = os.open(path, flags)
+    except OSError as exc:
+        if exc.errno == errno.ENXIO:
+            raise OSError(exc.errno, "is a FIFO (named pipe) that nobody reads") from None
+        raise
+    try:
+        if kind.startswith("a FIFO"):
+            os.set_blocking(fd, True)
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view):]
+    finally:
+        os.close(fd)
 
 
 def _alive(pid: int) -> bool:
@@ -59,10 +124,18 @@ def remove_stale_temporaries(path: str | Path) -> list[Path]:
 def atomic_write_bytes(path: str | Path, data: bytes,
                        error: type[ViscalError] = ViscalError) -> None:
     """Replace ``path`` with ``data`` atomically; an OSError becomes ``error`` naming the file."""
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
+    shown = path = Path(path)
     tmp = None
     try:
+        kind = kind_of(path)
+        if kind is None and _is_stream(path):
+            kind = "a stream"
+        if kind is not None:  # a device, FIFO, folder: written into or refused, never replaced
+            _write_special(path, data, kind)
+            return
+        if path.is_symlink():  # replace the file the link points to; the link stays
+            path = Path(os.path.realpath(path))
+        folder = path.parent if str(path.parent) else Path(".")
         remove_stale_temporaries(path)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp",
                                    dir=folder)
@@ -80,7 +153,7 @@ def atomic_write_bytes(path: str | Path, data: bytes,
                 pass
             raise
     except OSError as exc:
-        raise error(f"cannot write: {exc.strerror or exc}", path=str(path)) from None
+        raise error(f"cannot write: {exc.strerror or exc}", path=str(shown)) from None
     if os.name == "posix":
         dfd = os.open(folder, os.O_RDONLY)
         try:

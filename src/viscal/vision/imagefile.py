@@ -26,6 +26,7 @@ import struct
 from pathlib import Path
 
 from viscal.errors import VisionError
+from viscal.fileio import kind_of
 
 MAX_PIXELS = 100_000_000  # 100 Mpx: a 300 MB colour image, above any calibration camera
 MAX_BYTES = 1 << 30       # 1 GiB: larger than any image of MAX_PIXELS compresses to
@@ -33,21 +34,6 @@ MAX_BYTES = 1 << 30       # 1 GiB: larger than any image of MAX_PIXELS compresse
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 PNG_IEND = b"\x00\x00\x00\x00IEND\xaeB`\x82"
 _SOF = {0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF}
-
-
-def _what(mode: int) -> str | None:
-    """What a non-regular file is, in words (None: a regular file)."""
-    if stat.S_ISREG(mode):
-        return None
-    if stat.S_ISDIR(mode):
-        return "is a folder, not an image file"
-    if stat.S_ISFIFO(mode):
-        return "is a FIFO (named pipe), not an image file"
-    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
-        return "is a device, not an image file"
-    if stat.S_ISSOCK(mode):
-        return "is a socket, not an image file"
-    return "is not a regular file"
 
 
 def png_size(data: bytes) -> tuple[int, int] | None:
@@ -113,9 +99,9 @@ def read_image_bytes(path: str | Path) -> bytes:
         raise VisionError("image file not found", path=p) from None
     except OSError as exc:
         raise VisionError(f"cannot read: {exc.strerror or exc}", path=p) from None
-    what = _what(st.st_mode)
+    what = kind_of(p)
     if what:
-        raise VisionError(what, path=p)
+        raise VisionError(f"is {what}, not an image file", path=p)
     if st.st_size > MAX_BYTES:
         raise VisionError(f"the file is {st.st_size} bytes, more than the "
                           f"{MAX_BYTES >> 20} MiB of any image viscal reads", path=p)
