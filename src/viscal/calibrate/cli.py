@@ -165,6 +165,8 @@ def run_calibrate(args) -> int:
     from viscal.report.summary import result_dict, result_text
     from viscal.robots import save_model
 
+    from viscal.history.recorder import check_options
+    check_options(args)  # a bad --db, --robot-id or --drift-mm fails before the work
     model = _model(args)
     per_session = tuple(_csv_list(args.per_session))
     ignore = _csv_list(args.ignore_column)

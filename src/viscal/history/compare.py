@@ -28,6 +28,34 @@ from viscal.history.query import Calibration
 
 ALPHA = 0.01
 N_CONFIGS = 500
+MAX_CONFIGS = 100_000  # workspace sample bound: ~100 MB of predictions, seconds, not hours
+
+
+def check_alpha(alpha: float) -> float:
+    """The significance level, in (0, 1) (DataError otherwise)."""
+    from viscal.errors import DataError
+    if not (isinstance(alpha, (int, float)) and 0 < alpha < 1):
+        raise DataError(f"the significance level alpha (--alpha) must be in (0, 1), got {alpha!r}")
+    return float(alpha)
+
+
+def check_configs(n: int) -> int:
+    """The workspace sample size, 1 to :data:`MAX_CONFIGS` (DataError otherwise)."""
+    from viscal.errors import DataError
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= MAX_CONFIGS:
+        raise DataError(f"the workspace sample (--configs) must be 1 to {MAX_CONFIGS} "
+                        f"configurations, got {n!r}")
+    return int(n)
+
+
+def check_threshold(threshold: float) -> float:
+    """The drift alarm threshold (m), positive and finite (DataError otherwise)."""
+    from viscal.errors import DataError
+    if not (isinstance(threshold, (int, float)) and math.isfinite(threshold) and threshold > 0):
+        mm = threshold * 1e3 if isinstance(threshold, (int, float)) else threshold
+        raise DataError(f"the drift alarm threshold (--drift-mm) must be a positive number of "
+                        f"mm, got {mm!r}")
+    return float(threshold)
 
 
 def workspace(model, n: int = N_CONFIGS, seed: int = 0) -> np.ndarray:
@@ -68,6 +96,9 @@ def diff(a: Calibration, b: Calibration, alpha: float = ALPHA, n_configs: int = 
     is then ``S_a + S_b - X - X^T`` (default: independent, X = 0)."""
     from scipy.stats import chi2 as chi2_dist, norm
 
+    alpha = check_alpha(alpha)
+    if configs is None:
+        n_configs = check_configs(n_configs)
     names = _common(a, b)
     out: dict = {"a": a.id, "b": b.id, "robot_a": a.robot, "robot_b": b.robot,
                  "alpha": alpha, "common": names}
@@ -140,6 +171,7 @@ def drift(a: Calibration, b: Calibration, threshold: float, alpha: float = ALPHA
     degrees of freedom (``viscal watch``: a 0.5 deg elbow step at z = 3.6 with the joint
     p still 0.03 on 10 offsets); the effect gate then decides on that parameter alone.
     ``cross``: see :func:`diff`."""
+    threshold = check_threshold(threshold)
     out = diff(a, b, alpha, n_configs, seed, configs, cross)
     out["threshold"] = threshold
     effect = out["hand_changed"]["mean"] if out["changed"] else out["hand"]["mean"]

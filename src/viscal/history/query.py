@@ -117,7 +117,10 @@ def _cal(row, light: bool = False) -> Calibration:
 
 def list_calibrations(store: Store, robot: str | None = None, limit: int | None = None,
                       mode: str | None = None) -> list[Calibration]:
-    """Calibrations in time order (oldest first), of one robot or all; ``limit``: the last N."""
+    """Calibrations in time order (oldest first), of one robot or all; ``limit``: the last N
+    (a positive number; StoreError otherwise)."""
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
+        raise store.error(f"--limit must be a positive number of calibrations, got {limit!r}")
     c = S.calibrations.c
     with store.read() as conn:
         q = _base_select(errors=False)
@@ -126,7 +129,7 @@ def list_calibrations(store: Store, robot: str | None = None, limit: int | None 
         if mode is not None:
             q = q.where(c.mode == mode)
         q = q.order_by(c.stamp.desc(), c.id.desc())
-        if limit:
+        if limit is not None:
             q = q.limit(limit)
         rows = [_cal(r, light=True) for r in conn.execute(q)]
     return rows[::-1]

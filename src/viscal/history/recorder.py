@@ -35,6 +35,21 @@ def add_options(p) -> None:
     add_drift_options(g)
 
 
+def check_options(args) -> None:
+    """``calibrate``'s history options checked before the calibration runs (a bad
+    ``--db``, ``--robot-id`` or ``--drift-mm`` fails before anything is computed or
+    written); nothing is created."""
+    if getattr(args, "no_record", False):
+        return
+    from viscal.history.compare import check_threshold
+    from viscal.history.record import check_robot_id
+    from viscal.history.store import probe
+    check_threshold(args.drift_mm * 1e-3)
+    if args.robot_id is not None:
+        check_robot_id(args.robot_id)
+    probe(args.db)
+
+
 def drift_lines(rep: dict, robot: str) -> list[str]:
     """The warning of a drift alarm, one line per changed parameter after the summary."""
     from viscal.kinematics.elements import DISPLAY
@@ -52,8 +67,9 @@ def drift_lines(rep: dict, robot: str) -> list[str]:
 def check(store, cal, threshold: float) -> dict | None:
     """The drift report of calibration ``cal`` against the robot's previous one of the same
     mode, None when it is the first."""
-    from viscal.history.compare import drift
+    from viscal.history.compare import check_threshold, drift
     from viscal.history.query import last_before
+    check_threshold(threshold)
     prev = last_before(store, cal, mode=cal.mode)
     return None if prev is None else drift(prev, cal, threshold)
 

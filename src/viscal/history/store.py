@@ -5,7 +5,10 @@ Core, with its schema version checked before anything is written.
   ``postgresql://`` URL, or None for the default: ``$VISCAL_HISTORY_DB`` or
   ``$XDG_DATA_HOME/viscal/history.sqlite`` (``~/.local/share/viscal/history.sqlite``).
 * A store of a newer schema than this viscal knows, a file that is not a database, a
-  server that cannot be reached: :class:`StoreError` (exit 2), nothing written.
+  damaged one (SQLite's ``quick_check`` runs before use), a device, FIFO or folder, a
+  folder SQLite cannot write its journal into, a server that cannot be reached:
+  :class:`StoreError` (exit 2), nothing written. Reading (``create=False``) creates
+  nothing: a missing or empty file, or an empty database, is refused as it is.
 * Every recording is one transaction; on SQLite it takes the write lock at its start
   (``BEGIN IMMEDIATE``) and waits up to ``busy_timeout`` s for other writers, with the
   journal in WAL mode (readers never block writers). A process killed mid-recording
@@ -47,6 +50,9 @@ def _url(target: str) -> tuple[str, str, str | None]:
         return target, _hide_password(target), None
     if target.startswith("sqlite:///"):
         path = target[len("sqlite:///"):]
+        if not path.strip():
+            raise StoreError("a sqlite:/// URL needs a file after it (sqlite:///PATH, "
+                             "sqlite:////absolute/PATH)", path=target)
         return target, path, path
     if "://" in target:
         raise StoreError(f"unknown database URL scheme (use a file path, sqlite:/// or "
@@ -184,29 +190,101 @@ def open_store(target: str | None = None, *, create: bool = True) -> Store:
     ``create=False``: a missing SQLite file is a StoreError instead of a new store."""
     from viscal.history import schema
 
-    target = target or default_location()
+    if target is None:
+        target = default_location()
+    if not str(target).strip():
+        raise StoreError("--db is empty: give a file path or URL (or leave --db out for the "
+                         f"default store, {default_location()})")
     url, where, sqlite_file = _url(str(target))
     if sqlite_file is not None:
-        p = Path(sqlite_file)
-        if p.is_dir():
-            raise StoreError("is a folder, not a history store", path=where)
-        if not p.exists():
-            if not create:
-                raise StoreError("no history store here (nothing recorded yet?)", path=where)
-            try:
-                p.parent.mkdir(parents=True, exist_ok=True)
-            except OSError as exc:
-                raise StoreError(f"cannot create its folder: {exc.strerror}", path=where) from None
-        elif p.stat().st_size and _header(p) != b"SQLite format 3\x00":
-            raise StoreError("not a viscal history store (not an SQLite database); nothing "
-                             "was changed", path=where)
+        _check_sqlite_file(Path(sqlite_file), where, create)
     store = Store(_engine(url, sqlite_file), where, sqlite_file)
     try:
-        _migrate(store, schema)
+        if sqlite_file is not None and Path(sqlite_file).stat().st_size:
+            _check_integrity(store)
+        _migrate(store, schema, create)
     except BaseException:
         store.close()
         raise
     return store
+
+
+def probe(target: str | None = None) -> None:
+    """The checks :func:`open_store` makes before it writes, without creating anything: a
+    recording command runs them before its work so that a bad ``--db`` fails first."""
+    if target is None:
+        target = default_location()
+    if not str(target).strip():
+        raise StoreError("--db is empty: give a file path or URL (or leave --db out for the "
+                         f"default store, {default_location()})")
+    url, where, sqlite_file = _url(str(target))
+    if sqlite_file is None:
+        return
+    p = Path(sqlite_file)
+    from viscal.fileio import kind_of
+    if kind_of(p) is None and not p.exists():
+        folder = next((f for f in p.parents if f.exists()), Path("."))
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise StoreError(f"cannot create the store: its folder {str(folder)!r} is not "
+                             "writable", path=where)
+        return
+    _check_sqlite_file(p, where, True)
+    if p.stat().st_size:
+        store = Store(_engine(url, sqlite_file), where, sqlite_file)
+        try:
+            _check_integrity(store)
+        finally:
+            store.close()
+
+
+def _check_sqlite_file(p: Path, where: str, create: bool) -> None:
+    """Before SQLite opens ``p``: not a folder, device or FIFO (SQLite would put a journal
+    beside it), a folder it can write its journal into, an SQLite header; reading
+    (``create=False``) needs an existing, non-empty file. StoreError, nothing written."""
+    from viscal.fileio import kind_of
+
+    kind = kind_of(p)
+    if kind is not None:
+        raise StoreError(f"is {kind}, not a history store (nothing was changed)", path=where)
+    folder = p.parent
+    if not p.exists():
+        if not create:
+            raise StoreError("no history store here (nothing recorded yet?)", path=where)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StoreError(f"cannot create its folder: {exc.strerror}", path=where) from None
+    elif not p.stat().st_size:
+        if not create:  # reading creates nothing: an empty file stays empty
+            raise StoreError("an empty file, not a history store (nothing recorded yet?); "
+                             "nothing was changed", path=where)
+    elif _header(p) != b"SQLite format 3\x00":
+        raise StoreError("not a viscal history store (not an SQLite database); nothing "
+                         "was changed", path=where)
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise StoreError(f"its folder {str(folder) or '.'!r} is not writable (SQLite keeps "
+                         "its journal beside the store)", path=where)
+    if p.exists() and not os.access(p, os.R_OK | os.W_OK):
+        raise StoreError("the store file is not readable and writable by this user",
+                         path=where)
+
+
+def _check_integrity(store: Store) -> None:
+    """SQLite's ``PRAGMA quick_check`` (every b-tree page, read only) before the store is
+    used: a damaged store is refused (StoreError, exit 2) and left untouched, rather than
+    read partly or written into."""
+    raw = store.engine.raw_connection()
+    try:
+        try:
+            rows = raw.driver_connection.execute("PRAGMA quick_check(3)").fetchall()
+        except Exception as exc:
+            raise _translate(store.where, exc) from None
+    finally:
+        raw.close()
+    found = [str(r[0]) for r in rows]
+    if found != ["ok"]:
+        raise store.error(f"the store is damaged (SQLite quick_check: {'; '.join(found)}); "
+                          "nothing was changed: restore it from a backup")
 
 
 def _header(p: Path) -> bytes:
@@ -232,14 +310,18 @@ def _version(conn) -> int | None:
     return conn.execute(select(func.max(schema_version.c.version))).scalar()
 
 
-def _migrate(store: Store, schema) -> None:
+def _migrate(store: Store, schema, create: bool = True) -> None:
     """Check the version read-only first; apply the missing migrations in one write
-    transaction each (concurrent openers: the second finds them applied)."""
+    transaction each (concurrent openers: the second finds them applied). ``create=False``
+    (a reader): an empty database is refused, not given a schema."""
     with store.read() as conn:
         try:
             v = _version(conn)
         except StoreError as exc:
             raise store.error(exc.detail) from None
+    if v is None and not create:
+        raise store.error("an empty database, not a history store (nothing recorded yet?); "
+                          "nothing was changed")
     if v is not None and v > schema.SCHEMA_VERSION:
         raise store.error(f"the store has schema version {v}, newer than this viscal's "
                           f"{schema.SCHEMA_VERSION}: upgrade viscal to use it (nothing was "

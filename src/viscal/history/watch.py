@@ -145,7 +145,12 @@ class Detector:
                  alpha: float = 0.01, robot_id: str = ""):
         from viscal.history.compare import workspace
         self.roll = Rolling(model, window)
-        self.threshold, self.alpha, self.robot_id = threshold, alpha, robot_id
+        from viscal.history.compare import check_alpha, check_threshold
+        from viscal.history.record import check_robot_id
+        self.threshold, self.alpha, self.robot_id = (check_threshold(threshold),
+                                                     check_alpha(alpha), robot_id)
+        if robot_id:
+            check_robot_id(robot_id)
         self.configs = workspace(model, 200, 0)
         self.ref = None
         self.ref_fit: WindowFit | None = None
