@@ -200,7 +200,7 @@ def open_store(target: str | None = None, *, create: bool = True) -> Store:
         _check_sqlite_file(Path(sqlite_file), where, create)
     store = Store(_engine(url, sqlite_file), where, sqlite_file)
     try:
-        if sqlite_file is not None and Path(sqlite_file).stat().st_size:
+        if sqlite_file is not None and _nonempty(sqlite_file):
             _check_integrity(store)
         _migrate(store, schema, create)
     except BaseException:
@@ -281,10 +281,18 @@ def _check_integrity(store: Store) -> None:
             raise _translate(store.where, exc) from None
     finally:
         raw.close()
-    found = [str(r[0]) for r in rows]
+    found = [line.strip() for r in rows for line in str(r[0]).splitlines()
+             if line.strip() and not line.startswith("***")]
     if found != ["ok"]:
-        raise store.error(f"the store is damaged (SQLite quick_check: {'; '.join(found)}); "
+        raise store.error(f"the store is damaged (SQLite quick_check: {'; '.join(found[:2])}); "
                           "nothing was changed: restore it from a backup")
+
+
+def _nonempty(path: str) -> bool:
+    try:
+        return os.path.getsize(path) > 0
+    except OSError:
+        return False
 
 
 def _header(p: Path) -> bytes:
