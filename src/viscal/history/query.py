@@ -87,6 +87,7 @@ def robot_names(conn) -> list[str]:
 
 def _robot_id(store: Store, conn, robot: str) -> int:
     from sqlalchemy import select
+    S.check_robot_id(robot, store.where)  # a name no robot can have is not echoed back whole
     rid = conn.execute(select(S.robots.c.id).where(S.robots.c.name == robot)).scalar()
     if rid is None:
         known = robot_names(conn)

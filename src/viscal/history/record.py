@@ -137,30 +137,11 @@ def record_many(store: Store, items: list[dict]) -> list[int]:
         return [_insert(conn, *item) for item in prepared]
 
 
-MAX_ROBOT_ID = 200  # characters
-
-
-def check_robot_id(robot_id, where: str | None = None) -> str:
-    """A robot id is a non-empty name on one line, at most :data:`MAX_ROBOT_ID` characters
-    (a line break would split every table that lists it); StoreError otherwise."""
-    text = "" if robot_id is None else str(robot_id)
-    if not text.strip():
-        raise StoreError("the robot id (--robot-id) is empty", path=where)
-    bad = next((ch for ch in text if ord(ch) < 32 or ord(ch) == 127), None)
-    if bad is not None:
-        raise StoreError(f"the robot id (--robot-id) {text!r} holds a control character "
-                         f"({bad!r}): one line of printable text", path=where)
-    if len(text) > MAX_ROBOT_ID:
-        raise StoreError(f"the robot id (--robot-id) is {len(text)} characters long, more "
-                         f"than {MAX_ROBOT_ID}", path=where)
-    return text
-
-
 def _prepare(store, res, robot_id, sets, test_after, when, tool_version) -> tuple:
     from viscal import __version__
     from viscal.robots.modelfile import model_to_dict
 
-    check_robot_id(robot_id, store.where)
+    S.check_robot_id(robot_id, store.where)
     created, stamp = when or utc_now()
     pred = res.predicted or {}
     errors = _clean({"train": res.after, "train_inliers": res.after_inliers,

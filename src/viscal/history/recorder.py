@@ -42,7 +42,7 @@ def check_options(args) -> None:
     if getattr(args, "no_record", False):
         return
     from viscal.history.compare import check_threshold
-    from viscal.history.record import check_robot_id
+    from viscal.history.schema import check_robot_id
     from viscal.history.store import probe
     check_threshold(args.drift_mm * 1e-3)
     if args.robot_id is not None:

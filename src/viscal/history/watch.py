@@ -146,7 +146,7 @@ class Detector:
         from viscal.history.compare import workspace
         self.roll = Rolling(model, window)
         from viscal.history.compare import check_alpha, check_threshold
-        from viscal.history.record import check_robot_id
+        from viscal.history.schema import check_robot_id
         self.threshold, self.alpha, self.robot_id = (check_threshold(threshold),
                                                      check_alpha(alpha), robot_id)
         if robot_id:

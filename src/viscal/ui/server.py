@@ -188,11 +188,16 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
         declared = request.headers.get("content-length", "")
         if declared.isdigit() and int(declared) > MAX_BODY:
             raise RequestError(f"the request body exceeds {MAX_BODY} bytes", 413)
+        from starlette.requests import ClientDisconnect
+
         raw = bytearray()
-        async for chunk in request.stream():  # read no more than the limit (and a byte)
-            raw += chunk
-            if len(raw) > MAX_BODY:
-                break
+        try:
+            async for chunk in request.stream():  # read no more than the limit (and a byte)
+                raw += chunk
+                if len(raw) > MAX_BODY:
+                    break
+        except ClientDisconnect:  # closed before its announced body came: nobody to answer
+            raise RequestError("the client went away before sending its whole body") from None
         return parse_body(bytes(raw))
 
     def post(fn):
