@@ -50,7 +50,7 @@ def test_board_frame_and_corner_count():
     ("kind: chessboard\nrows: 6\ncols: 9\nsquare: -0.03\n", "square", "positive"),
     ("kind: chessboard\nrows: 6\ncols: 9\nsquare: 30\n", "square", "millimetres"),
     ("kind: chessboard\nrows: 7\ncols: 9\nsquare: 0.03\n", "rows", "half a turn"),
-    ("kind: chessboard\nrows: 2\ncols: 9\nsquare: 0.03\n", "rows", ">= 3"),
+    ("kind: chessboard\nrows: 2\ncols: 9\nsquare: 0.03\n", "rows", ">= 4"),
     ("kind: charuco\nrows: 5\ncols: 7\nsquare: 0.03\nmarker: 0.04\ndictionary: DICT_4X4_50\n",
      "marker", "smaller than the square"),
     ("kind: grid\nrows: 3\ncols: 4\nmarker: 0.05\nseparation: 0.01\ndictionary: DICT_9X9_7\n",
