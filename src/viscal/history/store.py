@@ -273,7 +273,10 @@ def _check_integrity(store: Store) -> None:
     """SQLite's ``PRAGMA quick_check`` (every b-tree page, read only) before the store is
     used: a damaged store is refused (StoreError, exit 2) and left untouched, rather than
     read partly or written into."""
-    raw = store.engine.raw_connection()
+    try:
+        raw = store.engine.raw_connection()
+    except Exception as exc:
+        raise _translate(store.where, exc) from None
     try:
         try:
             rows = raw.driver_connection.execute("PRAGMA quick_check(3)").fetchall()
