@@ -9,7 +9,7 @@ from __future__ import annotations
 
 # The longest message detail shown whole: a quoted 100,000-character cell would otherwise
 # fill the terminal; the middle of a longer one is cut (its head says what, its tail why).
-MAX_DETAIL = 300
+MAX_DETAIL = 500
 
 
 def one_line(text: str, limit: int = MAX_DETAIL) -> str:

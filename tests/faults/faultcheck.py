@@ -17,7 +17,7 @@ import pytest
 from viscal.cli import main
 
 VISCAL = str(Path(sys.executable).with_name("viscal"))
-MAX_LINE = 600  # characters: a message is one readable line, never a 100 KB cell
+MAX_LINE = 800  # characters: a message is one line (path + 500-character detail), never 100 KB
 
 
 def run(capsys, *argv) -> tuple[int, str, str]:

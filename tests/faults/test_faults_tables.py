@@ -35,14 +35,14 @@ def test_a_100k_cell_is_cut_in_the_one_line_error(tmp_path, capsys):
     out = tmp_path / "set.csv"
     line = refused(capsys, "import-csv", src, "--robot", "robonaut-a", "-o", out,
                    words=(f"{src}, line 3, column {NAMES[1]!r}", "characters", "not a number"))
-    assert len(line) < 500 and digest(out) is None
+    assert len(line) < 800 and digest(out) is None
 
 
 def test_every_message_is_bounded_and_on_one_line():
     e = ViscalError("bad " + "x" * 100_000 + " because\nof this", path="f.csv", line=3,
                     column="c" * 10_000)
     text = str(e)
-    assert "\n" not in text and len(text) < 500
+    assert "\n" not in text and len(text) < 800
     assert text.startswith("f.csv, line 3, column ") and text.endswith("of this")
     from viscal.errors import one_line
     assert one_line("short") == "short"
@@ -100,7 +100,7 @@ def test_bad_joints_table_is_refused_and_nothing_written(board_files, tmp_path, 
     table.write_text(text)
     out = tmp_path / "set.csv"
     msg = _ingest(capsys, table, board_files, out, (str(table), f"line {line}", *words))
-    assert len(msg) < 500
+    assert len(msg) < 800
     assert digest(out) is None
 
 
