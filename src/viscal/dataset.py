@@ -336,11 +336,8 @@ def _rows_text(cs: CalibrationSet) -> str:
 
 
 def _read_bytes(path: str) -> bytes:
-    try:
-        with open(path, "rb") as f:
-            return f.read()
-    except OSError as exc:
-        raise DataError(f"cannot read: {exc.strerror or exc}", path=path) from exc
+    from viscal.fileio import read_input
+    return read_input(path, DataError, "calibration set")
 
 
 def _decode(data: bytes, path: str) -> str:

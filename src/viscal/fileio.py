@@ -69,6 +69,26 @@ def _is_stream(path: Path) -> bool:
     return text.startswith(("/dev/", "/proc/")) and os.path.lexists(path)
 
 
+def read_input(path: str | Path, error: type[ViscalError] = ViscalError,
+               what: str = "file", limit: int | None = None) -> bytes:
+    """The bytes of the input file ``path`` (at most ``limit``; the caller checks for more).
+    A folder or socket is refused, and so is a FIFO made with mkfifo -- it would block
+    until some writer came -- while ``/dev/stdin`` and ``/dev/fd/N`` (a pipe the user
+    gave, process substitution) are read; errors are ``error`` naming the file."""
+    p = str(path)
+    kind = kind_of(p)
+    if kind in ("a folder", "a socket", "not a regular file") or (
+            kind == "a FIFO (named pipe)" and not _is_stream(Path(p))):
+        raise error(f"cannot read {what}: is {kind}, not a file", path=p)
+    try:
+        with open(p, "rb") as fh:
+            return fh.read() if limit is None else fh.read(limit)
+    except FileNotFoundError:
+        raise error(f"cannot read {what}: not found", path=p) from None
+    except OSError as exc:
+        raise error(f"cannot read {what}: {exc.strerror or exc}", path=p) from None
+
+
 def _write_special(path: Path, data: bytes, kind: str) -> None:
     """Write ``data`` straight into a device, FIFO or stream (never replace it)."""
     if kind in ("a folder", "a socket", "not a regular file"):

@@ -204,12 +204,10 @@ def _expanded_size(doc: YamlDoc, node, memo: dict, depth: int, yaml) -> int:
 def read_yaml(path: str | Path, error: type[ViscalError] = ViscalError,
               what: str = "YAML file") -> YamlDoc:
     """Read and parse the YAML file ``path`` (``what`` names it in messages)."""
+    from viscal.fileio import read_input
+
     path = str(path)
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read(MAX_BYTES + 1)
-    except OSError as exc:
-        raise error(f"cannot read {what}: {exc.strerror or exc}", path=path) from None
+    data = read_input(path, error, what, MAX_BYTES + 1)
     if len(data) > MAX_BYTES:
         raise error(f"{what} is larger than {MAX_BYTES // 2 ** 20} MB", path=path)
     try:

@@ -70,3 +70,17 @@ def test_the_intact_board_image_gives_a_pose(board_files, capsys):
                              "--max-rms", "3")
         assert code == 0, err
         assert "board pose in the camera frame" in out
+
+
+def test_a_fifo_or_folder_as_the_board_file_is_named_and_never_blocks(board_files, tmp_path):
+    """A neighbour of the image FIFO: every text reader (viscal.fileio.read_input) refuses
+    a FIFO made with mkfifo instead of waiting for a writer (subprocess with a timeout)."""
+    import os
+
+    from faultcheck import run_sub
+    _, png, _, _, cam = board_files
+    os.mkfifo(tmp_path / "b.yaml")
+    for board, words in ((tmp_path / "b.yaml", "FIFO"), (tmp_path, "folder")):
+        r = run_sub("find-board", png, "--board", board, "--camera", cam, timeout=60)
+        assert r.returncode == 2 and words in r.stderr and "board file" in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1

@@ -90,3 +90,15 @@ def test_good_files_still_load(tmp_path, board_files, capsys):
     code, out, err = run(capsys, "find-board", png, "--board", board, "--camera",
                          tmp_path / "ros.yaml")
     assert code == 0, err
+
+
+def test_a_fifo_as_the_camera_file_never_blocks(board_files, tmp_path):
+    import os
+
+    from faultcheck import run_sub
+    _, png, _, board, _ = board_files
+    os.mkfifo(tmp_path / "cam.yaml")
+    r = run_sub("find-board", png, "--board", board, "--camera", tmp_path / "cam.yaml",
+                timeout=60)
+    assert r.returncode == 2 and "FIFO" in r.stderr and "camera file" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1

@@ -109,3 +109,24 @@ def test_the_reader_api_refuses_them_too(tmp_path):
     (tmp_path / "j.csv").write_text("image," + ",".join(NAMES) + "\n")
     with pytest.raises(DataError, match="no data rows"):
         read_image_table(tmp_path / "j.csv", NAMES)
+
+
+def test_a_fifo_as_any_table_never_blocks(board_files, tmp_path):
+    """import-csv's table, ingest-images' joints table, calibrate's set: refused at once
+    (a subprocess with a timeout: a reader that opened it would wait for a writer)."""
+    import os
+
+    from faultcheck import run_sub
+    _, _, _, board, cam = board_files
+    fifo = tmp_path / "t.csv"
+    os.mkfifo(fifo)
+    for args, what in ((["import-csv", fifo, "--robot", "robonaut-a", "-o", tmp_path / "o.csv"],
+                        "table"),
+                       (["ingest-images", fifo, "--robot", "robonaut-a", "--board", board,
+                         "--camera", cam, "-o", tmp_path / "o.csv"], "joints table"),
+                       (["calibrate", fifo, "--robot", "robonaut-a", "--no-record"],
+                        "calibration set")):
+        r = run_sub(*args, timeout=60)
+        assert r.returncode == 2 and "FIFO" in r.stderr and what in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv"]

@@ -86,12 +86,12 @@ def _row(pose: BoardPose) -> tuple[np.ndarray | None, dict, str]:
 def read_image_table(path: str | Path, joint_names: list[str]) -> list[dict]:
     """Rows ``{"image": Path, "joints": (J,) rad, "stamp": float}`` of a joints table (see
     the module doc); DataError naming the file, line and column otherwise."""
+    from viscal.fileio import read_input
+
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise DataError("joints table not found", path=str(path)) from None
-    except (OSError, UnicodeDecodeError) as exc:
+        text = read_input(path, DataError, "joints table").decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
         raise DataError(f"cannot read the joints table: {exc}", path=str(path)) from None
     lines = [(k + 1, ln) for k, ln in enumerate(text.splitlines())
              if ln.strip() and not ln.lstrip().startswith("#")]

@@ -79,11 +79,12 @@ def import_csv(path: str | Path, model: RobotModel, mapping: dict[str, str] | No
             raise DataError("give either a session label or --map session=COLUMN, not both",
                             path=path)
         check_session_label(session, "--session", path)
+    import io
+
+    from viscal.fileio import read_input
+    raw = read_input(path, DataError, "table")
     try:
-        with open(path, newline="", encoding="utf-8-sig") as fh:
-            rows = list(csv.reader(fh))
-    except OSError as exc:
-        raise DataError(f"cannot read: {exc.strerror or exc}", path=path) from None
+        rows = list(csv.reader(io.StringIO(raw.decode("utf-8-sig"), newline="")))
     except (UnicodeDecodeError, csv.Error) as exc:
         raise DataError(f"not a readable CSV file: {exc}", path=path) from None
     lines = [i + 1 for i, r in enumerate(rows) if r and not r[0].lstrip().startswith("#")]

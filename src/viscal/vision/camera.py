@@ -572,14 +572,9 @@ def _read_yaml(path: str | Path) -> tuple[Any, dict[str, int]]:
     the line of each top-level key."""
     from viscal.yamlfile import parse_yaml
 
-    p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except FileNotFoundError:
-        raise VisionError("camera file not found", path=str(path)) from None
-    except OSError as exc:
-        raise VisionError(f"cannot read camera file: {exc.strerror or exc}",
-                          path=str(path)) from None
+    from viscal.fileio import read_input
+
+    raw = read_input(path, VisionError, "camera file")
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
