@@ -44,7 +44,7 @@ def _copy(db: Path, folder: Path, name="c.sqlite") -> Path:
 
 
 @pytest.mark.parametrize("args,words", [
-    (["--configs", "0"], ("--configs", "1 to 100000")),
+    (["--configs", "0"], ("--configs", "1 to 20000")),
     (["--configs", "-5"], ("--configs",)),
     (["--alpha", "-1"], ("--alpha", "(0, 1)")),
     (["--alpha", "2"], ("--alpha",)),
@@ -65,7 +65,7 @@ def test_diff_configs_is_bounded(hist):
     assert len(r.stderr.strip().splitlines()) == 1
 
 
-def test_the_largest_configs_still_runs(hist, capsys):
+def test_a_small_configs_still_runs(hist, capsys):
     d, db = hist
     code, out, err = run(capsys, "history", "diff", "2", "3", "--db", db, "--configs", "2")
     assert code == 0, err

@@ -28,7 +28,7 @@ from viscal.history.query import Calibration
 
 ALPHA = 0.01
 N_CONFIGS = 500
-MAX_CONFIGS = 100_000  # workspace sample bound: ~100 MB of predictions, seconds, not hours
+MAX_CONFIGS = 20_000  # workspace sample bound: measured 270 MB peak and 9 s (100,000: 750 MB)
 
 
 def check_alpha(alpha: float) -> float:
