@@ -71,7 +71,9 @@ def selection_from_args(model, args):
     ``--params`` (shared by ``calibrate`` and ``report``)."""
     from viscal.calibrate.selection import read_selection_file, select
 
-    free, fixed = _csv_list(args.free), _csv_list(getattr(args, "fixed", None))
+    from viscal.calibrate.cornercli import split_free
+    free = split_free(_csv_list(args.free))[0]  # the camera's intrinsics: the corner stage's
+    fixed = _csv_list(getattr(args, "fixed", None))
     ties = list(getattr(args, "tie", None) or [])
     if getattr(args, "params", None):
         spec = read_selection_file(args.params)
@@ -110,10 +112,39 @@ def closed_form_check(res, data):
     rv = data.rotations() if res.initial.fixture.oriented else None
     if rv is None or res.sessions:
         return None  # per-session mounts: no one mount to compare
-    ids = np.asarray(res.sample_ids, dtype=int)[np.asarray(res.inliers, bool)]
-    q = data.joint_matrix(res.initial.joint_names)[ids]
-    cf = closedform.estimate(res.initial, q, data.measured[ids], rv[ids])
-    return None if cf is None else closedform.cross_check(cf, res.model)
+    cf = getattr(res, "closed_form", None)  # computed once, before the calibration
+    if cf is None:
+        ids = np.asarray(res.sample_ids, dtype=int)[np.asarray(res.inliers, bool)]
+        q = data.joint_matrix(res.initial.joint_names)[ids]
+        cf = closedform.estimate(res.initial, q, data.measured[ids], rv[ids])
+    if cf is None:
+        return None
+    check = closedform.cross_check(cf, res.model)
+    if res.rotation:  # the calibration's own training residual, beside the methods'
+        d = np.asarray(res.distances_after)[np.asarray(res.inliers, bool)]
+        ang = np.asarray(res.rotation["angles_after"])[np.asarray(res.inliers, bool)]
+        check["calibrated"] = {"rms_position": float(np.sqrt(np.mean(d ** 2))),
+                               "rms_rotation": float(np.sqrt(np.mean(ang ** 2)))}
+    return check
+
+
+def _declared_square(paths, sets) -> float | None:
+    """The square (or marker) size (m) the board file named by the first set's ``# board:``
+    declares -- resolved against that set's folder -- for the board-scale check's text;
+    None when there is none or it cannot be read (the check then prints the scale alone)."""
+    import os
+
+    from viscal.errors import ViscalError
+    name = sets[0].meta.get("board") if sets and getattr(sets[0], "meta", None) else None
+    if not name or not paths:
+        return None
+    path = name if os.path.isabs(name) else os.path.join(os.path.dirname(paths[0]), name)
+    try:
+        from viscal.vision.targets import load_board
+        b = load_board(path)
+    except (ViscalError, OSError):
+        return None
+    return float(b.square or b.marker) or None
 
 
 def _row_line(path: str, row: int) -> int | None:
@@ -171,6 +202,10 @@ def run_calibrate(args) -> int:
     per_session = tuple(_csv_list(args.per_session))
     ignore = _csv_list(args.ignore_column)
     sets = [read_set(path, model.joint_names, ignore) for path in args.data]
+    from viscal.calibrate.orientations import use_orientations
+    model = use_orientations(model, sets, args.data,
+                             lambda text: print(f"viscal calibrate: note: {text}", file=sys.stderr),
+                             args.position_only)
     from viscal.calibrate.inputs import check_set_targets
     for cs in sets:  # before they are joined: a bad target name's own file and line
         check_set_targets(model, cs, cs.valid.nonzero()[0])
@@ -184,20 +219,24 @@ def run_calibrate(args) -> int:
     if args.no_priors and args.priors:
         raise CalibrationError("give either --priors or --no-priors, not both")
     opts = Options(solver=args.solver, loss=args.loss, reject=not args.no_reject,
+                   weights=args.weights,
                    reject_k=args.reject_k, seed=args.seed, priors=not args.no_priors,
                    prior_files=tuple(args.priors or ()), folds=args.folds)
     res = _gated(model, data, args, sel, opts, per_session, sets)
+    from viscal.calibrate import cornercli
+    res, corner_report = cornercli.run(args, res, data, sel, opts, len(args.data))
+    res.board_square = _declared_square(args.data, sets or [data])
     tb = ta = None
     if test is not None:
         tb, ta = _test_stats(model, res, test)
     check = closed_form_check(res, data)
     from viscal.report.targets import target_errors
     by_target = target_errors(res, data, test)  # several arms: each target's errors
-    if args.output:
-        save_model(res.model, args.output)
-    if args.tf_yaml:
+    if args.tf_yaml:  # first: it refuses a model whose frames it cannot name, before -o
         from viscal.calibrate.mounts import write_tf
         write_tf(args.tf_yaml, res.model, res.initial)
+    if args.output:
+        save_model(res.model, args.output)
     if args.report:
         write_report(res, data, args.report, data_path=data_path,
                      test=None if test is None else (tb, ta), test_set=test, closed_form=check)
@@ -208,6 +247,8 @@ def run_calibrate(args) -> int:
         out["output"] = args.output
         out["tf_yaml"] = args.tf_yaml
         out["history"] = recorded
+        if corner_report is not None:
+            out["residual"] = corner_report.as_dict()
         json.dump(out, sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
@@ -215,6 +256,8 @@ def run_calibrate(args) -> int:
                  "full": "D-H PARAMETERS AFTER FULL CALIBRATION"}.get(
             args.mode, f"PARAMETERS AFTER {args.mode.upper()} CALIBRATION")
         print(result_text(res, title, tb, ta, closed_form=check, by_target=by_target))
+        if corner_report is not None:
+            print("\n" + "\n".join(corner_report.lines()))
         if args.output:
             print(f"\nCalibrated model written to {args.output}")
         if args.tf_yaml:
@@ -253,6 +296,9 @@ def run_evaluate(args) -> int:
         print(error_line(f"{model.name} on {args.data}", st))
         if "rotation" in st:
             print(rotation_line("  rotation error", st["rotation"]))
+        elif cs.rotations() is not None:
+            print(f"(the set's target orientations are not evaluated: the target of "
+                  f"{model.name!r} is a point)")
         if (~cs.valid).any():
             print(f"({int((~cs.valid).sum())} invalid samples not evaluated)")
     return 0
@@ -283,6 +329,11 @@ def register(sub) -> None:
                         "joint it does not have); any other column it does not use is refused")
     p.add_argument("--solver", choices=SOLVERS, default="lm")
     p.add_argument("--loss", choices=LOSSES, default="linear")
+    p.add_argument("--weights", choices=("auto", "covariance", "covariance+floor", "floor", "none"),
+                   default="auto",
+                   help="how samples are weighted: each by its own covariance, its covariance "
+                        "plus a noise floor estimated from the data, the floor alone, or none; "
+                        "auto (default) takes the one predicting held-out samples best")
     p.add_argument("--no-reject", action="store_true", help="keep gross outliers")
     p.add_argument("--reject-k", type=float, default=8.0,
                    help="outlier threshold: residual distance in robust per-axis standard "
@@ -305,6 +356,10 @@ def register(sub) -> None:
     p.add_argument("--tf-yaml", metavar="FILE",
                    help="write the calibrated camera and target mounts as static transforms "
                         "(static_transform_publisher arguments, a ROS 2 launch snippet) here")
+    p.add_argument("--position-only", action="store_true",
+                   help="a set's target orientations (rx, ry, rz) are not used with a model "
+                        "whose target is a point (by default the target gets an orientation "
+                        "and they are used; either way a line says so)")
     p.add_argument("--force", action="store_true",
                    help="calibrate even when a sanity gate refuses the data or the result "
                         "(units, swapped columns, repeated configurations, condition number, "
@@ -313,6 +368,8 @@ def register(sub) -> None:
                    help="write an HTML report (report.html + PNG figures) into this folder")
     from viscal.history.recorder import add_options as add_history_options
     add_history_options(p)
+    from viscal.calibrate.cornercli import add_options as add_corner_options
+    add_corner_options(p)
     p.set_defaults(func=run_calibrate)
 
     e = sub.add_parser("evaluate", help="distance errors of a model on a calibration set")

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -52,132 +51,8 @@ from viscal.errors import CalibrationError
 from viscal.kinematics.elements import ANGLE, COMPLIANCE, DISPLAY
 from viscal.kinematics.model import RobotModel
 
-LOSSES = ("linear", "huber", "soft_l1", "cauchy")
-SOLVERS = ("lm", "trf", "nelder-mead")
-PRIOR_DECIDED = 0.5  # prior's share of the posterior variance above which the prior decided
-
-
-@dataclass
-class Options:
-    """Solver settings.
-
-    ``priors``: maximum a posteriori with the prior standard deviations of
-    :mod:`viscal.calibrate.priors` (``prior_files``: extra ``--priors`` YAML files;
-    ``prior_sigma``: a (P,) array that replaces them all). Without priors, a parameter the
-    data determine worse than ``prior_sigma_angle`` (rad) / ``prior_sigma_length`` (m) is
-    held at its prior value. ``noise_guess`` (m) is the measurement noise assumed for the
-    first fit, before the data give theirs. ``folds``: the k of the cross-validation that
-    predicts the held-out error (0: none); ``choose``: complete mode picks its parameter
-    set by that prediction, ``choose_by`` the rule (:func:`viscal.calibrate.choose._climbs`:
-    'both' or the more conservative 'regions')."""
-
-    solver: str = "lm"
-    loss: str = "linear"
-    reject: bool = True
-    reject_k: float = 8.0
-    max_reject_fraction: float = 0.3
-    priors: bool = True
-    prior_files: tuple[str, ...] = ()
-    prior_sigma: np.ndarray | None = None
-    prior_sigma_angle: float = math.radians(10.0)
-    prior_sigma_length: float = 0.05
-    noise_guess: float = 0.01
-    folds: int = 3
-    choose: bool = True
-    choose_by: str = "both"
-    max_nfev: int | None = None
-    nm_restarts: int = 3
-    nm_maxfev: int = 20000
-    seed: int = 0
-    rotation_weight: float | None = None  # m per rad for pose measurements; None = from the data
-
-    def __post_init__(self):
-        if self.solver not in SOLVERS:
-            raise CalibrationError(f"unknown solver {self.solver!r} ({', '.join(SOLVERS)})")
-        if self.loss not in LOSSES:
-            raise CalibrationError(f"unknown loss {self.loss!r} ({', '.join(LOSSES)})")
-        if not self.reject_k > 0:
-            raise CalibrationError(f"the outlier threshold must be positive, got {self.reject_k}")
-        if not 0 <= self.max_reject_fraction < 1:
-            raise CalibrationError("max_reject_fraction must be in [0, 1)")
-        if self.solver == "nelder-mead" and self.loss != "linear":
-            raise CalibrationError("the Nelder-Mead reference solver minimises the sum of "
-                                   "distances; it takes no robust loss")
-        if self.choose_by not in ("both", "regions"):
-            raise CalibrationError(f"choose_by must be 'both' or 'regions', not {self.choose_by!r}")
-        if self.folds < 0 or self.folds == 1:
-            raise CalibrationError(f"folds must be 0 (none) or at least 2, got {self.folds}")
-
-
-@dataclass
-class ParameterEstimate:
-    """One parameter after calibration (SI units). ``sigma`` is NaN unless estimated;
-    ``status``: 'free', 'tied' (follows ``tied_to``), 'held' (selected but not
-    determinable: held at prior) or 'fixed' (not selected). ``prior_sigma`` is its prior
-    standard deviation (inf: none) and ``prior_share`` the prior's share of its posterior
-    variance (0: the data decided, 1: the prior alone)."""
-
-    name: str
-    value: float
-    prior: float
-    sigma: float
-    status: str
-    kind: str
-    group: str
-    tied_to: str | None = None
-    prior_sigma: float = math.inf
-    prior_share: float = 0.0
-
-    @property
-    def free(self) -> bool:
-        return self.status in ("free", "tied")
-
-
-@dataclass
-class CalibrationResult:
-    """Everything a calibration found, for printing, JSON and reports."""
-
-    mode: str
-    model: RobotModel
-    initial: RobotModel
-    parameters: list[ParameterEstimate]
-    unidentifiable: list[tuple[str, str]]
-    rejected: list[tuple[int, str]]
-    inliers: np.ndarray
-    observability: dict[str, float]
-    correlated: list[tuple[str, str, float]]
-    before: dict
-    after: dict
-    after_inliers: dict
-    distances_before: np.ndarray
-    distances_after: np.ndarray
-    solver: str
-    loss: str
-    nfev: int
-    seconds: float
-    message: str = ""
-    sample_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
-    rotation: dict | None = None  # pose measurements: angle errors (rad) before / after
-    noise: float = math.nan  # m: measurement noise the fit estimated (per residual component)
-    priors: bool = True
-    predicted: dict | None = None  # cross-validated held-out error (see crossval)
-    levels: list[dict] = field(default_factory=list)  # complete mode: the sets it chose among
-    sessions: dict | None = None  # per-session mounts: label -> {name: value}
-    # (names, matrix): the posterior correlation of the free (estimated) parameters
-    correlation: tuple[list[str], np.ndarray] | None = None
-    # posterior covariance (F, F) of the free parameters, SI units, in the order of
-    # ``covariance_names`` (session copies are named ``name@label``); for the history store
-    covariance: np.ndarray | None = None
-    covariance_names: list[str] = field(default_factory=list)
-
-    @property
-    def n_free(self) -> int:
-        return sum(p.status == "free" for p in self.parameters)
-
-    @property
-    def prior_decided(self) -> list[ParameterEstimate]:
-        """Free parameters whose estimate the prior, not the data, decided."""
-        return [p for p in self.parameters if p.status == "free" and p.prior_share > PRIOR_DECIDED]
+from viscal.calibrate.results import (LOSSES, PRIOR_DECIDED, SOLVERS,  # noqa: F401
+                                      CalibrationResult, Options, ParameterEstimate)
 
 
 def _fmt_sigma(kind: str, s: float) -> str:
@@ -193,7 +68,8 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
               per_session: tuple[str, ...] = (),
               covariances: np.ndarray | None = None,
               targets: np.ndarray | None = None,
-              start: RobotModel | np.ndarray | None = None) -> CalibrationResult:
+              start: RobotModel | np.ndarray | None = None,
+              closed_form=None) -> CalibrationResult:
     """Calibrate ``model`` (its values are the priors' means and the starting point) on
     configurations ``q`` (N, J) rad and measured target positions ``measured`` (N, 3) m --
     and, for a target whose full pose is measured (a model with an oriented fixture), its
@@ -214,15 +90,21 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
 
     ``start``: where the solver starts instead (a model with the same parameters, or its
     (P,) value vector); the priors stay centred at ``model``. Started at the simulated
-    truth this is the noise-limited optimum a benchmark compares with."""
+    truth this is the noise-limited optimum a benchmark compares with.
+
+    ``closed_form``: the closed-form hand-eye answer of these samples
+    (:func:`viscal.calibrate.closedform.estimate`) when the caller has it already (the
+    gates compute it before judging the data); else it is computed here for pose
+    measurements. The result keeps it (``closed_form``) for the cross-check."""
     with one_blas_thread():  # small matrices: one thread is faster and leaves a core free
         return _calibrate(model, q, measured, mode, selection, options, sample_ids,
                           rotations, sessions, per_session, covariances, targets,
-                          _start_vector(model, start))
+                          _start_vector(model, start), closed_form)
 
 
 def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotations, sessions,
-               per_session, covariances=None, targets=None, user_start=None) -> CalibrationResult:
+               per_session, covariances=None, targets=None, user_start=None,
+               closed_form=None) -> CalibrationResult:
     from viscal.calibrate import choose, sessions as sess
 
     t0 = time.perf_counter()
@@ -237,22 +119,36 @@ def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotatio
     data = Data(q, measured, rot, opts.rotation_weight or 0.1, plan.index, target=target)
     if covariances is not None:
         data.white, data.s0 = _whitening(covariances, len(q), data.width)
+        data.cov = np.asarray(covariances, dtype=float)[:, :data.width, :data.width]
     ids = np.arange(len(q)) if sample_ids is None else np.asarray(sample_ids)
     sess.check_counts(plan, ids)
     n_eq = data.width * len(q)
     if n_eq < len(sel) and mode != "complete":
         raise CalibrationError(f"{len(q)} samples give {n_eq} equations, fewer than the "
                                f"{len(sel)} parameters of a {mode} calibration")
-    start = user_start
-    if start is None and rot is not None and target is None and not plan.active:
+    start, cf = user_start, closed_form
+    if rot is not None and target is None and not plan.active:
         # pose measurements: the mounts start from the closed-form AX = XB answer when it
         # explains the data better than the model's own values (closedform.start_values)
-        from viscal.calibrate.closedform import start_values
-        start = start_values(model, q, measured, rot, list(sel.free))[0]
-    if mode == "complete" and opts.choose and opts.folds:
-        res = choose.complete(model, data, sel, opts, plan, fit, start)
-    else:
-        res = fit(model, data, sel, opts, plan, mode, start=start)
+        from viscal.calibrate.closedform import estimate, start_values
+        cf = cf if cf is not None else estimate(model, q, measured, rot)
+        if start is None and cf is not None:
+            start = start_values(model, q, measured, rot, list(sel.free), cf)[0]
+
+    def run(d, warm=None):
+        x0 = start if warm is None else warm
+        if mode == "complete" and opts.choose and opts.folds:
+            return choose.complete(model, d, sel, opts, plan, fit, x0)
+        return fit(model, d, sel, opts, plan, mode, start=x0)
+
+    from viscal.calibrate import weighting
+    weights = opts.weights if opts.rotation_weight is None else "none"
+    res = weighting.choose(data, weights, run, opts.seed)
+    res.closed_form = cf
+    fitted = res.__dict__.pop("_fit", None)
+    if fitted is not None and rot is not None and target is None and not plan.active:
+        from viscal.calibrate import boardscale
+        res.board_scale = boardscale.check(*fitted)
     res.sample_ids = ids
     res.rejected = [(int(ids[i]), r) for i, r in res.rejected]
     res.seconds = time.perf_counter() - t0
@@ -380,6 +276,7 @@ def fit(model: RobotModel, data: Data, sel: Selection, opts: Options, plan, mode
     res = _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
     if opts.folds and len(cur):
         res.predicted = crossval.predict(prob, x, opts.folds, opts.seed, plan.active)
+    res._fit = (prob, x)  # for the choice of the weighting (viscal.calibrate.weighting)
     return res
 
 
@@ -401,6 +298,11 @@ def _fit_and_reject(model, data, cur: Layout, x, mask, opts: Options, state, wei
             r_pos, r_rot = prob.all_residuals(x)
             data.w_rot = robust_sigma(r_pos[mask]) / max(robust_sigma(r_rot[mask]), 1e-6)
             weighted = again = True
+        if data.weights in ("floor", "covariance+floor") and len(cur):
+            from viscal.calibrate.weighting import update_floor
+            r_pos, r_rot = prob.all_residuals(x)
+            r = r_pos if r_rot is None else np.concatenate([r_pos, r_rot], axis=1)
+            again |= update_floor(data, r, mask, len(cur))
         if state["noise"] is not None and len(cur):
             s = _noise(prob, x)
             if abs(s / state["noise"] - 1.0) > 0.1:
@@ -557,7 +459,8 @@ def _result(model, data, sel, full, cur, x, prob, held, state, opts, mode, plan)
 
 def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selection | None = None,
                   options: Options | None = None, per_session: tuple[str, ...] = (),
-                  start: RobotModel | np.ndarray | None = None) -> CalibrationResult:
+                  start: RobotModel | np.ndarray | None = None,
+                  closed_form=None) -> CalibrationResult:
     """Calibrate on the valid samples of a :class:`~viscal.dataset.CalibrationSet`;
     rejected sample indices refer to the set's rows. ``per_session`` groups get a mount per
     session label of the set's ``session`` column; ``start`` as for :func:`calibrate`.
@@ -589,4 +492,4 @@ def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selectio
                      sessions=None if labels is None else np.asarray(labels)[idx],
                      per_session=per_session, covariances=cov,
                      targets=None if tl is None else np.asarray(tl, dtype=object)[idx],
-                     start=start)
+                     start=start, closed_form=closed_form)

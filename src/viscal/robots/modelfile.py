@@ -17,16 +17,22 @@ import yaml
 from viscal.errors import ModelError
 from viscal.fileio import atomic_write_text
 from viscal.yamlfile import YamlDoc, number_hint, parse_yaml, read_yaml
-from viscal.kinematics.elements import (ChainSpec, DHJoint, Fixture, FixedTransform, StereoRig,
-                                        Strain, Tie, URDFJoint)
+from viscal.kinematics.elements import (ChainSpec, DHJoint, Fixture, FixedTransform, FlangePose,
+                                        StereoRig, Strain, Tie, URDFJoint)
 from viscal.kinematics.gravity import STANDARD_GRAVITY, Body, Gravity
 from viscal.kinematics.model import RobotModel, Target
 
 SCHEMA = 1
 
 
-def model_to_dict(model: RobotModel) -> dict[str, Any]:
-    """The model as plain data, in file layout."""
+# keys of ``meta`` that are paths of other files: written relative to the model file's
+# folder and read back against it (docs/model-file.md, *Paths*)
+PATH_KEYS = ("urdf",)
+
+
+def model_to_dict(model: RobotModel, folder: str | Path | None = None) -> dict[str, Any]:
+    """The model as plain data, in file layout; with ``folder`` (where the file goes) the
+    paths in ``meta`` are written relative to it."""
     chains = {}
     for cname, spec in model.chains.items():
         items = []
@@ -52,6 +58,8 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
                     d["compliance"] = el.compliance
                 if el.group:
                     d["group"] = el.group
+            elif isinstance(el, FlangePose):
+                d = {"pose": el.name, "frame": el.frame, "base_frame": el.base_frame}
             else:
                 d = {"fixed": el.name, "x": el.x, "y": el.y, "z": el.z,
                      "rx": el.rx, "ry": el.ry, "rz": el.rz}
@@ -98,14 +106,38 @@ def model_to_dict(model: RobotModel) -> dict[str, Any]:
         out["priors"] = dict(model.priors)
     if model.meta:
         out["meta"] = dict(model.meta)
+        if folder is not None:
+            for key in PATH_KEYS:
+                if isinstance(out["meta"].get(key), str):
+                    out["meta"][key] = _relative(out["meta"][key], folder)
     return out
+
+
+def _relative(path: str, folder: str | Path) -> str:
+    """``path`` (absolute, or relative to the working directory) relative to ``folder``
+    (forward slashes); absolute when it is on another drive."""
+    import os
+    try:
+        return Path(os.path.relpath(Path(path).resolve(), Path(folder).resolve())).as_posix()
+    except ValueError:
+        return str(Path(path).resolve())
+
+
+def _resolved(model: RobotModel, folder: Path) -> RobotModel:
+    """``model`` with the relative paths in its ``meta`` resolved against ``folder`` (the
+    model file's): the model means the same file from every working directory."""
+    for key in PATH_KEYS:
+        val = model.meta.get(key)
+        if isinstance(val, str) and val and not Path(val).is_absolute():
+            model.meta[key] = str((folder / val).resolve())
+    return model
 
 
 def save_model(model: RobotModel, path: str | Path) -> None:
     """Write ``model`` to a YAML file atomically, after reading the text back with
     :func:`load_model`'s checks: viscal never writes a model file it would refuse."""
     text = _checked_text(model, str(path), "refusing to write a model file viscal would not "
-                                            "read back")
+                                            "read back", folder=Path(path).parent)
     atomic_write_text(path, text, ModelError)
 
 
@@ -121,8 +153,9 @@ def check_model(model: RobotModel, source: str, why: str = "the model would not 
     _checked_text(model, source, why)
 
 
-def _checked_text(model: RobotModel, where: str, why: str) -> str:
-    text = yaml.safe_dump(model_to_dict(model), sort_keys=False, default_flow_style=None, width=100)
+def _checked_text(model: RobotModel, where: str, why: str, folder=None) -> str:
+    text = yaml.safe_dump(model_to_dict(model, folder), sort_keys=False,
+                          default_flow_style=None, width=100)
     try:
         _model_of(_Located(where, text=text))
     except ModelError as exc:
@@ -207,6 +240,7 @@ _DH = {"dh", "convention", "theta", "d", "a", "alpha", "beta", "joint", "type", 
 _FIXED = {"fixed", "x", "y", "z", "rx", "ry", "rz"}
 _URDF = {"urdf", "type", "xyz", "rpy", "axis", "joint", "limits", "offset", "group",
          "dx", "dy", "dz", "drx", "dry", "drz", "compliance"}
+_POSE = {"pose", "frame", "base_frame"}
 _GRAVITY = {"g", "source", "bodies"}
 _BODY = {"mass", "com"}
 _FIXTURE = {"name", "x", "y", "z", "radius", "rx", "ry", "rz", "rpy0", "group"}
@@ -352,6 +386,8 @@ def _chain_length(el) -> float:
         return abs(el.d) + abs(el.a)
     if isinstance(el, URDFJoint):
         return math.hypot(*el.xyz) + math.hypot(el.dx, el.dy, el.dz)
+    if isinstance(el, FlangePose):
+        return 0.0  # read from the samples
     return math.hypot(el.x, el.y, el.z)
 
 
@@ -369,7 +405,7 @@ def load_model(path: str | Path) -> RobotModel:
     Every field that changes the kinematics is required (docs/model-file.md lists the few
     with a documented default); a length sum of a chain above :data:`MAX_CHAIN_LENGTH`
     is refused as centimetres or decimetres."""
-    return _model_of(_Located(str(path)))
+    return _resolved(_model_of(_Located(str(path))), Path(path).parent)
 
 
 def _model_of(doc: _Located) -> RobotModel:
@@ -397,12 +433,20 @@ def _model_of(doc: _Located) -> RobotModel:
         for i, item in enumerate(items):
             w = ("chains", cname, i)
             if not isinstance(item, dict):
-                raise doc.error(w, "an element is a mapping with 'dh', 'fixed' or 'urdf'")
-            kinds = [k for k in ("dh", "fixed", "urdf") if k in item]
+                raise doc.error(w, "an element is a mapping with 'dh', 'fixed', 'urdf' or 'pose'")
+            kinds = [k for k in ("dh", "fixed", "urdf", "pose") if k in item]
             if len(kinds) != 1:
                 raise doc.error(w, "an element needs exactly one of the keys 'dh', 'fixed', "
-                                   f"'urdf' (has {kinds or 'none'})")
-            if kinds[0] == "dh":
+                                   f"'urdf', 'pose' (has {kinds or 'none'})")
+            if kinds[0] == "pose":
+                doc.only(w, _POSE)
+                if i != 0:
+                    raise doc.error(w, "a flange pose ('pose') must be the first element of "
+                                       "its chain (the chain starts at the sample's flange)")
+                elements.append(FlangePose(doc.get(w, "pose", str),
+                                           frame=doc.get(w, "frame", str, "tool0"),
+                                           base_frame=doc.get(w, "base_frame", str, "base_link")))
+            elif kinds[0] == "dh":
                 elements.append(_dh_element(doc, w, item))
             elif kinds[0] == "fixed":
                 elements.append(_fixed_element(doc, w))

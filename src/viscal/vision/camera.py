@@ -34,12 +34,12 @@ FORMAT_KEY = "viscal_camera"
 FORMAT_VERSION = 1
 _DIST_MODELS = ("plumb_bob", "rational_polynomial", "none")
 _OUR_KEYS = (FORMAT_KEY, "name", "width", "height", "fx", "fy", "cx", "cy", "distortion_model",
-             "distortion", "baseline")
+             "distortion", "baseline", "sigma")  # sigma: intrinsics' prior sd (calibrate.cornercli)
 # a ROS camera_info YAML (camera_calibration's file, or a ROS 1 / ROS 2 message dump)
 _ROS_KEYS = ("image_width", "image_height", "width", "height", "camera_name", "camera_matrix",
              "K", "k", "distortion_model", "distortion_coefficients", "D", "d",
              "rectification_matrix", "R", "r", "projection_matrix", "P", "p", "header",
-             "binning_x", "binning_y", "roi")
+             "binning_x", "binning_y", "roi", "sigma")  # sigma: as in our format
 
 
 @dataclass(frozen=True, eq=False)
