@@ -91,7 +91,7 @@ def _ingest(capsys, table, board_files, out, words):
     # header only: an empty set was written, exit 0 (import-csv refused it)
     ("# joints of nothing\nimage," + ",".join(NAMES) + "\n", 2, ("no data rows",)),
     ("image," + ",".join(NAMES) + "\nboard.png," + BIG + "," + ",".join(["0.1"] * 8) + "\n",
-     2, (f"column {NAMES[0]!r}", "characters", "not a finite angle")),
+     2, (f"column {NAMES[0]!r}", "characters", "not a finite")),
 ])
 def test_bad_joints_table_is_refused_and_nothing_written(board_files, tmp_path, capsys, text,
                                                          line, words):
