@@ -496,28 +496,6 @@ def _ros_from_dict(data: Mapping[str, Any], *, path: str | None, lines: Mapping[
         raise VisionError(exc.detail, path=path, line=lines.get(key or ""), column=key) from None
 
 
-def _check_matrix(M: np.ndarray, name: str, focal: tuple[int, int], zero: tuple[int, ...],
-                  one: int) -> None:
-    """A pinhole matrix (row-major K 3x3 or P 3x4): positive focal lengths, no skew, a last
-    row of (0, 0, 1[, 0]); VisionError naming the element otherwise."""
-    cols = 3 if M.size == 9 else 4
-    where = lambda i: f"{name}[{i // cols},{i % cols}]"  # noqa: E731
-    for i in focal:
-        if not M[i] > 0:
-            raise VisionError(f"{where(i)} (a focal length) must be positive (px), got {M[i]:g}",
-                              column=name)
-    if M[1] != 0.0:
-        raise VisionError(f"skewed cameras ({where(1)} != 0) are not supported, got {M[1]:g}",
-                          column=name)
-    for i in zero:
-        if M[i] != 0.0:
-            raise VisionError(f"{where(i)} must be 0 (a pinhole matrix), got {M[i]:g}",
-                              column=name)
-    if M[one] != 1.0:
-        raise VisionError(f"{where(one)} must be 1 (a pinhole matrix), got {M[one]:g}",
-                          column=name)
-
-
 def from_camera_info(K: Sequence[float], D: Sequence[float] | None = None,
                      R: Sequence[float] | None = None, P: Sequence[float] | None = None,
                      width: int = 0, height: int = 0, *, rectified: bool | None = None,
@@ -537,11 +515,13 @@ def from_camera_info(K: Sequence[float], D: Sequence[float] | None = None,
     Pm = None if P is None else np.asarray(P, dtype=float).reshape(-1)
     if Pm is not None and Pm.size != 12:
         raise VisionError(f"P must hold 12 numbers, got {Pm.size}", column="P")
-    _check_matrix(K, "K", (0, 4), (3, 6, 7), 8)  # checked even when P is used: a bad file
+    from viscal.vision.pinhole import check_matrix
+
+    check_matrix(K, "K", (0, 4), (3, 6, 7), 8)  # checked even when P is used: a bad file
     if Pm is not None and not Pm.any():
         Pm = None  # an unset P (all zero) as some drivers publish
     if Pm is not None:
-        _check_matrix(Pm, "P", (0, 5), (4, 8, 9), 10)
+        check_matrix(Pm, "P", (0, 5), (4, 8, 9), 10)
     if R is not None and np.asarray(R, dtype=float).size != 9:
         raise VisionError("R must hold 9 numbers", column="R")
     use_p = rectified if rectified is not None else (Pm is not None and not any(D))
