@@ -12,7 +12,7 @@ from viscal.errors import VisionError
 
 
 def check_matrix(M: np.ndarray, name: str, focal: tuple[int, int], zero: tuple[int, ...],
-                  one: int) -> None:
+                 one: int) -> None:
     """A pinhole matrix (row-major K 3x3 or P 3x4): positive focal lengths, no skew, a last
     row of (0, 0, 1[, 0]); VisionError naming the element otherwise."""
     cols = 3 if M.size == 9 else 4
