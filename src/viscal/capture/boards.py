@@ -26,7 +26,10 @@ also returned by :func:`detect_images` and :func:`board_poses_from_bag`.
 relative to the table's folder) and one column per joint of the model (rad); optional
 ``stamp`` (s). Lines starting with ``#`` are comments. Each sample's ``source`` is its image
 file as the table names it; ``resume=True`` continues a set file whose first rows are the
-table's first images (those images are not read again).
+table's first images (those images are not read again). Refused (DataError with
+file, line, column): an empty or duplicated column name, a missing column, a header without
+data rows (no empty set is written), a row of the wrong length, a joint value that is not
+a finite angle.
 
 **Bags.** As :mod:`viscal.capture.ingest` (still periods of the joints; the first image
 after settling in each), with the board detector instead of the BallFinder.
@@ -132,12 +135,12 @@ def _append_corners(writer: CornerWriter, sample: int, pose: BoardPose | None) -
 def read_image_table(path: str | Path, joint_names: list[str]) -> list[dict]:
     """Rows ``{"image": Path, "joints": (J,) rad, "stamp": float}`` of a joints table (see
     the module doc); DataError naming the file, line and column otherwise."""
+    from viscal.fileio import read_input
+
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise DataError("joints table not found", path=str(path)) from None
-    except (OSError, UnicodeDecodeError) as exc:
+        text = read_input(path, DataError, "joints table").decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
         raise DataError(f"cannot read the joints table: {exc}", path=str(path)) from None
     lines = [(k + 1, ln) for k, ln in enumerate(text.splitlines())
              if ln.strip() and not ln.lstrip().startswith("#")]
@@ -145,6 +148,14 @@ def read_image_table(path: str | Path, joint_names: list[str]) -> list[dict]:
         raise DataError("the joints table is empty", path=str(path))
     header_line, header = lines[0]
     names = [c.strip() for c in next(csv.reader(io.StringIO(header)))]
+    for k, n in enumerate(names):
+        if not n:
+            raise DataError(f"column {k + 1} has no name", path=str(path), line=header_line)
+        if n in names[:k]:  # which of the two would hold the joint?
+            raise DataError("duplicate column name", path=str(path), line=header_line,
+                            column=n)
+    if len(lines) == 1:
+        raise DataError("no data rows (only a header)", path=str(path), line=header_line)
     missing = [c for c in ["image", *joint_names] if c not in names]
     if missing:
         raise DataError(f"missing columns {', '.join(map(repr, missing))} (columns: image, "

@@ -141,8 +141,7 @@ def _prepare(store, res, robot_id, sets, test_after, when, tool_version) -> tupl
     from viscal import __version__
     from viscal.robots.modelfile import model_to_dict
 
-    if not robot_id or not str(robot_id).strip():
-        raise StoreError("the robot id is empty", path=store.where)
+    S.check_robot_id(robot_id, store.where)
     created, stamp = when or utc_now()
     pred = res.predicted or {}
     errors = _clean({"train": res.after, "train_inliers": res.after_inliers,

@@ -143,6 +143,9 @@ class BoardTarget:
         self.camera = camera
         self.min_corners = max(4, int(min_corners))
         self.max_rms_px = float(max_rms_px)
+        if not (math.isfinite(self.max_rms_px) and self.max_rms_px > 0):
+            raise VisionError("the largest reprojection RMS (max_rms_px, --max-rms) must be a "
+                              f"positive number of px, got {max_rms_px!r}")
 
     def _corners(self, gray: np.ndarray):
         """(image_points (N, 2), object_points (N, 3), ids (N,)) or a str: the reason
