@@ -211,8 +211,13 @@ def test_rendered_board_set_calibrates_on_corners_through_the_cli(tmp_path):
     r = run(*base[:-1])
     assert r.returncode == 0, r.stderr
     assert "Residual: " in r.stdout and "auto: the corner fit's held-out pose errors" in r.stdout
-    auto = json.loads(run(*base).stdout)["residual"]
-    assert auto["used"] in ("pose", "corners") and auto["folds"] == 3
+    full = json.loads(run(*base).stdout)
+    auto = full["residual"]
+    from viscal.dataset import read_set
+    n_views = int(sum(np.asarray(read_set(tmp_path / "views.csv").valid)))
+    # a small set (<= 20 views): leave-one-out over its inlier views
+    assert auto["used"] in ("pose", "corners")
+    assert auto["folds"] == n_views - len(full["rejected"])
     assert set(auto["heldout"]) == {"pose", "corners"}
     # --free intrinsics: their priors from the camera file's sigma mapping, the verdict printed
     text = (tmp_path / "cam.yaml").read_text() + "sigma: {fx: 0.2, fy: 0.2}\n"

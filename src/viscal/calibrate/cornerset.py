@@ -32,6 +32,11 @@ from viscal.calibrate.residuals.corners import CornerResidual
 from viscal.errors import CalibrationError
 
 LOO_VIEWS = 20  # up to this many views the residuals are compared by leave-one-out
+# 'auto' considers corners only when views have at least this many (median): each view's
+# 6-DOF robot error is fitted from its corners, and a single tag's 4 corners (8 numbers)
+# leave it 2 -- measured on a rendered single AprilTag: the corner fit's camera frame 0.33 mm
+# from the truth, the pose fit's 0.034 mm, while cross-validation could not tell them apart
+MIN_AUTO_CORNERS = 12
 RESIDUALS = ("auto", "corners", "pose")
 
 
@@ -157,6 +162,9 @@ def corner_stage(res, cs, sel, opts, residual: str = "auto", camera=None,
     rot = Rotation.from_rotvec(cs.rotations()[rows]).as_matrix()
     pos = cs.measured[rows]
     view, sub = corners.select(rows)
+    if residual == "auto" and not free_intrinsics and \
+            np.median(np.bincount(view, minlength=len(rows))) < MIN_AUTO_CORNERS:
+        return res, None  # a single tag's 4 corners: the per-view robot error absorbs them
     cres = CornerResidual(view, sub.board, sub.uv)
     isig = intrinsic_sigmas(cam, intrinsic_sigma)
     floor = pose_floor(model, res.model.values, q, rot, pos)
