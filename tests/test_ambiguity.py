@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 from scipy.spatial.transform import Rotation
 
 from viscal.calibrate.ambiguity import resolve, resolve_set
@@ -35,6 +35,7 @@ def _rot(rng, n, angle=None):
 @settings(max_examples=30, deadline=None)
 @given(seed=st.integers(0, 2 ** 31 - 1), n=st.integers(12, 40),
        flipped=st.floats(0.0, 0.4), noise=st.floats(0.05, 1.0))
+@example(seed=1281, n=13, flipped=0.0, noise=1.0)
 def test_the_motion_picks_the_true_solution_and_rejects_what_it_cannot_tell(seed, n, flipped,
                                                                             noise):
     """R_i = X P_i Z with unknown mount rotations X, Z and noise of ``noise`` deg per
@@ -53,10 +54,11 @@ def test_the_motion_picks_the_true_solution_and_rejects_what_it_cannot_tell(seed
     other = _rot(rng, n, sep) * meas
     bad = rng.choice(n, 3, replace=False)
     meas_v, other_v = meas.as_rotvec(), other.as_rotvec()
+    # both solutions of a wrong view 20-40 deg from the truth (turning the measured ones
+    # again could bring one back near the truth: seed 1281 did)
     turn = _rot(rng, 3, rng.uniform(20 * DEG, 40 * DEG, 3))
-    meas_v[bad] = (turn * Rotation.from_rotvec(meas_v[bad])).as_rotvec()
-    other_v[bad] = (_rot(rng, 3, rng.uniform(20 * DEG, 40 * DEG, 3))
-                    * Rotation.from_rotvec(other_v[bad])).as_rotvec()
+    meas_v[bad] = (turn * truth[bad]).as_rotvec()
+    other_v[bad] = (_rot(rng, 3, rng.uniform(20 * DEG, 40 * DEG, 3)) * truth[bad]).as_rotvec()
     swap = rng.uniform(size=n) < flipped
     swap[bad] = False
     first, second = np.where(swap[:, None], other_v, meas_v), np.where(swap[:, None], meas_v, other_v)
