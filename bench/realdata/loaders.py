@@ -1,0 +1,136 @@
+"""Loaders of public real hand-eye datasets into :class:`common.RealSet`, each reading the
+dataset from the folder the user gives (nothing is copied into the repository).
+
+* ``franka`` -- github kvasios/franka-handeye @ 0b9fe295adc20d3a147957f7d496f707aef46a32 (no
+  licence file: read from the user's path only). Franka Panda, RealSense on the hand
+  (eye-in-hand), 5x7 ChArUco (34 mm squares, 28 mm markers, DICT_6X6_250 -- its
+  ``scripts/capture_data.py``), 12 views: ``data/captured-data/pose_*/{image.png,data.json}``
+  with the 7 joint angles, ``O_T_EE`` (16 numbers), the factory intrinsics and distortion,
+  and its own PnP pose ``T_cam_target_rvec/tvec``. ``O_T_EE`` is Franka's base -> end
+  effector; the capture script writes it row by row (``O_T_EE.extend(row)``), and the fit
+  says so too: read row-major it is the URDF's ``panda_link8 * Rz(-45 deg) * (0, 0,
+  0.1034 m)`` to 1e-6 m at all 12 joint vectors, read column-major its translation is 0.
+* ``ienebuse`` -- github ienebuse/hand-eye-calibration @ ec88db0 (no licence file). An arm
+  with an Azure Kinect (1280x720) and an 8x7-inner-corner chessboard (9 x 8 squares); per
+  folder ``ABpose_dataset.pickle`` (``robot_pos``: base -> flange 4x4 in mm, ``camera_pos``)
+  and ``snapshot_K.png``; the intrinsics in ``dataset/camera_calibration_data/
+  azureCam_params_720.npz``. The square size is nowhere in the repository; the pickle's
+  board poses are in mm with a square of 20 mm (their translation is 20.0x the one from
+  unit squares), so 0.020 m. The pickle is read with an unpickler that admits numpy
+  arrays only (no code can run).
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from common import RealSet, View, hom
+
+PANDA_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
+FRANKA_EE = hom(Rotation.from_euler("z", -np.pi / 4).as_matrix(), (0, 0, 0.1034))  # link8 -> EE
+
+
+def _camera(k, dist, width, height, name):
+    from viscal.vision.camera import PinholeCamera
+
+    k = np.asarray(k, float)
+    return PinholeCamera(int(width), int(height), float(k[0, 0]), float(k[1, 1]), float(k[0, 2]),
+                         float(k[1, 2]), tuple(float(v) for v in np.ravel(dist)[:5]), name)
+
+
+def _image_size(path: Path) -> tuple[int, int]:
+    import cv2
+
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise FileNotFoundError(f"{path}: not an image")
+    return img.shape[1], img.shape[0]
+
+
+def load_franka(root: str | Path) -> RealSet:
+    """The Franka set (module doc) from ``root`` (the repository's extracted tree)."""
+    root = Path(root)
+    folders = sorted((root / "data" / "captured-data").glob("pose_*"))
+    if not folders:
+        raise FileNotFoundError(f"{root}: no data/captured-data/pose_* folders")
+    views, cam = [], None
+    for f in folders:
+        d = json.loads((f / "data.json").read_text())
+        if not d.get("charuco_detected", True):
+            continue
+        flange = np.asarray(d["O_T_EE"], float).reshape(4, 4)  # row-major (module doc)
+        rv = np.asarray(d["T_cam_target_rvec"], float).reshape(3)
+        tv = np.asarray(d["T_cam_target_tvec"], float).reshape(3)
+        views.append(View(f.name, flange, np.asarray(d["joint_pose"], float), f / "image.png",
+                          hom(Rotation.from_rotvec(rv).as_matrix(), tv)))
+        if cam is None:
+            cam = _camera(d["camera_intrinsics"], d["dist_coeffs"], *_image_size(f / "image.png"),
+                          "franka-realsense")
+    import yaml
+
+    b = yaml.safe_load((root / "config" / "calibration_board_parameters.yaml").read_text())
+    cols, rows = (int(v) for v in b["board_size"])  # OpenCV's CharucoBoard((5, 7)): 5 across
+    board = dict(kind="charuco", rows=rows, cols=cols, square=float(b["square_length"]),
+                 marker=float(b["marker_length"]), dictionary="DICT_6X6_250")
+    from viscal.demo_board import panda_urdf
+
+    return RealSet("franka", "eye-in-hand", views, cam, board,
+                   "github kvasios/franka-handeye@0b9fe295adc20d3a147957f7d496f707aef46a32",
+                   joint_names=PANDA_JOINTS, urdf=panda_urdf("panda.urdf"),
+                   flange_link="panda_link8", flange_offset=FRANKA_EE,
+                   notes=["flange = O_T_EE (row-major; the end effector, 0.1034 m past link8)"])
+
+
+class _NumpyOnly(pickle.Unpickler):
+    """Admits numpy arrays and dtypes, nothing else (a pickle cannot run code through it)."""
+
+    def find_class(self, module, name):
+        if (module, name) in {("numpy.core.numeric", "_frombuffer"), ("numpy._core.numeric", "_frombuffer")}:
+            from numpy._core.numeric import _frombuffer
+            return _frombuffer
+        if (module, name) == ("numpy", "dtype"):
+            return np.dtype
+        raise pickle.UnpicklingError(f"refused global {module}.{name}")
+
+
+IENEBUSE_SETS = ("data_set_78", "dataset_100", "highR_highT", "highR_lowT", "lowR_highT")
+
+
+def load_ienebuse(root: str | Path, folder: str = "data_set_78") -> RealSet:
+    """One folder of the ienebuse sets (module doc); ``root`` holds ``dataset/``."""
+    root = Path(root)
+    base = root / "dataset" / folder if (root / "dataset").is_dir() else root
+    with open(base / "ABpose_dataset.pickle", "rb") as fh:
+        d = _NumpyOnly(fh).load()
+    cal = np.load(root / "dataset" / "camera_calibration_data" / "azureCam_params_720.npz")
+    robot = np.asarray(d["robot_pos"], float)
+    index = list(d.get("index", range(len(robot))))
+    views = []
+    for k, i in enumerate(index):
+        img = base / f"snapshot_{i}.png"
+        if not img.exists():
+            continue
+        flange = robot[k].copy()
+        flange[:3, 3] /= 1000.0  # mm -> m
+        views.append(View(f"snapshot_{i}", flange, None, img, None))
+    cam = _camera(cal["arr_1"], cal["arr_2"], *_image_size(views[0].image), "azure-kinect-720")
+    board = dict(kind="chessboard", rows=9, cols=12, square=0.0336)
+    return RealSet(f"ienebuse-{folder}", "eye-in-hand", views, cam, board,
+                   "github ienebuse/hand-eye-calibration@ec88db0", notes=[
+                       "pose-only (flange 4x4 in mm); square 33.6 mm, fitted to the robot's motion"])
+
+
+LOADERS = {"franka": load_franka, "ienebuse": load_ienebuse}
+
+
+def load(spec: str, path: str | Path) -> RealSet:
+    """``spec`` = a loader name, optionally ``:folder`` (``ienebuse:dataset_100``)."""
+    name, _, sub = spec.partition(":")
+    if name not in LOADERS:
+        raise KeyError(f"unknown dataset {name!r} (known: {', '.join(LOADERS)})")
+    return LOADERS[name](path, sub) if sub else LOADERS[name](path)
