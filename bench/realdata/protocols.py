@@ -11,7 +11,8 @@ Scores of a method on a set: ``t_mm`` / ``r_deg`` the RMS over all held-out view
 translation error (mm) and of the rotation angle (deg); ``px`` the RMS over all held-out
 corners of their distance (px) to the projection of the board point at the predicted pose
 (through the camera, distortion included); ``ms`` the mean wall time of one calibration;
-``refused`` how many folds the method gave no answer in (a gate, a failed solver).
+``refused`` how many folds the method gave no answer in (a gate, a failed solver);
+``n_test`` how many held-out views were predicted.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ def folds(n: int, protocol: str) -> list[tuple[np.ndarray, np.ndarray]]:
 
 def score(pred: np.ndarray, meas: np.ndarray, corners, points, camera, times, refused) -> dict:
     ok = np.all(np.isfinite(pred.reshape(len(pred), -1)), axis=1)
-    out = {"n_test": int(len(pred)), "refused": int(refused), "ms": 1000 * float(np.mean(times)) if times else math.nan}
+    out = {"n_test": int(ok.sum()), "refused": int(refused), "ms": 1000 * float(np.mean(times)) if times else math.nan}
     if not ok.any():
         return {**out, "t_mm": math.nan, "r_deg": math.nan, "px": math.nan}
     dt, dr = pose_errors(pred[ok], meas[ok])
