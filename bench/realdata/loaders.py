@@ -14,10 +14,13 @@ dataset from the folder the user gives (nothing is copied into the repository).
   with an Azure Kinect (1280x720) and an 8x7-inner-corner chessboard (9 x 8 squares); per
   folder ``ABpose_dataset.pickle`` (``robot_pos``: base -> flange 4x4 in mm, ``camera_pos``)
   and ``snapshot_K.png``; the intrinsics in ``dataset/camera_calibration_data/
-  azureCam_params_720.npz``. The square size is nowhere in the repository; the pickle's
-  board poses are in mm with a square of 20 mm (their translation is 20.0x the one from
-  unit squares), so 0.020 m. The pickle is read with an unpickler that admits numpy
-  arrays only (no code can run).
+  azureCam_params_720.npz`` (the images show 11 x 8 inner corners, 12 x 9 squares; its
+  ``utility.py`` says 8 x 7, which no image has). The square size is nowhere in the
+  repository (its ``camera_pos`` is not consistent with any one size); the robot's motion
+  gives it: the square at which PARK's closed form fits each folder best is 33.3, 31.3,
+  32.9, 33.3, 32.9 mm (data_set_78, dataset_100, highR_highT, highR_lowT, lowR_highT), so
+  one board of 33 mm is declared for all. The folders are five captures of one rig. The
+  pickle is read with an unpickler that admits numpy arrays only (no code can run).
 """
 
 from __future__ import annotations
@@ -119,10 +122,10 @@ def load_ienebuse(root: str | Path, folder: str = "data_set_78") -> RealSet:
         flange[:3, 3] /= 1000.0  # mm -> m
         views.append(View(f"snapshot_{i}", flange, None, img, None))
     cam = _camera(cal["arr_1"], cal["arr_2"], *_image_size(views[0].image), "azure-kinect-720")
-    board = dict(kind="chessboard", rows=9, cols=12, square=0.0336)
+    board = dict(kind="chessboard", rows=9, cols=12, square=0.033)
     return RealSet(f"ienebuse-{folder}", "eye-in-hand", views, cam, board,
                    "github ienebuse/hand-eye-calibration@ec88db0", notes=[
-                       "pose-only (flange 4x4 in mm); square 33.6 mm, fitted to the robot's motion"])
+                       "pose-only (flange 4x4 in mm); square 33 mm, from the robot's motion"])
 
 
 LOADERS = {"franka": load_franka, "ienebuse": load_ienebuse}

@@ -81,6 +81,8 @@ def bench_set(rs, work: Path, protocols, pnp: str) -> dict:
     out = {"name": rs.name, "setup": rs.setup, "source": rs.source, "views": len(rs.views),
            "valid": int(len(rows)), "pnp": pnp, "model": runner.model_kind,
            "notes": rs.notes + runner.notes, "protocols": {}}
+    agree = runner.cli_agrees(variants["viscal mounts"])
+    out["notes"].append(f"viscal calibrate (CLI) vs the API on all rows: {agree * 1000:.2g} mm")
     for proto in protocols:
         scores = run_opencv(rs.setup, flanges, meas, corners, points, rs.camera, proto)
         for label, free in variants.items():

@@ -199,6 +199,24 @@ class Runner:
             return None, time.perf_counter() - t0, str(exc).splitlines()[0][:120]
         return res, time.perf_counter() - t0, ""
 
+    def cli_agrees(self, free: list[str]) -> float:
+        """``viscal calibrate`` on the whole set against :meth:`calibrate` on all its rows:
+        the largest difference (m) of the target positions they predict at the valid views
+        (so the API path the folds use is shown to be the CLI's); NaN if either refuses."""
+        from viscal.robots import load_robot
+
+        rows = np.flatnonzero(self.cs.valid)
+        res, _, _ = self.calibrate(np.arange(len(self.cs)), free)
+        out = self.work / "cli-calibrated.yaml"
+        run = viscal("calibrate", str(self.set_path), "--robot", str(self.work / "model.yaml"),
+                     "--mode", "custom", "--free", ",".join(free), "--no-record", "-o", str(out),
+                     check=False)
+        if res is None or run.returncode != 0:
+            return float("nan")
+        q = self.cs.joint_matrix(self.model.joint_names)[rows]
+        cli = load_robot(str(out)).predict(q).points
+        return float(np.abs(cli - res.model.predict(q).points).max())
+
     def predict(self, res, rows: np.ndarray) -> np.ndarray:
         """(N, 4, 4) target in camera predicted by a calibrated model at set rows."""
         q = self.cs.joint_matrix(self.model.joint_names)[np.asarray(rows, int)]
