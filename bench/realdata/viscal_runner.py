@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from common import RealSet, inv, rounded_pose, rpy_matrix
+from common import RealSet, inv, rounded_pose
 
 VIRTUAL = ["flange_x", "flange_y", "flange_z", "flange_yaw", "flange_pitch", "flange_roll"]
 FROM_POSES = ["flange.x", "flange.y", "flange.z", "flange.rx", "flange.ry", "flange.rz"]
