@@ -7,11 +7,15 @@ dataset from the folder the user gives (nothing is copied into the repository).
   ``scripts/capture_data.py``), 12 views: ``data/captured-data/pose_*/{image.png,data.json}``
   with the 7 joint angles, ``O_T_EE`` (16 numbers), the factory intrinsics and distortion,
   and its own PnP pose ``T_cam_target_rvec/tvec``. ``O_T_EE`` is Franka's base -> end
-  effector; the capture script writes it row by row (``O_T_EE.extend(row)``), and the fit
-  says so too: read row-major it is the URDF's ``panda_link8 * Rz(-45 deg) * (0, 0,
-  0.1034 m)`` to 1e-6 m at all 12 joint vectors, read column-major its translation is 0.
-* ``ienebuse`` -- github ienebuse/hand-eye-calibration @ ec88db0 (no licence file). An arm
-  with an Azure Kinect (1280x720) and an 8x7-inner-corner chessboard (9 x 8 squares); per
+  effector; the capture script writes it row by row (``O_T_EE.extend(row)``), and the data
+  say so too: read row-major it is the URDF's ``panda_link8 * Rz(-45 deg) * (0, 0,
+  0.1034 m)`` at all 12 joint vectors to 6e-10 m and 1e-5 in the rotation matrix (read
+  column-major its translation is 0), and TSAI on it fits the views to 3.4 mm / 0.48 deg
+  where the inverse poses give 157 mm / 31 deg.
+* ``ienebuse`` -- github ienebuse/hand-eye-calibration @
+  ec88db07d09f659ee9124ea7a87cb871419945c2 (no licence file). An arm with an Azure Kinect
+  (1280x720) on the flange and a chessboard on a machine's side (eye-in-hand: with 20 mm
+  squares TSAI fits the views to 90 mm / 1.4 deg, the inverse poses to 219 mm / 33 deg); per
   folder ``ABpose_dataset.pickle`` (``robot_pos``: base -> flange 4x4 in mm, ``camera_pos``)
   and ``snapshot_K.png``; the intrinsics in ``dataset/camera_calibration_data/
   azureCam_params_720.npz`` (the images show 11 x 8 inner corners, 12 x 9 squares; its
@@ -124,7 +128,7 @@ def load_ienebuse(root: str | Path, folder: str = "data_set_78") -> RealSet:
     cam = _camera(cal["arr_1"], cal["arr_2"], *_image_size(views[0].image), "azure-kinect-720")
     board = dict(kind="chessboard", rows=9, cols=12, square=0.033)
     return RealSet(f"ienebuse-{folder}", "eye-in-hand", views, cam, board,
-                   "github ienebuse/hand-eye-calibration@ec88db0", notes=[
+                   "github ienebuse/hand-eye-calibration@ec88db07d09f659ee9124ea7a87cb871419945c2", notes=[
                        "pose-only (flange 4x4 in mm); square 33 mm, from the robot's motion"])
 
 
