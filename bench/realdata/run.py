@@ -140,12 +140,12 @@ def main(argv=None) -> int:
         p.error("give --franka and/or --set NAME=PATH")
     work = Path(a.work or Path(tempfile.gettempdir()) / "viscal-realbench")
     protocols = PROTOCOLS if a.protocol == "both" else (a.protocol,)
-    results, t0 = [], time.time()
+    results, t0, start = [], time.time(), time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
     for spec, path in specs:
         rs = load(spec, path)
         results.append(bench_set(rs, work / rs.name.replace(":", "-"), protocols, a.pnp))
     load1 = os.getloadavg()[0]
-    print(f"viscal realdata bench, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
+    print(f"viscal realdata bench, started {start}, "
           f"{time.time() - t0:.0f} s, load {load1:.1f}, pnp {a.pnp}")
     for r in results:
         print(f"  {r['name']}: {r['setup']}, {r['valid']} of {r['views']} views, model {r['model']}; "

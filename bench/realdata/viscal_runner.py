@@ -143,7 +143,8 @@ class Runner:
                    "--name", rs.name, "-o", str(w / "model.yaml"))
         else:
             viscal("model", "from-poses", "--setup", rs.setup, "-o", str(w / "model.yaml"))
-        self.notes.append(f"model: {self.model_kind}; guess of the fixed mount: xyz {xyz} m, "
+        self.notes.append(f"model: {self.model_kind}; guess of the fixed mount: xyz "
+                          f"{tuple(round(v, 3) for v in xyz)} m, "
                           f"rpy {tuple(round(math.degrees(a)) for a in rpy)} deg")
         self.set_path = w / f"set-{self.pnp}.csv"
         if not self.set_path.exists():
