@@ -47,6 +47,7 @@ class RealSet:
     urdf: Path | None = None                # the robot's URDF when there are joints
     flange_link: str | None = None          # the URDF link whose pose View.flange is
     flange_offset: np.ndarray = field(default_factory=lambda: np.eye(4))  # flange_link -> flange
+    dataset_frame: str | None = None        # 'opencv': its own poses are of OpenCV's board frame
     notes: list[str] = field(default_factory=list)
 
     def __post_init__(self):
@@ -140,8 +141,10 @@ def rpy_matrix(xyz, rpy) -> np.ndarray:
 def detect(rs: RealSet, use: str = "viscal") -> Detections:
     """viscal's detections of the set's images (``use='viscal'``: the detector and PnP of
     ``viscal ingest-images``, :mod:`viscal.vision.targets`), or the dataset's own PnP poses
-    (``use='dataset'``: no corners then -- the dataset's board frame is not viscal's -- so
-    no corner metric)."""
+    (``use='dataset'``; the corners then are viscal's detections, their board points
+    moved into the dataset's board frame when the loader names it -- ``opencv``: origin at
+    the pattern's top-left corner, y down, z into the board -- else none, and no corner
+    score)."""
     import cv2
 
     from viscal.vision.targets import board_from_dict, make_target
@@ -164,5 +167,10 @@ def detect(rs: RealSet, use: str = "viscal") -> Detections:
         if use == "dataset" and v.dataset_pose is not None:
             valid[k] = True
             poses[k] = v.dataset_pose
-            corners[k] = points[k] = None  # the dataset's board frame is not viscal's
+            if rs.dataset_frame == "opencv" and points[k] is not None:
+                w, h = target.board.size
+                p = points[k]
+                points[k] = np.column_stack([p[:, 0] + w / 2, h / 2 - p[:, 1], -p[:, 2]])
+            else:
+                corners[k] = points[k] = None
     return Detections(valid, poses, corners, points, kind=use)

@@ -6,7 +6,8 @@ dataset from the folder the user gives (nothing is copied into the repository).
   (eye-in-hand), 5x7 ChArUco (34 mm squares, 28 mm markers, DICT_6X6_250 -- its
   ``scripts/capture_data.py``), 12 views: ``data/captured-data/pose_*/{image.png,data.json}``
   with the 7 joint angles, ``O_T_EE`` (16 numbers), the factory intrinsics and distortion,
-  and its own PnP pose ``T_cam_target_rvec/tvec``. ``O_T_EE`` is Franka's base -> end
+  and its own PnP pose ``T_cam_target_rvec/tvec`` (of OpenCV's board frame: at it, viscal's
+  detected corners reproject to 0.72-0.83 px RMS per view, at viscal's own PnP 0.19-0.40). ``O_T_EE`` is Franka's base -> end
   effector; the capture script writes it row by row (``O_T_EE.extend(row)``), and the data
   say so too: read row-major it is the URDF's ``panda_link8 * Rz(-45 deg) * (0, 0,
   0.1034 m)`` at all 12 joint vectors to 6e-10 m and 1e-5 in the rotation matrix (read
@@ -89,7 +90,7 @@ def load_franka(root: str | Path) -> RealSet:
     return RealSet("franka", "eye-in-hand", views, cam, board,
                    "github kvasios/franka-handeye@0b9fe295adc20d3a147957f7d496f707aef46a32",
                    joint_names=PANDA_JOINTS, urdf=panda_urdf("panda.urdf"),
-                   flange_link="panda_link8", flange_offset=FRANKA_EE,
+                   flange_link="panda_link8", flange_offset=FRANKA_EE, dataset_frame="opencv",
                    notes=["flange = O_T_EE (row-major; the end effector, 0.1034 m past link8)"])
 
 

@@ -68,13 +68,12 @@ def bench_set(rs, work: Path, protocols, pnp: str) -> dict:
     meas = np.stack([hom(Rotation.from_rotvec(rv[i]).as_matrix(), cs.measured[i]) for i in rows])
     view_of_row = rows if pnp == "viscal" else np.flatnonzero([v.dataset_pose is not None for v in rs.views])[rows]
     flanges = rs.flanges[view_of_row]
+    used = det if pnp == "viscal" else guess_det
+    corners = [used.corners[i] for i in view_of_row]
+    points = [used.points[i] for i in view_of_row]
     if pnp == "viscal":
-        corners = [det.corners[i] for i in view_of_row]
-        points = [det.points[i] for i in view_of_row]
         same = np.abs(det.poses[view_of_row][:, :3, 3] - meas[:, :3, 3]).max()
         runner.notes.append(f"set vs bench detections: max |dt| {same * 1000:.3g} mm")
-    else:
-        corners = points = [None] * len(rows)
     variants = {"viscal mounts": ["camera", "target"]}
     if rs.joint_names is not None:
         variants["viscal offsets+mounts"] = ["offsets", "camera", "target"]
