@@ -180,3 +180,32 @@ def test_viscal_runner_on_a_pose_only_set_with_its_own_poses(tmp_path):
     s = out["protocols"]["every4"]
     assert out["valid"] == 12 and s["viscal mounts"]["refused"] == 0, s["viscal mounts"].get("why")
     assert s["viscal mounts"]["t_mm"] < 3 * min(s[m]["t_mm"] for m in METHODS) + 1.0
+
+
+def test_dataset_poses_of_opencv_board_frame_score_viscal_corners(tmp_path):
+    """``--pnp dataset`` with poses of OpenCV's board frame (top-left origin, y down, z into
+    the board): the corners viscal detects reproject at those poses as at viscal's own."""
+    from viscal.vision.targets import board_from_dict
+
+    from run import bench_set
+
+    img = tmp_path / "img"
+    img.mkdir()
+    rs = synthetic("eye-in-hand", 8, 6, images=img)
+    w, h = board_from_dict(dict(BOARD)).size
+    cv_to_ours = np.array([[1.0, 0, 0, -w / 2], [0, -1, 0, h / 2], [0, 0, -1, 0], [0, 0, 0, 1]])
+    from common import detect
+    det = detect(rs)
+    for v, ok, pose in zip(rs.views, det.valid, det.poses):
+        v.dataset_pose = pose @ cv_to_ours if ok else None
+    rs.dataset_frame = "opencv"
+    ours = bench_set(rs, tmp_path / "a", ("every4",), "viscal")["protocols"]["every4"]["TSAI"]
+    theirs = bench_set(rs, tmp_path / "b", ("every4",), "dataset")["protocols"]["every4"]["TSAI"]
+    # (not exactly equal: the fixed mount is a mean over views, whose translation part moves
+    # with the board frame's origin; the translation error itself is the origin's, so it
+    # differs between the frames -- only rotation and corners compare across them)
+    assert np.isfinite(theirs["px"]) and theirs["px"] == pytest.approx(ours["px"], rel=0.01)
+    assert theirs["r_deg"] == pytest.approx(ours["r_deg"], rel=0.01)
+    rs.dataset_frame = None  # a frame the bench does not know: no corner score
+    none = bench_set(rs, tmp_path / "c", ("every4",), "dataset")["protocols"]["every4"]["TSAI"]
+    assert math.isnan(none["px"])

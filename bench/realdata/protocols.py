@@ -8,7 +8,8 @@ the detected corners are known, reprojected onto them.
   among the valid views, counted from 0), the rest for training.
 
 Scores of a method on a set: ``t_mm`` / ``r_deg`` the RMS over all held-out views of the
-translation error (mm) and of the rotation angle (deg); ``px`` the RMS over all held-out
+translation error (mm; of the board frame's origin, so it depends on where the frame has it:
+compare methods within one run, whose frame is shared) and of the rotation angle (deg); ``px`` the RMS over all held-out
 corners of their distance (px) to the projection of the board point at the predicted pose
 (through the camera, distortion included); ``ms`` the mean wall time of one calibration;
 ``refused`` how many folds the method gave no answer in (a gate, a failed solver);
