@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from common import RealSet, View, hom
+from common import RealSet, View, hom, inv
 
 PANDA_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
 FRANKA_EE = hom(Rotation.from_euler("z", -np.pi / 4).as_matrix(), (0, 0, 0.1034))  # link8 -> EE
@@ -133,7 +133,34 @@ def load_ienebuse(root: str | Path, folder: str = "data_set_78") -> RealSet:
                        "pose-only (flange 4x4 in mm); square 33 mm, from the robot's motion"])
 
 
-LOADERS = {"franka": load_franka, "ienebuse": load_ienebuse}
+def _tabb_numbers(path: Path) -> np.ndarray:
+    return np.array([float(x) for x in path.read_text().split()[1:]])
+
+
+def load_tabb(root: str | Path) -> RealSet:
+    """Tabb's robot-world hand-eye dataset 1 (module doc) from ``root`` holding its
+    ``robot_cali.txt`` and ``cali.txt``: pose-only, the dataset's own PnP poses."""
+    root = Path(root)
+    robot = _tabb_numbers(root / "robot_cali.txt").reshape(-1, 4, 4)
+    rows = [ln.split() for ln in (root / "cali.txt").read_text().splitlines()[1:] if ln.strip()]
+    if len(rows) != len(robot):
+        raise ValueError(f"{root}: {len(robot)} robot poses but {len(rows)} camera poses")
+    views = []
+    for k, (b, row) in enumerate(zip(robot, rows)):
+        v = np.array([float(x) for x in row[1:]])
+        cam = hom(v[9:18].reshape(3, 3), v[18:21] / 1000.0)  # the pattern in the camera, m
+        flange = inv(hom(b[:3, :3], b[:3, 3] / 1000.0))        # B_i is base in the hand
+        views.append(View(row[0], flange, None, None, cam))
+    k = np.array([float(x) for x in rows[0][1:10]]).reshape(3, 3)
+    dist = [float(x) for x in rows[0][22:27]]
+    cam = _camera(k, dist, 640, 480, "tabb-dataset-1")
+    return RealSet("tabb-1", "eye-in-hand", views, cam,
+                   dict(kind="chessboard", rows=7, cols=9, square=0.0285),  # unused: no images
+                   "opencv/opencv testdata/cv/robot_world_hand_eye_calibration @ 98fca8c",
+                   notes=["pose-only, the dataset's own PnP (no images); robot B_i inverted"])
+
+
+LOADERS = {"franka": load_franka, "ienebuse": load_ienebuse, "tabb": load_tabb}
 
 
 def load(spec: str, path: str | Path) -> RealSet:

@@ -142,12 +142,13 @@ def main(argv=None) -> int:
     results, t0, start = [], time.time(), time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
     for spec, path in specs:
         rs = load(spec, path)
-        results.append(bench_set(rs, work / rs.name.replace(":", "-"), protocols, a.pnp))
+        pnp = a.pnp if any(v.image is not None for v in rs.views) else "dataset"  # pose-only
+        results.append(bench_set(rs, work / rs.name.replace(":", "-"), protocols, pnp))
     load1 = os.getloadavg()[0]
     print(f"viscal realdata bench, started {start}, "
           f"{time.time() - t0:.0f} s, load {load1:.1f}, pnp {a.pnp}")
     for r in results:
-        print(f"  {r['name']}: {r['setup']}, {r['valid']} of {r['views']} views, model {r['model']}; "
+        print(f"  {r['name']}: {r['setup']}, {r['valid']} of {r['views']} views, poses {r['pnp']}, model {r['model']}; "
               + "; ".join(r["notes"]))
     for proto in protocols:
         print("\n".join(["", *table(results, proto), "", *summary(results, proto)]))
