@@ -209,3 +209,24 @@ def test_dataset_poses_of_opencv_board_frame_score_viscal_corners(tmp_path):
     rs.dataset_frame = None  # a frame the bench does not know: no corner score
     none = bench_set(rs, tmp_path / "c", ("every4",), "dataset")["protocols"]["every4"]["TSAI"]
     assert math.isnan(none["px"])
+
+
+def test_tabb_loader_reads_its_two_files(tmp_path):
+    from loaders import load_tabb
+
+    rs = synthetic("eye-in-hand", 3, 7)
+    robot, cali = ["3"], ["3"]
+    for k, v in enumerate(rs.views):
+        b = inv(v.flange)
+        b[:3, 3] *= 1000.0
+        robot += [" ".join(f"{x:.9f}" for x in row) for row in b] + [""]
+        y = v.dataset_pose
+        nums = [600, 0, 320, 0, 601, 240, 0, 0, 1, *y[:3, :3].ravel(), *(1000 * y[:3, 3]),
+                -0.2, 0.1, 0, 0, 0.01, 0, 0, 0]
+        cali.append(f"image{k}.png  " + " ".join(f"{x:.12g}" for x in nums))
+    (tmp_path / "robot_cali.txt").write_text("\n".join(robot) + "\n")
+    (tmp_path / "cali.txt").write_text("\n".join(cali) + "\n")
+    got = load_tabb(tmp_path)
+    assert np.allclose(got.flanges, rs.flanges, atol=1e-9)
+    assert np.allclose([v.dataset_pose for v in got.views], [v.dataset_pose for v in rs.views])
+    assert got.camera.fx == 600 and got.camera.distortion[0] == -0.2 and got.setup == "eye-in-hand"

@@ -26,6 +26,14 @@ dataset from the folder the user gives (nothing is copied into the repository).
   32.9, 33.3, 32.9 mm (data_set_78, dataset_100, highR_highT, highR_lowT, lowR_highT), so
   one board of 33 mm is declared for all. The folders are five captures of one rig. The
   pickle is read with an unpickler that admits numpy arrays only (no code can run).
+* ``tabb`` -- Tabb & Ahmad Yousef's robot-world hand-eye dataset 1 (USDA Ag Data Commons), as
+  OpenCV's tests ship it: github opencv/opencv ``testdata/cv/robot_world_hand_eye_calibration/
+  {robot_cali.txt,cali.txt}`` (@ 635678b5 and 98fca8ca). 88 views, pose-only: per view the
+  robot's ``B_i`` (4x4, mm; "the inverse of some other works", its README) and, per image, the
+  intrinsics, the pattern's pose in the camera (R, t in mm) from the dataset's own PnP, and the
+  distortion. Read as eye-in-hand with flange = ``B_i^-1`` and the poses as pattern -> camera:
+  PARK fits the views to 7.7 mm / 0.41 deg, every other reading of the four (each transform or
+  its inverse) to 14.7 mm or 272 mm. No images, so no corner score.
 """
 
 from __future__ import annotations
