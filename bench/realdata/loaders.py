@@ -138,7 +138,7 @@ def load_ienebuse(root: str | Path, folder: str = "data_set_78") -> RealSet:
     board = dict(kind="chessboard", rows=9, cols=12, square=0.033)
     return RealSet(f"ienebuse-{folder}", "eye-in-hand", views, cam, board,
                    "github ienebuse/hand-eye-calibration@ec88db07d09f659ee9124ea7a87cb871419945c2", notes=[
-                       "pose-only (flange 4x4 in mm); square 33 mm, from the robot's motion"])
+                       "no joints (flange 4x4 in mm); square 33 mm, from the robot's motion"])
 
 
 def _tabb_numbers(path: Path) -> np.ndarray:
