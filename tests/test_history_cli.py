@@ -53,8 +53,8 @@ def test_list_show_json(hist):
     rows = json.loads(r.stdout)
     assert isinstance(rows, list) and [x["id"] for x in rows] == [1, *ids]
     assert [x["robot"] for x in rows] == ["robonaut-a", "unit-a", "unit-a"]
-    r = run("history", "list", "--db", db, "--robot", "unit-a", "--json")
-    assert [x["id"] for x in json.loads(r.stdout)] == ids
+    r = run("history", "list", "--db", db, "--robot-id", "unit-a", "--json")
+    assert [x["id"] for x in json.loads(r.stdout)] == ids and r.stderr == ""
     r = run("history", "show", ids[0], "--db", db, "--json")
     cal = json.loads(r.stdout)
     assert cal["mode"] == "daily" and cal["sets"][0]["provenance"] == "simulate"
@@ -81,12 +81,26 @@ def test_diff_of_noise_only_repeats_is_not_significant(hist):
 def test_plot_png_and_json(hist):
     d, db, ids = hist
     png = d / "p.png"
-    r = run("history", "plot", "--db", db, "--robot", "unit-a", "--params", "neck.*", "-o", png)
+    r = run("history", "plot", "--db", db, "--robot-id", "unit-a", "--params", "neck.*", "-o", png)
     assert r.returncode == 0, r.stderr
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    r = run("history", "plot", "--db", db, "--robot", "unit-a", "--json")
+    r = run("history", "plot", "--db", db, "--robot-id", "unit-a", "--json")
     data = json.loads(r.stdout)["series"]
     assert len(data) == 10 and data["neck.yaw.theta"]["id"] == ids
+
+
+def test_old_robot_spelling_of_the_id_still_works_with_a_notice(hist):
+    """`history list | plot --robot ID` (the spelling before --robot-id) gives the same
+    answer as --robot-id for one release, and one line on stderr saying what to write."""
+    d, db, ids = hist
+    for cmd in ("list", "plot"):
+        new = run("history", cmd, "--db", db, "--robot-id", "unit-a", "--json")
+        old = run("history", cmd, "--db", db, "--robot", "unit-a", "--json")
+        assert old.returncode == new.returncode == 0, old.stderr
+        assert json.loads(old.stdout) == json.loads(new.stdout)
+        notice = old.stderr.strip().splitlines()
+        assert len(notice) == 1 and "--robot-id unit-a" in notice[0], old.stderr
+        assert notice[0].startswith(f"viscal history {cmd}: notice:")
 
 
 def test_no_record_and_default_store_from_env(hist, tmp_path):
@@ -132,7 +146,7 @@ def test_bad_stores_exit_2_untouched(hist, tmp_path):
     assert r.returncode == 2 and "newer than this viscal" in r.stderr
     assert newer.read_bytes() == before
     # an unknown robot, an unknown calibration, a store that does not exist
-    for args, msg in ((("list", "--robot", "nope"), "no robot 'nope'"),
+    for args, msg in ((("list", "--robot-id", "nope"), "no robot 'nope'"),
                       (("check", "--robot-id", "nope"), "no robot 'nope'"),
                       (("show", "99"), "no calibration 99"),
                       (("diff", "1", "99"), "no calibration 99")):

@@ -348,7 +348,8 @@ def register(sub) -> None:
     o = sub.add_parser("observe", help="log samples while something else moves the robot")
     _robot_args(o)
     o.add_argument("--duration", type=float, required=True, help="seconds of robot time")
-    o.add_argument("-o", "--output", required=True)
+    o.add_argument("-o", "--output", required=True,
+                   help="calibration set (CSV), appended per sample")
     o.add_argument("--resume", action="store_true")
     _session_arg(o)
     o.add_argument("--quiet", action="store_true")
@@ -418,9 +419,9 @@ def register(sub) -> None:
     gs = g.add_subparsers(dest="configs_command", metavar="ACTION", required=True)
     gen = gs.add_parser("generate", help="configurations with the fixture in view, unoccluded")
     gen.add_argument("--robot", required=True, help="built-in robot name or model file")
-    gen.add_argument("-n", type=int, default=65)
-    gen.add_argument("--seed", type=int, default=0)
+    gen.add_argument("-n", type=int, default=65, help="number of configurations (default 65)")
+    gen.add_argument("--seed", type=int, default=0, help="seed of the random draw")
     _target_arg(gen)
-    gen.add_argument("-o", "--output", required=True)
+    gen.add_argument("-o", "--output", required=True, help="configuration file to write (YAML)")
     gen.set_defaults(func=run_generate)
 

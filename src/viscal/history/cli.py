@@ -8,7 +8,8 @@ import json
 import math
 import sys
 
-from viscal.history.recorder import DRIFT_EXIT, add_db_option, add_drift_options, drift_lines
+from viscal.history.recorder import (DRIFT_EXIT, add_db_option, add_drift_options,
+                                     add_robot_id_option, drift_lines)
 
 
 def _dump(obj) -> None:
@@ -46,7 +47,7 @@ def _store(args):
 def run_list(args) -> int:
     from viscal.history.query import list_calibrations
     with _store(args) as st:
-        rows = list_calibrations(st, args.robot, args.limit, args.mode)
+        rows = list_calibrations(st, args.robot_id, args.limit, args.mode)
     if args.json:
         _dump(_finite([r.summary() for r in rows]))
         return 0
@@ -129,7 +130,7 @@ def _only_robot(st, robot):
         names = robot_names(conn)
     if len(names) != 1:
         raise st.error(f"the history has {len(names)} robots ({', '.join(names) or 'none'}): "
-                       "name one with --robot")
+                       "name one with --robot-id")
     return names[0]
 
 
@@ -138,7 +139,7 @@ def run_plot(args) -> int:
 
     from viscal.history.query import series
     with _store(args) as st:
-        robot = _only_robot(st, args.robot)
+        robot = _only_robot(st, args.robot_id)
         data = series(st, robot)
     if args.params:
         pats = [p.strip() for p in args.params.split(",") if p.strip()]
@@ -258,7 +259,7 @@ def register(sub) -> None:
     hs = p.add_subparsers(dest="history_command", metavar="SUBCOMMAND", required=True)
 
     ls = hs.add_parser("list", help="calibrations, oldest first")
-    ls.add_argument("--robot", help="only this robot id")
+    add_robot_id_option(ls, "only this robot's calibrations", old_spelling=True)
     ls.add_argument("--mode", help="only this mode (daily, full, ...)")
     ls.add_argument("--limit", type=int, help="only the last N")
     sh = hs.add_parser("show", help="one calibration whole")
@@ -268,13 +269,13 @@ def register(sub) -> None:
     df.add_argument("a", type=int)
     df.add_argument("b", type=int)
     pl = hs.add_parser("plot", help="parameters over time with 1-sigma bands (PNG, or JSON data)")
-    pl.add_argument("--robot", help="robot id (needed when the history has several)")
+    add_robot_id_option(pl, "needed when the history has several robots", old_spelling=True)
     pl.add_argument("--params", metavar="PATTERNS",
                     help="glob patterns of parameter names, comma-separated (default: all free)")
     pl.add_argument("-o", "--output", help="PNG to write (without: the data as JSON)")
     ck = hs.add_parser("check", help=f"drift alarm: the last calibration against the one "
                                      f"before (exit {DRIFT_EXIT} with --fail-on-drift)")
-    ck.add_argument("--robot-id", metavar="ID", help="robot id (needed when there are several)")
+    add_robot_id_option(ck, "needed when the history has several robots")
     ck.add_argument("--id", type=int, help="check this calibration instead of the last")
     ck.add_argument("--mode", help="compare calibrations of this mode (default: the last's)")
     add_drift_options(ck)
@@ -306,7 +307,7 @@ def register(sub) -> None:
     w.add_argument("--record-every", type=float, default=600.0,
                    help="record the rolling estimate every this many s (default 600)")
     w.add_argument("--no-record", action="store_true", help="record nothing")
-    w.add_argument("--robot-id", metavar="ID", help="robot id in the history (default: model name)")
+    add_robot_id_option(w, "default: the model's name")
     add_db_option(w)
     add_drift_options(w)
     w.add_argument("--seed-error", type=float, default=0.25,

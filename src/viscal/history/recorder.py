@@ -4,6 +4,7 @@ same mode (a warning on stderr; exit code :data:`DRIFT_EXIT` only with ``--fail-
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 DRIFT_MM = 2.0   # default alarm threshold: mean predicted target displacement, mm
@@ -14,6 +15,32 @@ def add_db_option(p) -> None:
     p.add_argument("--db", metavar="PATH|URL",
                    help="history store: an SQLite file or postgresql://user@host/db (default: "
                         "$VISCAL_HISTORY_DB, else $XDG_DATA_HOME/viscal/history.sqlite)")
+
+
+ROBOT_ID_HELP = "the robot's id in the history"
+
+
+class _OldRobotIdSpelling(argparse.Action):
+    """``--robot ID`` where the history's robot id is meant (``history list``, ``history
+    plot`` before they took ``--robot-id``): still accepted for one release, with a one-line
+    notice on stderr, because everywhere else ``--robot`` is a model, a built-in robot or a
+    backend."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"{parser.prog}: notice: --robot {values} means the robot id here; write "
+              f"--robot-id {values} (--robot is a model or backend elsewhere; this spelling "
+              "goes in the next release)", file=sys.stderr)
+        setattr(namespace, self.dest, values)
+
+
+def add_robot_id_option(p, detail: str, old_spelling: bool = False) -> None:
+    """``--robot-id ID``: the history's robot id, in every command that records or reads one
+    (``calibrate``, ``watch``, ``history list | plot | check``). ``old_spelling`` also accepts
+    the deprecated ``--robot ID`` of ``history list`` and ``plot`` (hidden from --help)."""
+    p.add_argument("--robot-id", metavar="ID", help=f"{ROBOT_ID_HELP} ({detail})")
+    if old_spelling:
+        p.add_argument("--robot", dest="robot_id", metavar="ID", action=_OldRobotIdSpelling,
+                       help=argparse.SUPPRESS)
 
 
 def add_drift_options(p) -> None:
@@ -30,8 +57,7 @@ def add_options(p) -> None:
     g = p.add_argument_group("history (docs/history.md)")
     add_db_option(g)
     g.add_argument("--no-record", action="store_true", help="do not record this calibration")
-    g.add_argument("--robot-id", metavar="ID",
-                   help="the robot's id in the history (default: the model's name)")
+    add_robot_id_option(g, "default: the model's name")
     add_drift_options(g)
 
 
