@@ -3,7 +3,9 @@
 
     python3 dev.py demo [ARGS...]   set up (with the report extra), then run the simulated
                                     Robonaut demo, HTML reports included
-    python3 dev.py test [ARGS...]   set up (with test extras), then run the test suite
+    python3 dev.py test [ARGS...]   set up (with test extras), then run the test suite's
+                                    first tier on every core (-n auto, -m "not slow");
+                                    `python3 dev.py test -m slow` runs the second tier
     python3 dev.py viscal ARGS...   set up (with the report extra), then run any viscal command
 
 The environment lives in .venv/ next to this file and is re-installed only when
@@ -45,6 +47,20 @@ def _setup(extras: str) -> None:
     stamp.write_text(digest)
 
 
+def _test_defaults(args: list[str]) -> list[str]:
+    """What ``dev.py test`` adds unless ARGS say otherwise: one pytest-xdist worker per core
+    (``-n auto``; not with ``-n``, ``--numprocesses`` or ``-p no:xdist``) and the first tier
+    (``-m "not slow"``; not with a ``-m`` of ARGS): a newcomer's command that takes minutes.
+    The second tier (``-m slow``, the slowest end-to-end cases) is .ci/run's second step."""
+    out = []
+    if not any(a in ("-n", "--numprocesses", "no:xdist") or a.startswith(("-n", "--numprocesses="))
+               for a in args):
+        out += ["-n", "auto"]
+    if not any(a == "-m" or a.startswith("-m") for a in args):
+        out += ["-m", "not slow"]
+    return out
+
+
 def main(argv: list[str]) -> int:
     if not argv or argv[0] in {"-h", "--help"}:
         print(__doc__)
@@ -57,7 +73,7 @@ def main(argv: list[str]) -> int:
     if job == "demo":
         cmd = [str(BIN / "viscal"), "demo", *rest]
     elif job == "test":
-        cmd = [str(PY), "-m", "pytest", *rest]
+        cmd = [str(PY), "-m", "pytest", *_test_defaults(rest), *rest]
     else:
         cmd = [str(BIN / "viscal"), *rest]
     return subprocess.run(cmd, cwd=ROOT).returncode

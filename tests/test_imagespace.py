@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from viscal.calibrate import imagespace
@@ -114,11 +114,18 @@ def _random_spd(rng, n):
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 10_000), length=st.floats(0.0, 0.003),
        angle=st.floats(0.0, 0.002), rig=st.floats(0.0, 1.0))
+# the counterexample to the former fixed bound (|m_engine / m_direct - 1| < 0.06): 0.082 here
+# (hypothesis found 0.069 elsewhere) -- 3 mm on each of 32 lengths moves a target at 0.36 m
+# by ~2 cm, 8 % of its depth and so of its disparity
+@example(seed=232, length=0.003, angle=0.002, rig=0.0)
 def test_whitened_3d_residual_is_the_pixel_space_residual(model, truth, seed, length, angle, rig):
     """The engine's whitened residual (the LM objective's rows, covariance ``J C_px J^T``)
     against a direct pixel-space one, ``L_px^-1 (image(predicted) - uvd_meas)``, at a
-    parameter vector near the truth: the Mahalanobis distance of every sample agrees within
-    a few % -- exactly up to the factor d_meas / d_pred."""
+    parameter vector near the truth: the Mahalanobis distance of every sample is exactly the
+    pixel-space one times d_meas / d_pred. So they differ, sample by sample, by the relative
+    disparity residual |d_pred - d_meas| / d_pred (a few % near the truth, but as large as
+    the depth error over the depth: no fixed bound holds for every draw), and the objectives
+    by a weighted mean of (d_meas / d_pred)^2."""
     rng = np.random.default_rng(seed)
     n = 30
     cov_px = _random_spd(rng, n)
@@ -146,10 +153,11 @@ def test_whitened_3d_residual_is_the_pixel_space_residual(model, truth, seed, le
     # exactly: from_image(pred) - from_image(meas) = (d_meas / d_pred) J (uvd_pred - uvd_meas),
     # J at the measurement, so the two differ by the factor d_meas / d_pred = 1 - dd / d_pred
     d_meas, d_pred = uvd_meas[:, 2], uvd_pred[:, 2]
-    np.testing.assert_allclose(m_engine, m_direct * d_meas / d_pred, rtol=1e-8)
-    rel = np.abs(m_engine / m_direct - 1)
-    assert rel.max() < 0.06, rel.max()  # residuals up to several px on 30-100 px disparities
-    assert np.sum(engine ** 2) == pytest.approx(np.sum(direct ** 2), rel=0.06)
+    ratio = d_meas / d_pred
+    np.testing.assert_allclose(m_engine, m_direct * ratio, rtol=1e-8)
+    # the objectives: sum(direct_i^2 ratio_i^2) / sum(direct_i^2), a weighted mean of ratio^2
+    objective = np.sum(engine ** 2) / np.sum(direct ** 2)
+    assert (ratio ** 2).min() * (1 - 1e-9) <= objective <= (ratio ** 2).max() * (1 + 1e-9)
 
 
 # --- checks --------------------------------------------------------------------------

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import os
-import random
 import shutil
 import signal
 import subprocess
@@ -37,12 +36,20 @@ LONG = 900  # s: the most any one DDS command may take on a loaded machine
 
 
 @pytest.fixture
-def dds_env(monkeypatch):
-    """Loopback-only Cyclone DDS and a domain of this test's own (tests and other users
-    of the machine must not see each other)."""
+def dds_env(monkeypatch, dds_domain):
+    """Loopback-only Cyclone DDS and a domain of this test's own (tests, the suite's other
+    workers and other users of the machine must not see each other; tests/conftest.py)."""
     monkeypatch.setenv("CYCLONEDDS_URI", LOOPBACK)
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(random.Random(os.getpid() * 7919 + time.time_ns())
-                                            .randint(1, 200)))
+    monkeypatch.setenv("ROS_DOMAIN_ID", dds_domain)
+    return dict(os.environ)
+
+
+@pytest.fixture
+def bare_env(monkeypatch, dds_domain):
+    """Nothing exported about DDS (a fresh shell) except a domain of this test's own: the
+    robot file's ``local: true`` must put both sides on loopback by itself."""
+    monkeypatch.delenv("CYCLONEDDS_URI", raising=False)
+    monkeypatch.setenv("ROS_DOMAIN_ID", dds_domain)
     return dict(os.environ)
 
 
@@ -211,6 +218,61 @@ def test_no_robot_times_out_with_a_clear_message(tmp_path, dds_env):
     assert "no robot answered in DDS domain" in r.stderr and "/joint_states" in r.stderr, r.stderr
 
 
+def test_local_field_round_trip_and_errors(tmp_path):
+    """``local: true`` (what ``viscal sim ros2`` writes): read back, written only when true,
+    anything but a boolean refused with the file, line and field."""
+    from viscal.capture.backends.ros2.config import write_robot_config
+    p = _sim_yaml(tmp_path)
+    assert "\nlocal: true\n" in p.read_text()
+    cfg = read_robot_config(p)
+    assert cfg.local is True
+    cfg.local = False
+    write_robot_config(tmp_path / "remote.yaml", cfg)
+    assert "local:" not in (tmp_path / "remote.yaml").read_text()
+    assert read_robot_config(tmp_path / "remote.yaml").local is False
+    q = tmp_path / "bad.yaml"
+    q.write_text(p.read_text().replace("local: true", "local: yes please"))
+    with pytest.raises(DataError, match="local") as exc:
+        read_robot_config(q)
+    assert str(q) in str(exc.value) and "line" in str(exc.value)
+
+
+def test_the_timeout_says_what_to_set(tmp_path, monkeypatch):
+    """When no robot answers, the message names what to set for where DDS looked: loopback
+    (a local robot, CYCLONEDDS_URI unset), Cyclone's default (unset, not local: the exact
+    loopback CYCLONEDDS_URI to export), or a CYCLONEDDS_URI of the user's."""
+    from viscal.capture.backends.ros2 import dds
+    from viscal.capture.backends.ros2.driver import discovery_hint
+    cfg = read_robot_config(_sim_yaml(tmp_path))
+    monkeypatch.delenv("CYCLONEDDS_URI", raising=False)
+    text = discovery_hint(cfg, 7)
+    assert "loopback only" in text and "local: true" in text and "domain 7" in text
+    assert "ROS_DOMAIN_ID" in text and "viscal sim ros2" in text
+    cfg.local = False
+    text = discovery_hint(cfg, 7)
+    assert f"CYCLONEDDS_URI='{dds.LOOPBACK_URI}'" in text and "local: true" in text
+    monkeypatch.setenv("CYCLONEDDS_URI", LOOPBACK)
+    cfg.local = True
+    text = discovery_hint(cfg, 7)
+    assert "CYCLONEDDS_URI is set" in text and "unset it" in text
+    assert not dds.on_loopback(True)
+    monkeypatch.setenv("CYCLONEDDS_URI", "  ")
+    assert dds.on_loopback(True) and not dds.on_loopback(False)
+
+
+def test_nothing_exported_times_out_on_loopback_with_what_to_set(tmp_path, bare_env):
+    """A fresh shell (no CYCLONEDDS_URI), a local robot that is not running: collect looks on
+    loopback only and says so, with the domain to match."""
+    p = _sim_yaml(tmp_path)
+    p.write_text(p.read_text().replace("connect: 10.0", "connect: 3.0"))
+    r = viscal("collect", "--robot", f"ros2:{p}", "--configs", configs(tmp_path / "c.yaml", 2),
+               "-o", tmp_path / "s.csv", timeout=300)
+    assert r.returncode == 2, r.stderr
+    err = r.stderr.strip().splitlines()
+    assert len(err) == 1 and "no robot answered" in err[0], r.stderr
+    assert "loopback only" in err[0] and f"domain {bare_env['ROS_DOMAIN_ID']}" in err[0]
+
+
 # ----- two processes over DDS ---------------------------------------------------------------
 def _calibrated_error(tmp_path, csv_path, name):
     r = viscal("calibrate", csv_path, "--robot", "robonaut-a", "--mode", "full", "--json",
@@ -244,6 +306,22 @@ def test_collect_65_over_dds_matches_the_in_process_simulator(tmp_path, dds_env,
     ea = _calibrated_error(tmp_path, tmp_path / "dds.csv", "dds")
     eb = _calibrated_error(tmp_path, tmp_path / "local.csv", "local")
     assert abs(ea - eb) < 0.25 * eb + 0.002, (ea, eb)
+
+
+def test_sim_and_collect_on_one_machine_with_nothing_exported(tmp_path, bare_env, procs):
+    """docs/ros2.md's first steps in two fresh shells: `viscal sim ros2 --config-out` writes
+    local: true, and both processes meet on loopback without any CYCLONEDDS_URI."""
+    yaml_path = tmp_path / "R.yaml"
+    procs.sim(tmp_path, yaml_path)
+    assert "CYCLONEDDS_URI" not in os.environ
+    r = viscal("collect", "--robot", f"ros2:{yaml_path}", "--configs",
+               configs(tmp_path / "c.yaml", 3), "-o", tmp_path / "s.csv", "--quiet")
+    assert r.returncode == 0, r.stderr + r.stdout
+    got = rows(tmp_path / "s.csv")
+    # every sample measured in a frame that came over DDS (valid or not is the BallFinder's)
+    assert len(got) == 3 and all(" at " in x["source"] for x in got), got
+    assert not any(x["reason"].startswith("no_frame") for x in got), got
+    assert "loopback only" in (tmp_path / "sim0.log").read_text()
 
 
 def _wait_rows(path: Path, n: int, proc, timeout=LONG):
@@ -387,43 +465,61 @@ def test_observe_over_dds_while_the_simulator_teleoperates(tmp_path, dds_env, pr
 
 def test_record_bag_while_collecting_then_ingest_it(tmp_path, dds_env, procs):
     """collect --record-bag writes each sample's raw topics into an MCAP ROS 2 bag; `viscal
-    ingest` of that bag (joint names through the ROBOT.yaml) gives the same samples: the
-    same frames, so the same fixture centres up to the seed (the median joints)."""
+    ingest` of that bag (joint names through the ROBOT.yaml) gives the same samples: every
+    collected sample is found again, measured in the very frame it was (matched by the
+    frame's stamp), with the same validity, joints and fixture centre up to the seed (the
+    median joints of the still period).
+
+    Nothing here depends on how the two processes are scheduled: the joint window of each
+    sample is taken in the robot's clock (header stamps, not the frame's late receipt), the
+    camera may take as long as it needs (timeouts.frame), and the live settle time (1 s)
+    exceeds ingest's look-back (0.25 s) plus its --settle by far, so each frame lies inside
+    the still period ingest finds around it whatever the delays."""
+    from viscal.capture.backends.ros2.record import BEFORE
     yaml_path = tmp_path / "R.yaml"
     procs.sim(tmp_path, yaml_path)
+    doc = yaml.safe_load(yaml_path.read_text())
+    doc["settle"]["duration"] = 1.0
+    doc["timeouts"]["frame"] = float(LONG)
+    yaml_path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    stall = doc["timeouts"]["joint_states"]  # s: the longest joint silence the file accepts
     bag = tmp_path / "bag"
     r = viscal("collect", "--robot", f"ros2:{yaml_path}", "--configs",
                configs(tmp_path / "c.yaml", 6), "-o", tmp_path / "s.csv", "--quiet",
                "--record-bag", bag)
     assert r.returncode == 0, r.stderr + r.stdout
+    a = rows(tmp_path / "s.csv")
+    assert len(a) == 6 and not any(x["reason"].startswith("no_frame") for x in a), a
+    frames = np.array([float(x["source"].rsplit(" at ", 1)[1].split()[0]) for x in a])
     assert list(bag.glob("*.mcap")) and (bag / "metadata.yaml").exists()
     from rosbags.highlevel import AnyReader
+    stamps: dict[str, list[float]] = {}
     with AnyReader([bag]) as rd:
-        count = {c.topic: c.msgcount for c in rd.connections}
-    assert count["/head/depth/image_rect"] == 6 and count["/head/depth/camera_info"] == 6
-    assert count["/joint_states"] >= 6 * 20  # ~2 s of 50 Hz joint states per sample
+        for conn, _, raw in rd.messages():
+            msg = rd.deserialize(raw, conn.msgtype)
+            stamps.setdefault(conn.topic, []).append(msg.header.stamp.sec
+                                                     + msg.header.stamp.nanosec * 1e-9)
+    depth, js = np.array(stamps["/head/depth/image_rect"]), np.sort(stamps["/joint_states"])
+    assert len(stamps["/head/depth/camera_info"]) == 6
+    assert np.allclose(np.sort(depth), np.sort(frames), atol=1e-3)  # each sample's frame, once
+    for f in depth:  # the joint states of the BEFORE s up to the frame, and one after it
+        window = js[(js >= f - BEFORE - 1e-6) & (js <= f + 1.0)]
+        assert window.size and window[0] <= f - BEFORE + stall and window[-1] > f, (f, window)
     r = viscal("ingest", bag, "--robot", "robonaut-a", "--ros2-config", yaml_path,
                "--settle", "0.05", "-o", tmp_path / "i.csv")
     assert r.returncode == 0, r.stderr + r.stdout
-    a, b = rows(tmp_path / "s.csv"), rows(tmp_path / "i.csv")
-    # the recording starts 2 s before the first frame, so a still stretch at home may be in
-    # it (a still period without a frame: an invalid row); and ingest finds still periods
-    # from the joint states alone, which under load can split one -- so match each collected
-    # sample to the ingested one with its frame, by its frame's stamp
-    b = [x for x in b if "no camera frame" not in x["reason"]]
+    # still periods without a frame (the robot at home, before the first one) are rows too
+    b = [y for y in rows(tmp_path / "i.csv") if "no camera frame" not in y["reason"]]
+    assert len(b) == 6, [y["reason"] for y in rows(tmp_path / "i.csv")]
     names = read_robot_config(yaml_path).joint_names
-    matched = 0
-    for x in a:
-        y = min(b, key=lambda y: abs(float(x["stamp"]) - float(y["stamp"])))
-        if abs(float(x["stamp"]) - float(y["stamp"])) > 1.0:
-            continue
-        matched += 1
+    for x, f in zip(a, frames):
+        y = min(b, key=lambda y: abs(float(y["stamp"]) - f))
+        assert abs(float(y["stamp"]) - f) < 1e-3, (f, [y["stamp"] for y in b])
         assert all(abs(float(x[n]) - float(y[n])) < 2e-3 for n in names), (x, y)
         assert x["valid"] == y["valid"], (x["reason"], y["reason"])
         if x["valid"] == "1":
             gap = np.linalg.norm([float(x[k]) - float(y[k]) for k in "xyz"])
             assert gap < 0.002, (x, y)
-    assert matched >= 5, (r.stdout, [x["source"] for x in b])  # of the 6 collected
     r = viscal("collect", "--robot", f"ros2:{yaml_path}", "--configs", tmp_path / "c.yaml",
                "-o", tmp_path / "s2.csv", "--quiet", "--record-bag", bag)
     assert r.returncode == 2 and "exists" in r.stderr and str(bag) in r.stderr, r.stderr

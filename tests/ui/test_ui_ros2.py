@@ -7,7 +7,6 @@ finally; timeouts are generous, nothing is timed."""
 from __future__ import annotations
 
 import os
-import random
 import re
 import shutil
 import subprocess
@@ -34,9 +33,8 @@ def _joint_texts(page):
     return page.eval_on_selector_all("#joints td", "els => els.map(e => e.textContent)")
 
 
-def test_live_page_over_ros2(page, tmp_path):
-    env = {**os.environ, "CYCLONEDDS_URI": LOOPBACK,
-           "ROS_DOMAIN_ID": str(random.Random(os.getpid() * 31 + time.time_ns()).randint(1, 200))}
+def test_live_page_over_ros2(page, tmp_path, dds_domain):
+    env = {**os.environ, "CYCLONEDDS_URI": LOOPBACK, "ROS_DOMAIN_ID": dds_domain}
     yaml_path = tmp_path / "R.yaml"
     procs = []
     try:

@@ -165,8 +165,10 @@ def register_sim(sub) -> None:
     r = gs.add_parser("ros2", help="run the simulated robot as a ROS 2 robot over DDS",
                       description="Write the ROBOT.yaml that `--robot ros2:ROBOT.yaml` reads, "
                                   "then run the simulated robot as a DDS participant speaking "
-                                  "ROS 2 (domain from ROS_DOMAIN_ID, DDS configuration from "
-                                  "CYCLONEDDS_URI) until interrupted.")
+                                  "ROS 2 (domain from ROS_DOMAIN_ID; DDS on loopback only "
+                                  "unless CYCLONEDDS_URI is set, and the ROBOT.yaml says "
+                                  "local: true so that the other side does the same) until "
+                                  "interrupted.")
     r.add_argument("--robot", default="robonaut-a", help="built-in robot name or model file")
     r.add_argument("--config-out", required=True, help="ROBOT.yaml to write")
     r.add_argument("--seed", type=int, default=0, help="the simulated robot's as-built errors")

@@ -60,7 +60,9 @@ def sim_config(robot: SimRobot, robot_spec: str, path: str = "") -> RobotConfig:
                        # a Python simulator: joint states may pause while the renderer runs
                        timeouts={**TIMEOUTS, "joint_states": 1.5, "frame": 10.0},
                        # the simulated head's matcher, for the BallFinder on the other side
-                       depth_noise=dataclasses.asdict(robot.depth_noise))
+                       depth_noise=dataclasses.asdict(robot.depth_noise),
+                       # this process, on this machine: loopback DDS unless CYCLONEDDS_URI is set
+                       local=True)
 
 
 def camera_info(cam, stamp: float) -> m.CameraInfo:
@@ -102,7 +104,7 @@ class SimNode:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._t0 = time.monotonic()
-        self._dp = dds.participant(cfg.domain())
+        self._dp = dds.participant(cfg.domain(), local=cfg.local)
         self._js = dds.writer(self._dp, cfg.joint_states.topic, m.JointState, dds.sensor_qos(10))
         self._img = dds.writer(self._dp, cfg.depth.topic, m.Image, dds.sensor_qos(1))
         self._info = dds.writer(self._dp, cfg.info.topic, m.CameraInfo, dds.sensor_qos(1))
@@ -177,7 +179,8 @@ class SimNode:
         next_js = next_info = time.monotonic()
         end = None if duration is None else time.monotonic() + duration
         names = list(self.cfg.ros_names)
-        self._say(f"simulated {self.cfg.robot} on DDS domain {self.cfg.domain()}: "
+        self._say(f"simulated {self.cfg.robot} on DDS domain {self.cfg.domain()} "
+                  f"({'loopback only' if dds.on_loopback(self.cfg.local) else 'CYCLONEDDS_URI'}): "
                   f"{self.cfg.joint_states.topic}, {self.cfg.depth.topic}, "
                   + ", ".join(c.topic for c in self.cfg.controllers))
         try:

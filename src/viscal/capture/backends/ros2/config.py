@@ -5,6 +5,7 @@ Units: rad, rad/s, s. Schema 1::
     viscal-ros2-robot: 1
     robot: robonaut-a                  # viscal model (built-in or model file) of the joints
     domain_id: 0                       # optional: default ROS_DOMAIN_ID, else 0
+    local: true                        # optional: the robot runs on this machine (default false)
     joint_states: {topic: /joint_states, type: sensor_msgs/msg/JointState}
     camera:
       depth: {topic: /head/depth/image_rect, type: sensor_msgs/msg/Image}  # or PointCloud2
@@ -19,6 +20,10 @@ Units: rad, rad/s, s. Schema 1::
     max_speed: 0.6                     # rad/s, the fastest any joint may be commanded
     settle: {still_speed: 0.01, duration: 0.5, tolerance: 0.01, timeout: 60.0}
     timeouts: {connect: 10.0, joint_states: 0.5, frame: 5.0}
+
+``local: true`` (``viscal sim ros2`` writes it) says the robot is a process on this machine:
+with ``CYCLONEDDS_URI`` unset, both sides then use loopback-only DDS
+(:data:`~viscal.capture.backends.ros2.dds.LOOPBACK_URI`); a set ``CYCLONEDDS_URI`` always wins.
 
 Every joint of the model must be mapped, and only those; a wrong name, message type,
 number or a joint in no controller is a :class:`~viscal.errors.DataError` naming the
@@ -85,6 +90,7 @@ class RobotConfig:
     # the depth camera's noise model for the BallFinder (viscal.vision.DepthNoiseModel
     # fields, SI: sigma_1m, sigma_min, correlation_gain, common_1m), None = the default
     depth_noise: dict | None = None
+    local: bool = False              # the robot runs on this machine: loopback DDS by default
 
     def domain(self) -> int:
         """The DDS domain: the file's ``domain_id``, else ``ROS_DOMAIN_ID``, else 0."""
@@ -173,13 +179,17 @@ def read_robot_config(path: str | Path) -> RobotConfig:
     if data.get(SCHEMA_KEY) != SCHEMA or isinstance(data.get(SCHEMA_KEY), bool):
         raise doc.error((SCHEMA_KEY,), f"not a viscal ROS 2 robot file (needs "
                                        f"'{SCHEMA_KEY}: {SCHEMA}', got {data.get(SCHEMA_KEY)!r})")
-    _keys(doc, data, (), (SCHEMA_KEY, "robot", "domain_id", "joint_states", "camera",
+    _keys(doc, data, (), (SCHEMA_KEY, "robot", "domain_id", "local", "joint_states", "camera",
                           "controllers", "joints", "max_speed", "settle", "timeouts"))
     spec, model = _model(doc, data.get("robot"))
     domain = data.get("domain_id")
     if domain is not None and (isinstance(domain, bool) or not isinstance(domain, int)
                                or not 0 <= domain <= 232):
         raise doc.error(("domain_id",), f"a DDS domain id 0-232, got {domain!r}")
+    local = data.get("local", False)
+    if not isinstance(local, bool):
+        raise doc.error(("local",), f"true (the robot runs on this machine) or false, got "
+                                    f"{local!r}")
     joint_states = _topic(doc, data, ("joint_states",), JOINT_TYPES)
     cam = data.get("camera")
     if not isinstance(cam, dict):
@@ -266,7 +276,7 @@ def read_robot_config(path: str | Path) -> RobotConfig:
     return RobotConfig(path, spec, list(model.joint_names), ros_names, np.array(limits),
                        max_speed, joint_states, depth, info, controllers, domain, reliable,
                        _numbers(doc, data, "settle", SETTLE),
-                       _numbers(doc, data, "timeouts", TIMEOUTS), depth_noise)
+                       _numbers(doc, data, "timeouts", TIMEOUTS), depth_noise, local)
 
 
 def config_dict(cfg: RobotConfig) -> dict:
@@ -274,6 +284,8 @@ def config_dict(cfg: RobotConfig) -> dict:
     out = {SCHEMA_KEY: SCHEMA, "robot": cfg.robot}
     if cfg.domain_id is not None:
         out["domain_id"] = cfg.domain_id
+    if cfg.local:
+        out["local"] = True
     out["joint_states"] = {"topic": cfg.joint_states.topic, "type": cfg.joint_states.type}
     out["camera"] = {"depth": {"topic": cfg.depth.topic, "type": cfg.depth.type},
                      "info": {"topic": cfg.info.topic, "type": cfg.info.type},

@@ -42,6 +42,25 @@ MIN_DURATION = 0.2    # s, the shortest trajectory sent
 POLL = 0.005          # s between polls of the readers while waiting
 
 
+def discovery_hint(cfg: RobotConfig, domain: int) -> str:
+    """What to set when no robot answered: depends on where DDS looked (loopback for a
+    ``local`` robot with ``CYCLONEDDS_URI`` unset, else Cyclone's configuration)."""
+    same = (f"the robot (e.g. `viscal sim ros2 --config-out {cfg.path}`) must run in domain "
+            f"{domain} too (the same ROS_DOMAIN_ID, or domain_id in the file)")
+    if dds.on_loopback(cfg.local):
+        return (f"DDS looked on loopback only ({cfg.path} says local: true and CYCLONEDDS_URI "
+                f"is unset): {same}; a robot on another machine needs local: false and "
+                "CYCLONEDDS_URI naming the network interface")
+    if not dds.uri():
+        return (f"CYCLONEDDS_URI is unset, so DDS used its default interface with multicast "
+                f"discovery: {same}; for a robot on this machine write local: true in "
+                f"{cfg.path}, or set in both shells CYCLONEDDS_URI='{dds.LOOPBACK_URI}'")
+    return (f"CYCLONEDDS_URI is set (it wins over local: true): {same}, and both sides' "
+            f"CYCLONEDDS_URI must let them discover each other (the same interface; the "
+            f"robot's address as a Peer where multicast is blocked); unset it in both shells "
+            f"for loopback with a local: true robot")
+
+
 class Ros2Robot(RobotDriver):
     """A robot over ROS 2 as described by ``cfg`` (:mod:`.config`); connects at once."""
 
@@ -73,7 +92,7 @@ class Ros2Robot(RobotDriver):
             from viscal.capture.backends.ros2.record import BagRecorder
             self.recorder = BagRecorder(record_bag, cfg)
         self._domain = cfg.domain()
-        self._dp = dds.participant(self._domain)
+        self._dp = dds.participant(self._domain, local=cfg.local)
         self._joints = dds.reader(self._dp, cfg.joint_states.topic, m.JointState,
                                   dds.sensor_qos(depth=100))
         depth_type = m.ROS2_TYPES[cfg.depth.type]
@@ -114,9 +133,8 @@ class Ros2Robot(RobotDriver):
             if time.monotonic() > end:
                 raise RobotError(
                     f"{self.cfg.path}: no robot answered in DDS domain {self._domain} within "
-                    f"{timeout:g} s (timeouts.connect): missing {'; '.join(missing)}. Is the "
-                    "robot running, with the same ROS_DOMAIN_ID, and does CYCLONEDDS_URI let "
-                    "the two discover each other?")
+                    f"{timeout:g} s (timeouts.connect): missing {'; '.join(missing)}. "
+                    + discovery_hint(self.cfg, self._domain))
             time.sleep(0.02)
 
     def _camera(self, info):
@@ -329,17 +347,22 @@ class Ros2Robot(RobotDriver):
         return time.monotonic() < t0 + duration or not self._settled(time.monotonic())
 
     def _record(self, msg, rx_ns: int, stamp: float) -> None:
-        """Write the sample's raw messages into the bag: the joint states of the
-        ``record.BEFORE`` s before the frame and until one stamped after it (up to 1 s
-        more), the CameraInfo, the frame."""
+        """Write the sample's raw messages into the bag: the joint states stamped in the
+        ``record.BEFORE`` s before the frame's stamp and until one stamped after it (up to
+        1 s more), the CameraInfo, the frame. The window is in the robot's clock (header
+        stamps), not in receipt time: the frame arrives however long after its stamp the
+        camera took to send it (a loaded simulator renders for seconds), and the still
+        period it was taken in must be in the bag whatever that delay."""
         from viscal.capture.backends.ros2.record import BEFORE
 
         end = time.monotonic() + 1.0
         while self._stamp <= stamp + 0.05 and time.monotonic() < end:
             time.sleep(POLL)
             self._pump_joints()
-        first = rx_ns - int(BEFORE * 1e9)
-        joints = [(t, j) for t, j in self._raw_joints if t >= first]
+        first, first_ns = stamp - BEFORE, rx_ns - int(BEFORE * 1e9)
+        joints = [(t, j) for t, j in self._raw_joints
+                  if ((s := j.header.stamp.seconds()) > 0 and s >= first)
+                  or (s <= 0 and t >= first_ns)]  # unstamped: by receipt
         self.recorder.sample(joints, self._info_msg, rx_ns - 1, msg, rx_ns)
 
     def _depth_map(self, msg) -> np.ndarray:
