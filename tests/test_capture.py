@@ -166,6 +166,7 @@ def test_shipped_configuration_set():
     assert q.shape == (65, 9) and meta["robot"] == "robonaut-a"
 
 
+@pytest.mark.slow  # the second tier (.ci/run, `python3 dev.py test -m slow`)
 def test_visual_demo_end_to_end(tmp_path):
     """The README's main job: the whole paper in the simulator, with vision."""
     r = subprocess.run([VISCAL, "demo", "-o", tmp_path / "demo"], capture_output=True,

@@ -168,6 +168,7 @@ def test_kinematic_demo_reports_honest_numbers(tmp_path):
     assert "era head" in r.stdout
 
 
+@pytest.mark.slow  # the second tier (.ci/run, `python3 dev.py test -m slow`)
 def test_demo_head_option_is_honoured(tmp_path):
     r = run("demo", "--kinematic", "--head", "factory", "-o", tmp_path / "demo")
     assert r.returncode == 0, r.stderr

@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 
 from viscal.cli import main
@@ -30,6 +31,7 @@ JUMP_T = 700.0
 JUMP = f"arm.elbow_pitch.theta={math.radians(0.5)}"
 
 
+@pytest.mark.slow  # the second tier (.ci/run, `python3 dev.py test -m slow`)
 def test_watch_detects_a_half_degree_jump(tmp_path):
     truth = tmp_path / "truth.yaml"  # the as-built robot: a perfect full calibration
     assert main(["simulate", "-n", "5", "-o", str(tmp_path / "x.csv"), "--truth", str(truth)]) == 0
@@ -54,6 +56,7 @@ def test_watch_detects_a_half_degree_jump(tmp_path):
     assert [x["id"] for x in rows] == rep["recorded"] and rows[0]["robot"] == "sim-a"
 
 
+@pytest.mark.slow  # the second tier (.ci/run, `python3 dev.py test -m slow`)
 def test_watch_as_built_head_from_a_full_calibration(tmp_path):
     """The default as-built head: collect 40 of the shipped configurations, a full
     calibration, then watch from it (window 20) with the jump at t = 450 s -> one alarm

@@ -52,6 +52,7 @@ def _daily(store, base, nominal, truth, seed, robot="unit-a"):
     return record(store, res, robot_id=robot, sets=[SetInfo.of_set(cs)])
 
 
+@pytest.mark.slow  # the second tier (.ci/run, `python3 dev.py test -m slow`)
 def test_week(db):
     """Days 0-6 with a power cycle each; the elbow pitch offset creeps by 0.15 deg a day;
     the camera is knocked (1 deg) on day 6. Each day a daily calibration from the as-built
@@ -103,6 +104,7 @@ def test_week(db):
     assert [p["name"] for p in rep["parameters"] if p["significant"]] == [DRIFTING]
 
 
+@pytest.mark.slow  # the second tier (.ci/run, `python3 dev.py test -m slow`)
 def test_false_alarm_rate_of_noise_only_pairs(tmp_path):
     """50 day pairs, each two calibrations of the same truth on fresh samples and noise:
     the joint test and the per-parameter tests each call at most 5 % of them changed

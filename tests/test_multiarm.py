@@ -169,6 +169,7 @@ def test_cli_calibrates_both_arms_from_one_set(both, tmp_path):
     assert math.isfinite(cal.value("left_arm.elbow_roll.theta"))
 
 
+@pytest.mark.slow  # the second tier (.ci/run, `python3 dev.py test -m slow`)
 def test_collect_each_arm_in_the_simulator_then_calibrate_both(tmp_path):
     """The whole path on the simulated two-armed Robonaut: configurations per arm (the
     other arm parked), rendered depth + BallFinder, one set per arm with its target

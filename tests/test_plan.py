@@ -306,6 +306,7 @@ def test_cli_plan_adds_to_a_collected_set(tmp_path, capsys, model):
     assert "nope.csv" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # the second tier (.ci/run, `python3 dev.py test -m slow`)
 def test_staged_workflow_on_the_simulated_robot(tmp_path, capsys, model):
     """Collect a first set (rendered frames + BallFinder), calibrate, plan more at that
     calibration given the first set, collect them, calibrate on both."""

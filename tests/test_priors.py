@@ -161,6 +161,7 @@ def test_complete_mode_climbs_only_when_it_predicts_better(robot):
     assert res2.levels[-1]["predicted_regions_rms"] < res2.levels[0]["predicted_regions_rms"]
 
 
+@pytest.mark.slow  # the second tier (.ci/run, `python3 dev.py test -m slow`)
 def test_cli_priors_flags(tmp_path):
     cal = tmp_path / "s.csv"
     r = subprocess.run([VISCAL, "simulate", "--robot", "robonaut-a", "-n", "40", "--noise",

@@ -281,6 +281,7 @@ def _calibrated_error(tmp_path, csv_path, name):
     return json.loads(r.stdout)["errors"]["after"]["train"]["mean"]
 
 
+@pytest.mark.slow  # the second tier (.ci/run, `python3 dev.py test -m slow`)
 def test_collect_65_over_dds_matches_the_in_process_simulator(tmp_path, dds_env, procs):
     yaml_path = tmp_path / "R.yaml"
     procs.sim(tmp_path, yaml_path)
@@ -436,6 +437,7 @@ def test_a_silent_camera_logs_the_sample_invalid_and_goes_on(tmp_path, dds_env, 
         assert all(abs(float(x[n]) - float(v)) < 0.02 for n, v in c.items()), (x, c)
 
 
+@pytest.mark.slow  # the second tier (.ci/run, `python3 dev.py test -m slow`)
 def test_observe_over_dds_while_the_simulator_teleoperates(tmp_path, dds_env, procs):
     """`viscal observe` on a simulator that moves itself (its teleoperation script): the
     still poses are logged and calibrate to an error comparable to the in-process

@@ -180,6 +180,7 @@ def test_process_pool_gives_the_serial_results(tmp_path, serial):
         assert r["err_mean"] == pytest.approx(ref[r["key"]]["err_mean"], rel=1e-9)
 
 
+@pytest.mark.slow  # the second tier (.ci/run, `python3 dev.py test -m slow`)
 def test_dask_local_cluster_gives_the_serial_results(tmp_path, serial):
     distributed = pytest.importorskip("distributed")
     spec, reference, _ = serial
@@ -201,6 +202,7 @@ def test_unreachable_scheduler_is_a_one_line_error(tmp_path, capsys):
     assert "Dask scheduler" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # the second tier (.ci/run, `python3 dev.py test -m slow`)
 def test_cli_in_a_fresh_interpreter_with_a_process_pool(tmp_path):
     """The console entry point as __main__, two worker processes, then --report-only."""
     args = [sys.executable, "-m", "viscal.cli", "study", "--modes", "daily", "-n", "12",

@@ -172,6 +172,7 @@ def test_wrong_image_size_is_bad_input():
         make_target(b, CAM).detect(np.zeros((360, 480), np.float32))
 
 
+@pytest.mark.slow  # the second tier (.ci/run, `python3 dev.py test -m slow`)
 def test_rendered_covariance_agrees_with_the_spread_over_noise():
     """One pose rendered 25 times with fresh sensor noise and lighting: the spread of the
     detected pose is at most 1.5x the reported standard deviations (residual-based sigma)
