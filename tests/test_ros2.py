@@ -528,10 +528,15 @@ def test_record_bag_while_collecting_then_ingest_it(tmp_path, dds_env, procs):
 
 
 def test_ctrl_c_mid_move_holds_the_robot_and_keeps_every_sample(tmp_path, dds_env, procs):
-    """SIGINT to collect while the robot moves (a slow simulator, 0.6 rad/s): a hold on
-    every controller reaches the wire, exit code 2, every sample measured so far kept."""
+    """SIGINT to collect while the robot moves (a slow simulator, 0.15 rad/s): a hold on
+    every controller reaches the wire, exit code 2, every sample measured so far kept.
+
+    The robot is slow enough that every move lasts many seconds (T = 1.5 |dq| / speed), so
+    the signal sent once the listener has seen a move's commands lands inside that move
+    however late the listener sees them (at 0.6 rad/s a loaded run once saw the collection
+    finish first, exit 0)."""
     yaml_path = tmp_path / "R.yaml"
-    procs.sim(tmp_path, yaml_path, "--max-speed", 0.6)
+    procs.sim(tmp_path, yaml_path, "--max-speed", 0.15)
     listener = Listener(yaml_path)
     out = tmp_path / "s.csv"
     try:
