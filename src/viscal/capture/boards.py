@@ -236,6 +236,9 @@ def detect_images(table: str | Path, model: RobotModel, board: BoardGeometry,
     rows = read_image_table(table, model.joint_names)
     target = make_target(board, camera, **options)
     check_output(out, resume)
+    from viscal.vision.imagefile import read_image_bytes
+    for r in rows:  # every file checked (not decoded) first: a bad one writes nothing
+        read_image_bytes(r["image"])
     if out is None:
         return [target.detect(read_image(r["image"], camera), path=str(r["image"]))
                 for r in rows]

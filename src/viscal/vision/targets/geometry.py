@@ -267,7 +267,11 @@ def board_from_dict(data, path: str = "", lines: dict | None = None) -> BoardGeo
                             legacy_pattern=legacy, **common)
     else:
         unused("square", "legacy_pattern")
-        geo = BoardGeometry(marker=length("marker"), separation=length("separation"),
+        # one marker has no gap to keep: its separation may be 0 or left out
+        single = common.get("rows") == 1 and common.get("cols") == 1
+        sep = (length("separation", allow_zero=True) if "separation" in data else 0.0) \
+            if single else length("separation")
+        geo = BoardGeometry(marker=length("marker"), separation=sep,
                             dictionary=key, first_id=first, **common)
     available = _DICTS[key][1]
     if first + geo.n_markers > available:
