@@ -96,7 +96,7 @@ def rate(kind: str, seconds: float, bulk: bool = True) -> float:
 def _frame_publisher(n: int) -> None:
     from viscal.capture.backends.ros2 import dds, msgs as m
     from viscal.sim.robot import SimRobot
-    from viscal.sim.ros2node import depth_image
+    from viscal.capture.backends.ros2.simnode import depth_image
     from viscal.sim.scene import render_depth
     robot = SimRobot("robonaut-a")
     q = np.array([2.0, -1.2, 1.9, -1.5, -1.2, 0.0, 0.0, -0.3, 0.0])
@@ -152,7 +152,7 @@ def _camera_robot(seconds: float, fps: float = 30.0) -> None:
     command topics so that a driver connects."""
     from viscal.capture.backends.ros2 import dds, msgs as m
     from viscal.sim.robot import SimRobot
-    from viscal.sim.ros2node import camera_info, depth_image, sim_config
+    from viscal.capture.backends.ros2.simnode import camera_info, depth_image, sim_config
     from viscal.sim.scene import render_depth
     robot = SimRobot("robonaut-a")
     q = np.clip(np.array([2.0, -1.2, 1.9, -1.5, -1.2, 0.0, 0.0, -0.3, 0.0]), robot.limits[:, 0],
@@ -189,7 +189,7 @@ def live_rate(seconds: float) -> tuple[float, float, int]:
     from viscal.capture.backends.ros2.driver import Ros2Robot
     from viscal.robots import load_robot
     from viscal.sim.robot import SimRobot
-    from viscal.sim.ros2node import sim_config
+    from viscal.capture.backends.ros2.simnode import sim_config
     from viscal.ui.session import Session
     p = mp.get_context("spawn").Process(target=_camera_robot, args=(seconds + 30,))
     p.start()

@@ -36,7 +36,7 @@ from viscal.calibrate.engine import calibrate_set
 from viscal.calibrate.evaluate import distances
 from viscal.calibrate.selection import Selection, select
 from viscal.capture.active import collect
-from viscal.capture.generate import generate_configs
+from viscal.plan.generate import generate_configs
 from viscal.dataset import read_set
 from viscal.kinematics.elements import StereoRig
 from viscal.robots import load_robot

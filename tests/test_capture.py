@@ -11,7 +11,7 @@ import pytest
 
 from viscal.capture.active import collect, remeasure
 from viscal.capture.configs import read_configs, write_configs
-from viscal.capture.generate import generate_configs, occluded_fraction
+from viscal.plan.generate import generate_configs, occluded_fraction
 from viscal.capture.passive import observe
 from viscal.dataset import read_set
 from viscal.demo import shipped_configs_path

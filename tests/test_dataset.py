@@ -17,9 +17,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from viscal import dataset
-from viscal.dataset import (FIXED_COLUMNS, MAX_ANGLE, CalibrationSet, SetWriter, read_set,
+from viscal.dataset import (FIXED_COLUMNS, MAX_ANGLE, CalibrationSet, read_set,
                             train_test_split, write_set)
 from viscal.errors import DataError, ViscalError
+from viscal.setwriter import SetWriter
 
 HEAD = "# viscal-calibration-set: 1\n# robot: test-bot\n# units: m, rad\n# quality: rms\n\n"
 COLUMNS = "arm.j1,neck.yaw,x,y,z,valid,reason,stamp,source,rms\n"
@@ -595,7 +596,7 @@ def test_resume_does_not_touch_a_file_it_rejects(tmp_path):
 
 CAPTURE = textwrap.dedent("""
     import sys
-    from viscal.dataset import SetWriter
+    from viscal.setwriter import SetWriter
     with SetWriter(sys.argv[1], ["arm.j1", "neck.yaw"], {"robot": "test-bot"},
                    quality_names=["rms"], resume=True) as w:
         i = len(w)

@@ -97,7 +97,7 @@ def test_a_ros2_robot_file_finds_its_model_beside_it(tmp_path, monkeypatch):
     from viscal.capture.backends.ros2.config import read_robot_config, write_robot_config
     from viscal.robots import load_robot, save_model
     from viscal.sim.robot import SimRobot
-    from viscal.sim.ros2node import sim_config
+    from viscal.capture.backends.ros2.simnode import sim_config
     d = tmp_path / "robot"
     d.mkdir()
     save_model(load_robot("robonaut-a"), d / "model.yaml")

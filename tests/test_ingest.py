@@ -12,7 +12,7 @@ import pytest
 
 pytest.importorskip("rosbags")
 
-from viscal.capture.generate import generate_configs  # noqa: E402
+from viscal.plan.generate import generate_configs  # noqa: E402
 from viscal.capture.ingest import ingest_bag, still_periods  # noqa: E402
 from viscal.dataset import read_set  # noqa: E402
 from viscal.errors import DataError  # noqa: E402

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from viscal.calibrate.engine import Options, calibrate, calibrate_set
-from viscal.dataset import CalibrationSet, SetWriter, read_set, write_set
+from viscal.dataset import CalibrationSet, read_set, write_set
+from viscal.setwriter import SetWriter
 from viscal.errors import CalibrationError, DataError
 from viscal.robots import load_model, load_robot, save_model
 from viscal.sim.truth import as_built, sample_configurations

@@ -10,7 +10,7 @@ import pytest
 
 from viscal.calibrate.engine import calibrate
 from viscal.calibrate.selection import select
-from viscal.calibrate.sessions import test_distances as session_distances
+from viscal.calibrate.sessiontest import test_distances as session_distances
 from viscal.dataset import CalibrationSet, write_set
 from viscal.errors import CalibrationError
 from viscal.robots import load_robot

@@ -12,7 +12,7 @@ import pytest
 
 from viscal.capture.active import Progress, collect, config_ids, terminal_progress
 from viscal.capture.configs import write_configs
-from viscal.capture.generate import generate_configs
+from viscal.plan.generate import generate_configs
 from viscal.dataset import read_set, write_set
 from viscal.errors import DataError, RobotError
 from viscal.fileio import atomic_write_text, remove_stale_temporaries

@@ -177,7 +177,7 @@ def test_messages_have_ros2_cdr_bytes():
 def _sim_yaml(tmp_path) -> Path:
     from viscal.capture.backends.ros2.config import write_robot_config
     from viscal.sim.robot import SimRobot
-    from viscal.sim.ros2node import sim_config
+    from viscal.capture.backends.ros2.simnode import sim_config
     p = tmp_path / "R.yaml"
     write_robot_config(p, sim_config(SimRobot("robonaut-a", surroundings=False), "robonaut-a"))
     return p

@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from viscal.dataset import (DEFAULT_SESSION, SESSION_MAX, CalibrationSet, SetWriter,
-                            concat_sets, file_session_label, read_set, session_labels,
+from viscal.dataset import (DEFAULT_SESSION, SESSION_MAX, CalibrationSet, concat_sets, file_session_label, read_set, session_labels,
                             train_test_split, utc_session_label, write_set)
 from viscal.errors import DataError
+from viscal.setwriter import SetWriter
 
 VISCAL = str(Path(sys.executable).with_name("viscal"))
 HEAD = "# viscal-calibration-set: 1\n# robot: test-bot\n# units: m, rad\n\n"
@@ -278,7 +278,7 @@ def test_cli_import_csv_session_end_to_end(tmp_path):
 
 def test_collect_tags_its_run_and_resume_keeps_the_label(tmp_path):
     from viscal.capture.active import collect
-    from viscal.capture.generate import generate_configs
+    from viscal.plan.generate import generate_configs
     from viscal.errors import RobotError
     from viscal.robots import load_robot
     from viscal.sim.robot import SimRobot
@@ -308,7 +308,7 @@ def test_collect_tags_its_run_and_resume_keeps_the_label(tmp_path):
 
 def test_cli_collect_session_and_bad_label(tmp_path):
     from viscal.capture.configs import write_configs
-    from viscal.capture.generate import generate_configs
+    from viscal.plan.generate import generate_configs
     from viscal.robots import load_robot
 
     model = load_robot("robonaut-a")
@@ -329,7 +329,7 @@ def test_cli_collect_session_and_bad_label(tmp_path):
 
 def test_observe_tags_its_run(tmp_path):
     from viscal.capture.passive import observe
-    from viscal.capture.generate import generate_configs
+    from viscal.plan.generate import generate_configs
     from viscal.robots import load_robot
     from viscal.sim.robot import SimRobot
     from viscal.vision.ballfinder import BallFinder

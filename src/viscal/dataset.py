@@ -527,12 +527,3 @@ def _column_bools(cells, path: str, row_lines) -> np.ndarray:
         i = next(i for i, c in enumerate(cells) if c.strip().lower() not in _BOOLS)
         raise DataError(f"valid must be 0, 1, true or false, not {cells[i]!r}", path=path,
                         line=int(row_lines[i]), column="valid") from None
-
-
-def __getattr__(name: str):
-    """:class:`~viscal.setwriter.SetWriter`, the per-sample writer, lives in its own module
-    (it needs this one); ``from viscal.dataset import SetWriter`` keeps working."""
-    if name == "SetWriter":
-        from viscal.setwriter import SetWriter
-        return SetWriter
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -36,13 +36,13 @@ import json
 import math
 import sys
 import time
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from viscal.calibrate.engine import calibrate_set
 from viscal.calibrate.evaluate import distances, stats
+from viscal.capture.configs import SHIPPED_CONFIGS, shipped_configs_path  # noqa: F401  (public here too)
 from viscal.dataset import read_set, write_set
 from viscal.fileio import atomic_write_text
 from viscal.report.summary import result_dict, result_text
@@ -51,12 +51,6 @@ from viscal.robots import load_robot, save_model
 
 PAPER = {"IV-A before": 13.75, "IV-A after": 1.85, "IV-B before": 7.94, "IV-B after": 2.02,
          "IV-C before": 7.87, "IV-C train": 2.04, "IV-C test": 2.35}
-SHIPPED_CONFIGS = "robonaut-a-65.yaml"
-
-
-def shipped_configs_path() -> Path:
-    """The 65-configuration set for Unit A that ships with viscal."""
-    return Path(str(resources.files("viscal") / "data" / SHIPPED_CONFIGS))
 
 
 class _Kinematic:
@@ -106,7 +100,7 @@ class _Visual:
     def set(self, day: int, n: int | None, sample_seed: int, path: Path, model, label: str):
         from viscal.capture.active import collect, terminal_progress
         from viscal.capture.configs import read_configs
-        from viscal.capture.generate import generate_configs
+        from viscal.plan.generate import generate_configs
         if self.robot.day != day:
             self.robot.power_cycle(day)
         if n is None:

@@ -61,7 +61,7 @@ class _Sets:
         self.seed, self.kinematic, self.noise, self.quiet = seed, kinematic, noise, quiet
 
     def collect(self, model, target: str, n: int, sample_seed: int, path: Path):
-        from viscal.capture.generate import generate_configs
+        from viscal.plan.generate import generate_configs
         k = int(model.target_index([target])[0])
         q = generate_configs(model, n, np.random.default_rng([self.seed, sample_seed, k]),
                              target=k)

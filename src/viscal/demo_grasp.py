@@ -61,7 +61,7 @@ class Workspace:
 def head_posture(model: RobotModel) -> np.ndarray:
     """The neck joints of the shipped 65 configurations' mean (rad), by joint name."""
     from viscal.capture.configs import read_configs
-    from viscal.demo import shipped_configs_path
+    from viscal.capture.configs import shipped_configs_path
     q, _ = read_configs(shipped_configs_path(), model.joint_names)
     return q.mean(axis=0)
 

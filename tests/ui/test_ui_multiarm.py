@@ -12,7 +12,7 @@ pytest.importorskip("starlette")
 pytest.importorskip("uvicorn")
 
 from helpers_ui import shot  # noqa: E402
-from viscal.capture.generate import generate_configs  # noqa: E402
+from viscal.plan.generate import generate_configs  # noqa: E402
 from viscal.dataset import read_set, write_set  # noqa: E402
 from viscal.robots import load_robot  # noqa: E402
 from viscal.sim.robot import SimRobot  # noqa: E402

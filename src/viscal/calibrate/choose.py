@@ -88,7 +88,7 @@ def complete(model, data, sel: Selection, opts, plan, fit, start=None):
             rungs.append((name, sel.restrict(keep)))
     # identifiability at the prior is judged at the same points for every rung: the
     # Jacobians of the widest one, computed once
-    from viscal.calibrate.engine import _sigmas, generic_jacobians
+    from viscal.calibrate.fitparts import generic_jacobians, prior_sigma_vector as _sigmas
     widest = plan.layout(model, sel, model.values, _sigmas(model, opts))
     generic = (widest.names, generic_jacobians(model, data, widest, widest.prior, opts.seed))
     results, noise = [], None  # the first rung starts from ``start`` (None: the prior)

@@ -33,7 +33,7 @@ def _test_stats(model, res, cs):
     import numpy as np
 
     from viscal.calibrate.evaluate import distances, rotation_angles, set_targets, stats
-    from viscal.calibrate.sessions import test_distances
+    from viscal.calibrate.sessiontest import test_distances
 
     idx = np.flatnonzero(cs.valid)
     q = cs.joint_matrix(model.joint_names)[idx]

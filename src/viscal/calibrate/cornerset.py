@@ -97,7 +97,7 @@ def _layout(res, sel, opts):
     """The layout of the pose calibration's free parameters on its (oriented) model, and
     their values there."""
     from viscal.calibrate import sessions as sess
-    from viscal.calibrate.engine import _sigmas
+    from viscal.calibrate.fitparts import prior_sigma_vector as _sigmas
     from viscal.calibrate.selection import Selection
 
     model = res.initial

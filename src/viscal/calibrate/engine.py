@@ -39,6 +39,8 @@ import numpy as np
 
 from viscal.calibrate import identify
 from viscal.calibrate.evaluate import stats
+from viscal.calibrate.fitparts import fit_noise as _noise, generic_jacobians  # noqa: F401
+from viscal.calibrate.fitparts import prior_sigma_vector as _sigmas
 from viscal.calibrate.inputs import (check_inputs as _check_inputs, check_set_targets,
                                      orient_target as _orient_target,
                                      start_vector as _start_vector,
@@ -155,18 +157,6 @@ def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotatio
     return res
 
 
-def _sigmas(model: RobotModel, opts: Options) -> np.ndarray:
-    if not opts.priors:
-        return np.full(model.n_params, math.inf)
-    if opts.prior_sigma is not None:
-        s = np.asarray(opts.prior_sigma, dtype=float)
-        if s.shape != (model.n_params,) or not (s > 0).all():
-            raise CalibrationError(f"prior_sigma must be {model.n_params} positive values")
-        return s
-    from viscal.calibrate.priors import prior_sigmas
-    return prior_sigmas(model, list(opts.prior_files))
-
-
 def _hold_sigma(model: RobotModel, name: str, opts: Options) -> float:
     """Without priors: the sigma beyond which a parameter is held at its initial value."""
     kind = model.infos[model.index[name]].kind
@@ -174,34 +164,6 @@ def _hold_sigma(model: RobotModel, name: str, opts: Options) -> float:
         from viscal.calibrate.priors import DEFAULTS
         return DEFAULTS["compliance"][COMPLIANCE]
     return opts.prior_sigma_angle if kind == ANGLE else opts.prior_sigma_length
-
-
-def _noise(prob: Problem, x: np.ndarray) -> float:
-    """Measurement noise per residual component (m) from the fit: RSS / (m - dof), with
-    dof the effective number of parameters the data fit."""
-    r, j = prob.data_part(x)
-    _, _, dof = posterior(j, r, prob.layout.sigma, prob.noise)
-    return max(math.sqrt(float(r @ r) / max(len(r) - dof, 1.0)), 1e-12)
-
-
-def generic_jacobians(model, data, layout, center, seed=0) -> list[np.ndarray]:
-    """Jacobians of ``layout``'s free parameters at the points where identifiability is
-    judged: three perturbations of the free *mount* parameters (camera and target, by
-    their default prior sigma: centimetres and degrees) around ``center``, or ``center``
-    alone when no mount is free.
-
-    Where the user's frame puts the target or the camera is arbitrary, and an unlucky choice
-    (the target frame's origin on the wrist axes) must not decide what the data can
-    determine. Small corrections (offsets, origin corrections) are not perturbed: they are
-    near zero on the real robot, and the redundancies they have there (a joint's origin yaw
-    and its offset) are real."""
-    groups = [model.infos[model.index[n.split("@")[0]]].group for n in layout.names]
-    mounts = np.array([k for k, g in enumerate(groups) if g in ("camera", "target")], dtype=int)
-    prob = Problem(model, layout, data)
-    if not len(mounts):
-        return [prob.jacobian(center)]
-    pts = identify.generic_points(center, layout.sigma_generic, mounts, 3, seed)
-    return [prob.jacobian(p) for p in pts]
 
 
 def identifiable(model, data, layout, names, center, priority, seed=0, cached=None):

@@ -37,7 +37,6 @@ group name (``offsets``, ``camera``, ...) to a standard deviation in SI units, o
 
 from __future__ import annotations
 
-import fnmatch
 import math
 from pathlib import Path
 
@@ -46,6 +45,7 @@ import numpy as np
 from viscal.errors import CalibrationError
 from viscal.kinematics.elements import ANGLE, COMPLIANCE, LENGTH, RATIO, URDFJoint
 from viscal.kinematics.model import RobotModel
+from viscal.robots.checks import check_patterns, check_sigma, match  # noqa: F401  (the priors' data checks)
 
 DEG = math.pi / 180.0
 DEFAULTS: dict[str, dict[str, float]] = {
@@ -87,42 +87,14 @@ def default_sigmas(model: RobotModel) -> np.ndarray:
     return out
 
 
-def match(model: RobotModel, pattern: str) -> list[int]:
-    """Indices of the parameters a name, glob or group name designates."""
-    groups = {i.group for i in model.infos}
-    if pattern in groups:
-        return [k for k, i in enumerate(model.infos) if i.group == pattern]
-    names = set(fnmatch.filter(model.names, pattern))
-    return [k for k, n in enumerate(model.names) if n in names]
-
-
-def check_sigma(value, where: str, path: str | None = None, line: int | None = None) -> float:
-    """A prior standard deviation from a file: a positive number, or inf / None (no prior)."""
-    if value is None:
-        return math.inf
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise CalibrationError(f"prior sigma must be a positive number (SI units) or .inf, "
-                               f"got {value!r}", path=path, line=line, column=where)
-    v = float(value)
-    if not v > 0:  # also refuses NaN
-        raise CalibrationError(f"prior sigma must be positive, got {value!r}", path=path,
-                               line=line, column=where)
-    return v
-
-
 def apply_overrides(model: RobotModel, sigmas: np.ndarray, overrides: dict[str, float],
                     path: str | None = None, lines: dict[str, int] | None = None) -> np.ndarray:
     """``sigmas`` with ``overrides`` (pattern -> sigma, in order) applied; a pattern that
     names no parameter is an error (a typo must not silently leave the default)."""
+    check_patterns(model, overrides, path, lines)
     out = sigmas.copy()
     for pattern, value in overrides.items():
-        line = (lines or {}).get(pattern)
-        hits = match(model, pattern)
-        if not hits:
-            raise CalibrationError(f"prior {pattern!r} matches no parameter of model "
-                                   f"{model.name!r} (a name, a glob such as 'arm_*.offset', "
-                                   "or a group)", path=path, line=line, column=pattern)
-        out[hits] = check_sigma(value, pattern, path, line)
+        out[match(model, pattern)] = check_sigma(value, pattern, path, (lines or {}).get(pattern))
     return out
 
 

@@ -30,6 +30,7 @@ import numpy as np
 from viscal.errors import CalibrationError
 from viscal.kinematics.elements import Tie, URDFJoint
 from viscal.kinematics.model import RobotModel
+from viscal.robots.checks import tie_problem  # noqa: F401  (a model file's ties, as data)
 
 MODES = ("daily", "full", "complete", "custom")
 GROUPS = ("offsets", "geometry", "base", "camera", "target", "compliance", "vision")
@@ -126,25 +127,6 @@ def parse_tie(text: str, model: RobotModel) -> Tie:
     if follower == leader:
         raise CalibrationError(f"tie {text!r} ties {follower!r} to itself")
     return Tie(follower, leader, factor)
-
-
-def tie_problem(ties: list[Tie], i: int) -> str | None:
-    """Why ``ties[i]`` cannot join the others, or None: a parameter tied to itself, a
-    follower tied twice, or a leader that is itself a follower (a chain or a cycle of
-    ties: tie every follower to one leader instead)."""
-    t = ties[i]
-    if t.follower == t.leader:
-        return f"tie {t.follower} = {t.factor:g} * {t.leader} ties a parameter to itself"
-    for j, u in enumerate(ties):
-        if j == i:
-            continue
-        if u.follower == t.follower and j < i:
-            return f"{t.follower!r} is tied twice (to {u.leader!r} and {t.leader!r})"
-        if u.follower == t.leader:
-            kind = "a cycle" if u.leader == t.follower else "a chain"
-            return (f"tie {t.follower} = {t.factor:g} * {t.leader}: its leader is itself tied "
-                    f"to {u.leader!r} ({kind} of ties); tie every follower to one leader")
-    return None
 
 
 def check_ties(ties: list[Tie]) -> list[Tie]:

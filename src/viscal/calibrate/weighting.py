@@ -116,7 +116,7 @@ def _light(prob, x, d, name: str):
     """Candidate ``name``'s fit from another candidate's solution (``prob``, ``x``): the
     same parameters and inliers, a few Levenberg-Marquardt solves with ``d``'s weighting
     (its floor re-estimated between them) -- enough to predict its held-out error."""
-    from viscal.calibrate.engine import _noise
+    from viscal.calibrate.fitparts import fit_noise as _noise
     from viscal.calibrate.problem import Problem, solve
 
     noise = prob.noise

@@ -4,7 +4,7 @@ prerecorded configurations and measure the fixture at each.
 For every configuration: command it (the driver checks limits and speed), wait until the
 robot has settled, read the joints, grab a frame, run the BallFinder seeded by the current
 model's prediction, and append the sample to the calibration set at once (flushed and
-fsynced by :class:`~viscal.dataset.SetWriter`). Detection failures are logged as invalid
+fsynced by :class:`~viscal.setwriter.SetWriter`). Detection failures are logged as invalid
 samples with the reason, and so is a frame that never came while the joints still answer
 (:class:`~viscal.capture.driver.FrameTimeout`, reason ``no_frame: ...``): the camera
 stopped, the collection goes on. An interrupted run keeps every sample; ``resume`` continues with
@@ -26,7 +26,8 @@ from typing import Callable
 import numpy as np
 
 from viscal.capture.driver import Frame, FrameTimeout, RobotDriver
-from viscal.dataset import SetWriter, read_set, utc_session_label, write_set
+from viscal.dataset import read_set, utc_session_label, write_set
+from viscal.setwriter import SetWriter
 from viscal.errors import DataError, ModelError, RobotError
 from viscal.kinematics.model import RobotModel
 from viscal.vision.ballfinder import BallFinder, BallResult

@@ -35,7 +35,7 @@ def run_board_bag(args) -> int:
 
     if args.resume:
         raise VisionError("--resume is not supported with --board yet (ingest the bag again)")
-    from viscal.capture.cli import _rename
+    from viscal.capture.backends.ros2.config import joint_renames
 
     board = load_board(args.board)
     rep, _ = board_poses_from_bag(args.bag, _model(args), board, args.output,
@@ -43,7 +43,7 @@ def run_board_bag(args) -> int:
                                   info_topic=args.info_topic, camera=_camera(args, False),
                                   still_speed=args.still_speed, settle=args.settle,
                                   session=args.session,
-                                  rename=_rename(getattr(args, "ros2_config", None)))
+                                  rename=joint_renames(getattr(args, "ros2_config", None)))
     print(f"{rep.joint_messages} joint messages, {rep.still_periods} still periods -> "
           f"{rep.samples} board samples ({rep.valid} valid) in {args.output}, session "
           f"{rep.session}")

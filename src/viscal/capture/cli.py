@@ -203,7 +203,7 @@ def run_generate(args) -> int:
     import numpy as np
 
     from viscal.capture.configs import write_configs
-    from viscal.capture.generate import generate_configs
+    from viscal.plan.generate import generate_configs
     from viscal.robots import load_robot
 
     model = load_robot(args.robot.partition(":")[2] if args.robot.startswith("sim:") else args.robot)
@@ -277,13 +277,8 @@ def run_ingest(args) -> int:
 
 
 def _rename(path):
-    """The robot's joint name -> the model's, from a ROBOT.yaml (``ingest --ros2-config``)."""
-    if path is None:
-        return None
-    from viscal.capture.backends.ros2.config import read_robot_config
-
-    cfg = read_robot_config(path)
-    return dict(zip(cfg.ros_names, cfg.joint_names))
+    from viscal.capture.backends.ros2.config import joint_renames  # ingest --ros2-config
+    return joint_renames(path)
 
 
 def _depth_noise(path):

@@ -18,6 +18,7 @@ and reports the file, the line and the field.
 from __future__ import annotations
 
 import math
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,14 @@ import yaml
 from viscal.errors import DataError
 from viscal.fileio import atomic_write_text
 from viscal.yamlfile import read_yaml
+
+SHIPPED_CONFIGS = "robonaut-a-65.yaml"
+
+
+def shipped_configs_path() -> Path:
+    """The 65-configuration set for Unit A that ships with viscal (re-exported by
+    :mod:`viscal.demo`, which runs it)."""
+    return Path(str(resources.files("viscal") / "data" / SHIPPED_CONFIGS))
 
 SCHEMA_KEY = "viscal-configurations"
 SCHEMA = 1

@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from viscal.capture.active import QUALITY
-from viscal.dataset import SetWriter, check_session_label, utc_session_label
+from viscal.dataset import check_session_label, utc_session_label
+from viscal.setwriter import SetWriter
 from viscal.errors import DataError
 from viscal.kinematics.model import RobotModel
 from viscal.vision.ballfinder import BallFinder

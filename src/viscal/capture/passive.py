@@ -19,7 +19,8 @@ import numpy as np
 
 from viscal.capture.active import QUALITY, Progress, _model_order, _sample, aim, measure
 from viscal.capture.driver import RobotDriver
-from viscal.dataset import SetWriter, read_set, utc_session_label
+from viscal.dataset import read_set, utc_session_label
+from viscal.setwriter import SetWriter
 from viscal.kinematics.model import RobotModel
 from viscal.vision.ballfinder import BallFinder
 

@@ -5,11 +5,11 @@ history -- and ``viscal watch``, continuous calibration (docs/history.md). Exit 
 from __future__ import annotations
 
 import json
-import math
 import sys
 
 from viscal.history.recorder import (DRIFT_EXIT, add_db_option, add_drift_options,
                                      add_robot_id_option, drift_lines)
+from viscal.history.recorder import finite as _finite
 
 
 def _dump(obj) -> None:
@@ -22,17 +22,6 @@ def _json_default(v):
     if isinstance(v, np.generic):
         return v.item()
     raise TypeError(type(v).__name__)
-
-
-def _finite(obj):
-    """NaN and inf as null (JSON has neither)."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def _mm(v) -> str:

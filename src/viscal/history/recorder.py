@@ -5,6 +5,7 @@ same mode (a warning on stderr; exit code :data:`DRIFT_EXIT` only with ``--fail-
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 DRIFT_MM = 2.0   # default alarm threshold: mean predicted target displacement, mm
@@ -138,5 +139,15 @@ def after_calibrate(args, res, files, test_files=(), test_after=None) -> tuple[d
             for line in drift_lines(rep, robot):
                 print(f"viscal calibrate: warning: {line}", file=sys.stderr)
             code = DRIFT_EXIT if args.fail_on_drift else 0
-    from viscal.history.cli import _finite
-    return _finite(info), code
+    return finite(info), code
+
+
+def finite(obj):
+    """NaN and inf as null (JSON has neither)."""
+    if isinstance(obj, dict):
+        return {k: finite(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [finite(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj

@@ -25,6 +25,8 @@ from __future__ import annotations
 from sqlalchemy import (BigInteger, Column, Float, ForeignKey, Index, Integer, MetaData,
                         String, Table, Text)
 
+from viscal.history.errors import StoreError
+
 metadata = MetaData()
 # integer keys: BIGINT on PostgreSQL, INTEGER (the rowid alias) on SQLite
 Key = BigInteger().with_variant(Integer(), "sqlite")
@@ -116,7 +118,6 @@ MAX_ROBOT_ID = 200  # characters
 def check_robot_id(robot_id, where: str | None = None) -> str:
     """A robot id is a non-empty name on one line, at most :data:`MAX_ROBOT_ID` characters
     (a line break would split every table that lists it); StoreError otherwise."""
-    from viscal.history.store import StoreError
     text = "" if robot_id is None else str(robot_id)
     if not text.strip():
         raise StoreError("the robot id (--robot-id) is empty", path=where)

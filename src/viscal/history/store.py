@@ -21,15 +21,10 @@ import os
 from datetime import datetime, timezone
 from pathlib import Path
 
-from viscal.errors import DataError
+from viscal.history.errors import StoreError  # noqa: F401  (the public name is here too)
 
 ENV = "VISCAL_HISTORY_DB"
 BUSY_TIMEOUT = 60.0  # s a writer waits for another's lock
-
-
-class StoreError(DataError):
-    """The history store cannot be used (newer schema, not a database, unreachable,
-    unknown robot or calibration)."""
 
 
 def default_location() -> str:

@@ -30,7 +30,7 @@ body, the other arm and the environment are not modelled.
 
 Several arms (:attr:`RobotModel.fixtures`): the checks are of one ``target`` -- its arm's
 links, its fixture -- and candidates for a target are drawn with every other arm parked
-(:func:`viscal.capture.generate.park`: straight out to the side, out of view), as they are
+(:func:`viscal.plan.generate.park`: straight out to the side, out of view), as they are
 collected; the parked arms are not modelled in the checks.
 
 Units: m, rad.
@@ -52,8 +52,8 @@ CHECKS = ("view", "facing", "occlusion", "collision")
 
 
 def park(model: RobotModel, q: np.ndarray, target: int) -> np.ndarray:
-    """Every arm but ``target``'s parked (:func:`viscal.capture.generate.park`)."""
-    from viscal.capture.generate import park as _park  # the capture stage's parking pose
+    """Every arm but ``target``'s parked (:func:`viscal.plan.generate.park`)."""
+    from viscal.plan.generate import park as _park  # the capture stage's parking pose
 
     return _park(model, q, target)
 

@@ -54,7 +54,7 @@ def target_errors(res, cs, test_set=None) -> dict | None:
             row["after"]["train"] = stats(res.distances_after[sel])
         out[name] = row
     if t_test is not None:
-        from viscal.calibrate.sessions import test_distances
+        from viscal.calibrate.sessiontest import test_distances
 
         q = test_set.joint_matrix(model.joint_names)[idx]
         y = test_set.measured[idx]

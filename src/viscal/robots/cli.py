@@ -10,7 +10,7 @@ import sys
 
 def run_show(args) -> int:
     from viscal.kinematics.elements import DHJoint
-    from viscal.report.tables import dh_table, group_summary, parameter_table
+    from viscal.robots.tables import dh_table, group_summary, parameter_table
     from viscal.robots import load_robot
 
     m = load_robot(args.model)
@@ -25,7 +25,8 @@ def run_show(args) -> int:
         print()
     print("Parameters (cm, deg, %; group = what --free GROUP frees; prior σ: the model's "
           "priors, none = flat):")
-    print(parameter_table(m))
+    from viscal.calibrate.priors import prior_sigmas  # the engine's defaults and the file's
+    print(parameter_table(m, prior_sigmas(m)))
     print()
     print("Groups:")
     print(group_summary(m))
@@ -135,7 +136,7 @@ def run_to_urdf(args) -> int:
 
 def run_convert(args) -> int:
     from viscal.fileio import atomic_write_text
-    from viscal.report.tables import dh_table
+    from viscal.robots.tables import dh_table
     from viscal.robots import load_robot, save_model
     from viscal.robots.convert import dh_from_urdf, urdf_from_dh
     m = load_robot(args.model)

@@ -14,13 +14,14 @@ from typing import Any
 
 import yaml
 
-from viscal.errors import ModelError
+from viscal.errors import CalibrationError, ModelError
 from viscal.fileio import atomic_write_text
 from viscal.yamlfile import YamlDoc, number_hint, parse_yaml, read_yaml
 from viscal.kinematics.elements import (ChainSpec, DHJoint, Fixture, FixedTransform, FlangePose,
                                         StereoRig, Strain, Tie, URDFJoint)
 from viscal.kinematics.gravity import STANDARD_GRAVITY, Body, Gravity
 from viscal.kinematics.model import RobotModel, Target
+from viscal.robots.checks import check_patterns, check_sigma, tie_problem
 
 SCHEMA = 1
 
@@ -465,7 +466,6 @@ def _model_of(doc: _Located) -> RobotModel:
         doc.only(w, _TIE)
         ties.append(Tie(doc.get(w, "follower", str), doc.get(w, "leader", str),
                         doc.get(w, "factor", float, 1.0)))
-    from viscal.calibrate.selection import tie_problem
     for i, t in enumerate(ties):
         problem = tie_problem(ties, i)
         if problem:
@@ -506,10 +506,8 @@ def _model_of(doc: _Located) -> RobotModel:
                            gravity=gravity, strain=strain, more_targets=more, rig=rig)
     except ModelError as exc:
         raise ModelError(exc.detail, path=path) from None
-    from viscal.calibrate.priors import apply_overrides, default_sigmas
-    from viscal.errors import CalibrationError
     try:
-        apply_overrides(model, default_sigmas(model), priors)
+        check_patterns(model, priors)  # the sigmas themselves: _priors
     except CalibrationError as exc:
         raise doc.error(("priors", exc.column), exc.detail) from None
     return model
@@ -517,8 +515,6 @@ def _model_of(doc: _Located) -> RobotModel:
 
 def _priors(doc: _Located) -> dict:
     """The ``priors`` mapping: parameter name / glob / group -> sigma (SI) or .inf."""
-    from viscal.calibrate.priors import check_sigma
-    from viscal.errors import CalibrationError
     raw = doc.get((), "priors", dict, {})
     out = {}
     for key, val in raw.items():

@@ -20,7 +20,7 @@ from viscal.kinematics.model import RobotModel
 def calibrated_origin(el: URDFJoint, fold_offset: bool) -> tuple[tuple, tuple]:
     """(xyz, rpy) of the joint's origin with its correction (and, with ``fold_offset``,
     its offset: a rotation about / translation along the axis) folded in."""
-    from viscal.robots.urdf import _origin_matrix  # (urdf.py re-exports this module's names)
+    from viscal.robots.urdf_parse import _origin_matrix
 
     corr = _origin_matrix((el.dx, el.dy, el.dz), (el.drx, el.dry, el.drz))
     t = _origin_matrix(el.xyz, el.rpy) @ corr
@@ -47,7 +47,7 @@ def export_urdf(model: RobotModel, source: str | Path, out: str | Path,
     """Write ``source`` with ``model``'s calibrated joints to ``out``; returns the joints
     edited. ``offsets``: 'origin' folds joint offsets into the origins, 'calibration'
     writes them as ``<calibration rising="offset"/>`` (offset to add to the reading)."""
-    from viscal.robots.urdf import URDF
+    from viscal.robots.urdf_parse import URDF
 
     if offsets not in ("origin", "calibration"):
         raise ModelError(f"offsets must be 'origin' or 'calibration', not {offsets!r}")

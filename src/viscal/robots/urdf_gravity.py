@@ -15,7 +15,7 @@ from viscal.errors import ModelError
 from viscal.kinematics.elements import ChainSpec, URDFJoint
 from viscal.kinematics.gravity import STANDARD_GRAVITY, Body, Gravity
 from viscal.kinematics.model import RobotModel
-from viscal.robots.urdf import URDF, _floats, _origin_matrix
+from viscal.robots.urdf_parse import URDF, _floats, _origin_matrix
 
 
 def with_compliance(model: RobotModel, urdf: "URDF | str | Path") -> RobotModel:

@@ -22,7 +22,7 @@ def simulate_set(robot: str, n: int, noise: float, seed: int, day: int, sample_s
 
     A model with several arms: ``n`` samples of each of ``targets`` (fixture names;
     default every target), the other arms parked as in a collection
-    (:func:`viscal.capture.generate.park`), and the set's ``target`` column says which
+    (:func:`viscal.plan.generate.park`), and the set's ``target`` column says which
     fixture each sample measures."""
     import numpy as np
 
@@ -46,7 +46,7 @@ def simulate_set(robot: str, n: int, noise: float, seed: int, day: int, sample_s
     truth = drift_offsets(as_built(nominal, seed), seed, day)
     rng = np.random.default_rng([sample_seed, 0xC0F])
     if several:
-        from viscal.capture.generate import park
+        from viscal.plan.generate import park
 
         q = np.concatenate([park(truth, sample_configurations(truth, n, rng, target=int(k)), int(k))
                             for k in t_index])
@@ -132,7 +132,7 @@ def run_sim_ros2(args) -> int:
     from viscal.sim.truth import sample_configurations
 
     require_cyclonedds()
-    from viscal.sim.ros2node import SimNode, sim_config
+    from viscal.capture.backends.ros2.simnode import SimNode, sim_config
 
     if not args.max_speed > 0 or not math.isfinite(args.max_speed):
         raise CalibrationError(f"--max-speed must be a positive speed in rad/s, got {args.max_speed}")

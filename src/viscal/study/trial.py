@@ -59,7 +59,7 @@ import numpy as np
 from viscal.calibrate.engine import calibrate
 from viscal.calibrate.selection import select
 from viscal.errors import ViscalError
-from viscal.capture.generate import CENTRAL_VIEW
+from viscal.plan.generate import CENTRAL_VIEW
 from viscal.plan.candidates import CandidateSet, Workspace, check, generate, usable
 from viscal.plan.planner import PlanOptions, identifiable_blocks, plan, predict
 from viscal.robots import load_robot

@@ -31,7 +31,8 @@ import numpy as np
 from viscal.capture.active import QUALITY, Progress, collect, measure, remeasure
 from viscal.capture.configs import read_configs
 from viscal.capture.driver import RobotDriver
-from viscal.dataset import SetWriter, read_set, utc_session_label, write_set
+from viscal.dataset import read_set, utc_session_label, write_set
+from viscal.setwriter import SetWriter
 from viscal.errors import DataError, RobotError, ViscalError
 from viscal.kinematics.model import RobotModel
 from viscal.ui import targets

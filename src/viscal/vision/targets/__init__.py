@@ -10,7 +10,8 @@ from viscal._lazy import lazy
 
 __getattr__ = lazy(__name__, {
     **dict.fromkeys(("BoardGeometry", "load_board", "board_from_dict", "KINDS"), "geometry"),
-    **dict.fromkeys(("BoardPose", "BoardTarget", "make_target", "REASONS"), "base"),
+    **dict.fromkeys(("BoardPose", "BoardTarget", "REASONS"), "base"),
+    "make_target": "make",
     **dict.fromkeys(("solve_pose", "cramer_rao", "projection_jacobian"), "pnp")})
 
 __all__ = ["BoardGeometry", "load_board", "board_from_dict", "KINDS", "BoardPose",

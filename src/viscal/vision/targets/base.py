@@ -213,14 +213,3 @@ class BoardTarget:
             out.valid, out.reason = False, "poor_fit"
             out.detail = f"reprojection RMS {sol['rms']:.2f} px > {self.max_rms_px:g} px"
         return out
-
-
-def make_target(board: BoardGeometry, camera: PinholeCamera, **options) -> BoardTarget:
-    """The detector of ``board.kind`` (options: see :class:`BoardTarget` and the member)."""
-    if board.kind == "chessboard":
-        from viscal.vision.targets.chessboard import Chessboard as cls
-    elif board.kind == "charuco":
-        from viscal.vision.targets.charuco import Charuco as cls
-    else:  # grid, marker (a 1 x 1 grid)
-        from viscal.vision.targets.grid import MarkerGrid as cls
-    return cls(board, camera, **options)

@@ -307,3 +307,12 @@ def write_robot_config(path: str | Path, cfg: RobotConfig) -> None:
             "times in s)\n" + yaml.safe_dump(config_dict(cfg), sort_keys=False, width=10_000,
                                              default_flow_style=None))
     atomic_write_text(path, text, DataError)
+
+
+def joint_renames(path) -> dict | None:
+    """The robot's joint name -> the model's, from a ROBOT.yaml (``ingest --ros2-config``);
+    None without a file."""
+    if path is None:
+        return None
+    cfg = read_robot_config(path)
+    return dict(zip(cfg.ros_names, cfg.joint_names))
