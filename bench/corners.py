@@ -40,7 +40,7 @@ def build_set(root: Path, out: Path):
     import yaml
 
     from viscal.capture.boards import detect_images
-    from viscal.demo_board import panda_urdf
+    from viscal.sim.panda import panda_urdf
     from viscal.robots.urdf import model_from_urdf
     from viscal.vision.camera import PinholeCamera
     from viscal.vision.targets import board_from_dict

@@ -141,7 +141,7 @@ def test_corner_jacobians_match_central_differences(seed, big):
 
 # ---------------------------------------------------------------- the fit on simulated sets
 def _panda(setup="eye-in-hand"):
-    from viscal.demo_board import SETUPS, panda_urdf
+    from viscal.sim.panda import SETUPS, panda_urdf
     from viscal.robots.urdf import model_from_urdf
 
     return model_from_urdf(panda_urdf(SETUPS[setup][0]), "camera_optical_frame", "board_link",
@@ -164,7 +164,7 @@ def test_rendered_board_set_calibrates_on_corners_through_the_cli(tmp_path):
     and its sidecar; calibrate --residual corners recovers the camera mount."""
     import cv2
 
-    from viscal.demo_board import BOARD
+    from viscal.sim.panda import BOARD
     from viscal.robots import load_model, save_model
     from viscal.sim.board import BoardRenderer
     from viscal.sim.handeye import DEG, scenario
@@ -252,7 +252,7 @@ def _projected_set(seed, joint_sigma, n=24, px=0.3, offsets=0.0):
     a distorted camera (px noise ``px``), measured at joints that differ from the reported
     ones by ``joint_sigma`` rad per joint and view (the robot's per-view error); the 6-D
     poses are the PnP solutions of those corners."""
-    from viscal.demo_board import BOARD
+    from viscal.sim.panda import BOARD
     from viscal.sim.handeye import DEG, scenario
     from viscal.sim.truth import View
     from viscal.vision.targets import board_from_dict

@@ -93,7 +93,7 @@ def load_franka(root: str | Path) -> RealSet:
     cols, rows = (int(v) for v in b["board_size"])  # OpenCV's CharucoBoard((5, 7)): 5 across
     board = dict(kind="charuco", rows=rows, cols=cols, square=float(b["square_length"]),
                  marker=float(b["marker_length"]), dictionary="DICT_6X6_250")
-    from viscal.demo_board import panda_urdf
+    from viscal.sim.panda import panda_urdf
 
     return RealSet("franka", "eye-in-hand", views, cam, board,
                    "github kvasios/franka-handeye@0b9fe295adc20d3a147957f7d496f707aef46a32",

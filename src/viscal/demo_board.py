@@ -18,20 +18,11 @@ from __future__ import annotations
 
 import math
 import tempfile
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-SETUPS = {
-    "eye-in-hand": ("panda_eye_in_hand.urdf", (640, 480, 500.0), (0.35, 0.9)),
-    "eye-to-hand": ("panda_eye_to_hand.urdf", (800, 600, 700.0), (0.5, 1.2)),
-}
-BOARD = dict(kind="charuco", rows=5, cols=7, square=0.04, marker=0.03, dictionary="DICT_4X4_50")
-
-
-def panda_urdf(name: str) -> Path:
-    return Path(str(resources.files("viscal") / "data" / "panda" / name))
+from viscal.sim.panda import BOARD, SETUPS, panda_urdf  # noqa: F401  (the scenario; public here too)
 
 
 def _frame_error(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
