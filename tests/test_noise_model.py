@@ -101,7 +101,9 @@ def test_auto_weighting_does_not_trust_pnp_covariances(eye_in_hand):
     assert nm["weights"] in ("covariance+floor", "floor"), nm
     assert set(nm["candidates"]) == {"covariance", "covariance+floor", "floor"}
     chosen = nm["candidates"][nm["weights"]]
-    assert all(chosen["score"] <= v["score"] for v in nm["candidates"].values())
+    from viscal.calibrate.weighting import MARGIN
+    # the first (covariance+floor) stays unless another predicts 5 % better
+    assert all(chosen["score"] <= v["score"] / MARGIN for v in nm["candidates"].values())
     fl = nm["floor"]
     assert 0.5e-3 < fl["translation_m"] < 2e-3
     assert 0.1 * DEG < fl["rotation_rad"] < 0.4 * DEG

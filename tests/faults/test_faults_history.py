@@ -77,8 +77,8 @@ def test_a_small_configs_still_runs(hist, capsys):
     (["check", "--robot-id", "unit-a", "--drift-mm", "nan", "--fail-on-drift"], ("--drift-mm",)),
     (["check", "--robot-id", "unit-a", "--drift-mm", "-1", "--fail-on-drift"], ("--drift-mm",)),
     (["check", "--robot-id", "unit-a", "--drift-mm", "0"], ("--drift-mm",)),
-    (["list", "--robot", "x" * 100_000], ("characters long",)),
-    (["list", "--robot", "unit\na"], ("control character",)),
+    (["list", "--robot-id", "x" * 100_000], ("characters long",)),
+    (["list", "--robot-id", "unit\na"], ("control character",)),
 ])
 def test_history_option_values(hist, capsys, args, words):
     d, db = hist

@@ -33,7 +33,7 @@ def inputs(tmp_path_factory):
 
 def _commands(d, db, out):
     return {
-        "history plot": ["history", "plot", "--db", db, "--robot", "unit-a",
+        "history plot": ["history", "plot", "--db", db, "--robot-id", "unit-a",
                          "--params", "neck.*", "-o", out],
         "calibrate": ["calibrate", d / "s.csv", "--robot", "robonaut-a", "--no-record",
                       "-o", out],

@@ -27,8 +27,9 @@ class _OldRobotIdSpelling(argparse.Action):
     backend."""
 
     def __call__(self, parser, namespace, values, option_string=None):
-        print(f"{parser.prog}: notice: --robot {values} means the robot id here; write "
-              f"--robot-id {values} (--robot is a model or backend elsewhere; this spelling "
+        shown = values if len(values) <= 40 and values.isprintable() else "ID"
+        print(f"{parser.prog}: notice: --robot {shown} means the robot id here; write "
+              f"--robot-id {shown} (--robot is a model or backend elsewhere; this spelling "
               "goes in the next release)", file=sys.stderr)
         setattr(namespace, self.dest, values)
 

@@ -131,10 +131,13 @@ class Ros2Robot(RobotDriver):
             if not missing:
                 return
             if time.monotonic() > end:
+                # what to set first, what was missing last (a one-line error keeps its
+                # start and its end: viscal.errors.one_line)
+                more = f" and {len(missing) - 2} more" if len(missing) > 2 else ""
                 raise RobotError(
                     f"{self.cfg.path}: no robot answered in DDS domain {self._domain} within "
-                    f"{timeout:g} s (timeouts.connect): missing {'; '.join(missing)}. "
-                    + discovery_hint(self.cfg, self._domain))
+                    f"{timeout:g} s (timeouts.connect). " + discovery_hint(self.cfg, self._domain)
+                    + f". Missing: {'; '.join(missing[:2])}{more}")
             time.sleep(0.02)
 
     def _camera(self, info):
