@@ -19,9 +19,7 @@ the summary and review use each sample's own target.
 
 from __future__ import annotations
 
-import math
 import os
-import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -35,37 +33,12 @@ from viscal.dataset import SetWriter, read_set, utc_session_label, write_set
 from viscal.errors import DataError, RobotError, ViscalError
 from viscal.kinematics.model import RobotModel
 from viscal.ui import targets
+from viscal.ui.common import ConflictError, Job, _Locked, _backup, _num, _vec  # noqa: F401
 from viscal.ui.render import Overlay, depth_to_bgr, encode_jpeg, preview_camera, split_view
 from viscal.vision.ballfinder import BallResult
 
 MOVED = 2e-3  # rad: a joint change beyond this makes an older measurement stale
 RNG_SEED = 12345  # the live renders' noise: one generator per use, from (seed, counter)
-
-
-class ConflictError(ViscalError):
-    """The request cannot be done now (a job is running, no set is open, ...)."""
-
-
-class _Locked:
-    """A driver proxy that takes the session's robot lock around every call."""
-
-    def __init__(self, driver: RobotDriver, lock: threading.RLock):
-        object.__setattr__(self, "_driver", driver)
-        object.__setattr__(self, "_lock", lock)
-
-    def __setattr__(self, name, value):  # e.g. collect() setting the simulator's target
-        with self._lock:
-            setattr(self._driver, name, value)
-
-    def __getattr__(self, name):
-        attr = getattr(self._driver, name)
-        if not callable(attr):
-            return attr
-
-        def call(*a, **kw):
-            with self._lock:
-                return attr(*a, **kw)
-        return call
 
 
 @dataclass
@@ -76,35 +49,6 @@ class Detection:
     q: np.ndarray          # joint angles (model order, rad) at which the frame was taken
     wall: float            # time.monotonic() when it was taken
     seconds: float         # what the grab + BallFinder took
-
-
-@dataclass
-class Job:
-    kind: str = ""
-    running: bool = False
-    done: int = 0
-    total: int = 0
-    valid: int = 0
-    mean_error: float = float("nan")   # m, against the previous calibration
-    message: str = ""
-    error: str = ""
-    started: float = 0.0
-    finished: float = 0.0
-
-    def as_dict(self) -> dict:
-        d = dict(vars(self))
-        d["mean_error"] = _num(self.mean_error)
-        return d
-
-
-def _num(x):
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-def _vec(p) -> list | None:
-    p = np.asarray(p, dtype=float)
-    return [float(v) for v in p] if np.all(np.isfinite(p)) else None
 
 
 @dataclass
@@ -612,20 +556,3 @@ def _pixels(cam, points: np.ndarray) -> list:
         for i, p in zip(np.flatnonzero(ok), uv):
             out[i] = _vec(p)
     return out
-
-
-def _backup(path: str) -> str:
-    """Move the set at ``path`` aside under a new unique name in its folder
-    (``SET.csv.<time>.<random>.bak``) and return that name."""
-    folder, name = os.path.split(os.path.abspath(path))
-    backup = None
-    try:
-        fd, backup = tempfile.mkstemp(prefix=f"{name}.{time.strftime('%Y%m%d-%H%M%S')}.",
-                                      suffix=".bak", dir=folder)
-        os.close(fd)
-        os.replace(path, backup)
-    except OSError as exc:
-        if backup is not None and os.path.exists(backup) and os.path.exists(path):
-            os.unlink(backup)  # the empty placeholder; the set itself did not move
-        raise DataError(f"cannot keep the previous set: {exc.strerror or exc}", path=path) from None
-    return backup
