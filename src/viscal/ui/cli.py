@@ -28,10 +28,17 @@ def run_serve(args) -> int:
     driver = open_robot(args.robot, args.sim_seed, args.day)
     # a live backend names its model (ros2: the ROBOT.yaml's robot); the simulator's spec is one
     name = getattr(driver, "model_name", None) or args.robot.partition(":")[2]
-    previous = load_model(args.initial) if args.initial else load_robot(name)
+    nominal = getattr(driver, "nominal", None)  # a simulator's own model (sim:panda-board)
+    previous = load_model(args.initial) if args.initial else (
+        nominal if hasattr(nominal, "joint_names") else load_robot(name))
     updated = load_model(args.updated) if args.updated else None
-    session = Session(driver, previous, data=args.data, updated=updated, configs=args.configs,
-                      live_scale=args.live_scale, target=args.target)
+    if hasattr(driver, "board"):  # a board robot: the board pages (viscal.ui.boardsession)
+        from viscal.ui.boardsession import BoardSession as Session  # noqa: F811
+        session = Session(driver, previous, data=args.data, updated=updated,
+                          history_db=args.db)
+    else:
+        session = Session(driver, previous, data=args.data, updated=updated, configs=args.configs,
+                          live_scale=args.live_scale, target=args.target)
     if args.teleop and hasattr(driver, "start_teleop"):
         import numpy as np
 
@@ -72,7 +79,8 @@ def register(sub) -> None:
     p.add_argument("--port", type=int, default=8765, help="port (default 8765; 0 = any free)")
     p.add_argument("--token", help="secret every state-changing request must carry "
                                    "(required for a non-loopback --host)")
-    p.add_argument("--robot", default="sim:robonaut-a", help="robot backend (default sim:robonaut-a)")
+    p.add_argument("--robot", default="sim:robonaut-a", help="robot backend (default "
+                   "sim:robonaut-a; sim:panda-board for the board hand-eye pages)")
     p.add_argument("--data", help="calibration set (CSV) to summarise, review and log into")
     p.add_argument("--configs", help="configurations for an active collection (default: the "
                                      "shipped 65-configuration set)")

@@ -227,7 +227,7 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
         return RedirectResponse("/live")
 
     async def page(request):
-        name = PAGES[request.url.path.strip("/")]
+        name = getattr(session, "pages", PAGES)[request.url.path.strip("/")]  # board: its own
         return FileResponse(STATIC / name, media_type="text/html",
                             headers={"Cache-Control": "no-store"})
 
@@ -348,11 +348,13 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
 
     @post
     async def calibrate(request, data):
-        mode = _string(data, "mode", "daily")
-        if mode not in ("daily", "full", "complete"):
-            raise ViscalError(f"unknown mode {mode!r} (daily, full, complete)")
+        modes = getattr(session, "modes", ("daily", "full", "complete"))  # a board session's own
+        mode = _string(data, "mode", modes[0])
+        if mode not in modes:
+            raise ViscalError(f"unknown mode {mode!r} ({', '.join(modes)})")
         return await run_in_threadpool(session.calibrate, mode)
 
+    from viscal.ui.board_routes import routes as board_routes
     from viscal.ui.history_routes import routes as history_routes
     routes = [
         Route("/", root),
@@ -373,6 +375,7 @@ def create_app(session: Session, *, token: str | None = None, loopback_only: boo
         Route("/api/collect", start_collect, methods=["POST"]),
         Route("/api/calibrate", calibrate, methods=["POST"]),
         Route("/api/live/target", live_target, methods=["POST"]),
+        *board_routes(session, get, index),
     ]
     app = Starlette(routes=routes)
     app.state.closing = closing
