@@ -263,3 +263,19 @@ def test_non_loopback_client_without_token_is_refused(tmp_path):
     assert _rows(s.data) == 0
     ok = c.post("/api/live/log", content="{}", headers={**h, "X-Viscal-Token": token})
     assert ok.status_code == 200 and _rows(s.data) == 1
+
+
+def test_one_sample_numbers_match_the_summary(tmp_path):
+    """A sample's own errors (review) are those of its row in the summary."""
+    r = _robot()
+    s = BoardSession(r, r.nominal, data=str(tmp_path / "b.csv"))
+    for k in range(3):
+        r.command(r.views[k])
+        r.wait_settled()
+        s.log_sample()
+    rows = s.summary()["samples"]
+    for i in range(3):
+        one = s.sample(i)
+        assert [one[k] for k in ("t_prev", "r_prev", "c_prev")] == pytest.approx(
+            [rows[i][k] for k in ("t_prev", "r_prev", "c_prev")])
+        assert one["c_prev"] > 1.0  # the previous (nominal) model is 8 mm / 1.5 deg off

@@ -7,7 +7,8 @@ The truth is the demo's: the nominal URDF model with the camera mount wrong by 8
 fixed by ``seed``). ``views`` are configurations at which the true camera sees the board
 (the simulator's suggestions for the pages' "next view" button). Motion is a straight
 joint-space move at ``max_speed`` rad/s on the wall clock; every frame is a fresh render
-(blur, uneven light, shot and read noise). Setups: ``panda-board`` (eye-in-hand, 640x480)
+(blur, uneven light, shot and read noise); ``render_preview`` is the quick one the live
+page shows while the robot moves. Setups: ``panda-board`` (eye-in-hand, 640x480)
 and ``panda-board-eye-to-hand`` (800x600). Units: rad, m, s.
 """
 
@@ -22,6 +23,7 @@ import numpy as np
 from viscal.capture.driver import Frame, JointReading, RobotDriver
 from viscal.errors import RobotError
 
+PREVIEW = 0.75  # the moving robot's quick render: this fraction of the resolution
 ROBOTS = {"panda-board": "eye-in-hand", "panda-board-eye-to-hand": "eye-to-hand"}
 
 
@@ -57,6 +59,9 @@ class SimBoardRobot(RobotDriver):
         self.views = sim.joints.copy()
         self.board = board_from_dict(BOARD)
         self.renderer = BoardRenderer(self.board, self.camera, supersample=2)
+        pw, ph = int(w * PREVIEW), int(h * PREVIEW)
+        self.preview = BoardRenderer(self.board, PinholeCamera(
+            pw, ph, f * pw / w, f * ph / h, (pw - 1) / 2, (ph - 1) / 2), supersample=1)
         self.joint_names = list(self.nominal.joint_names)
         self.limits = self.nominal.joint_limits.copy()
         self.max_speed = float(max_speed)
@@ -113,6 +118,17 @@ class SimBoardRobot(RobotDriver):
         t, R = self.board_pose(q)
         _, seed = self._draw(0)
         return self.renderer.render(t, R, np.random.default_rng(seed))
+
+    def render_preview(self, q: np.ndarray) -> np.ndarray:
+        """A quick image for a moving robot: rendered at :data:`PREVIEW` times the
+        resolution without supersampling, scaled up to the camera's size."""
+        import cv2
+
+        t, R = self.board_pose(q)
+        _, seed = self._draw(0)
+        small = self.preview.render(t, R, np.random.default_rng(seed))
+        return cv2.resize(small, (self.camera.width, self.camera.height),
+                          interpolation=cv2.INTER_LINEAR)
 
     def grab_frame(self) -> Frame:
         self.frames += 1

@@ -8,7 +8,9 @@ least two non-parallel axes, and a small spread about one axis is the hint "add 
 turned about x".
 
 Predicted mount sigma: the linearised covariance ``(J^T W J)^-1`` of the free parameters
-(group ``groups``, by default the joint offsets and the camera mount) at the views' joint
+(groups ``groups``: the live page frees the camera mount alone, :data:`MOUNT` -- with
+the joint offsets freed too, the last joint's offset and the mount's turn about its axis
+trade, and the prior alone decides that direction) at the views' joint
 angles, ``J`` the finite-difference Jacobian of the predicted board pose (position m and
 rotation rad, camera frame), with the engine's priors on those parameters (joint offsets
 5 deg, mounts 10 cm / 10 deg, :mod:`viscal.calibrate.priors`), ``W`` from an assumed per-view noise ``sigma`` (m, rad per
@@ -25,6 +27,7 @@ from scipy.spatial.transform import Rotation
 
 AXES = "xyz"
 SIGMA = (1e-3, 0.2 * math.pi / 180)  # m, rad per axis: the board demo's view noise
+MOUNT = ("camera",)                  # the live page's display: the hand-eye mount alone freed
 SPREAD_HINT = 10 * math.pi / 180     # rad: a spread below this about an axis gets a hint
 
 
@@ -94,7 +97,7 @@ def coverage(model, q: np.ndarray, rotvecs: np.ndarray, groups=("offsets", "came
             if spread[k] < SPREAD_HINT:
                 hints.append(f"add views turned about {AXES[k]} (spread "
                              f"{math.degrees(spread[k]):.1f} deg)")
-        if ms["translation"] is not None and ms["translation"] > 2e-3:
+        if ms["translation"] is not None and ms["translation"] > 1e-3:
             hints.append(f"the camera mount is predicted to {ms['translation'] * 1e3:.1f} mm: "
                          "add views from other positions and orientations")
     return {"n": int(len(q)), "spread": [float(v) for v in spread],

@@ -40,7 +40,8 @@ class BoardLive:
 
     def _image(self, q_true: np.ndarray | None = None) -> tuple[np.ndarray, float, str]:
         """A camera image now: (BGR image, stamp s, source). The simulator re-renders
-        only when the robot moved and adds fresh sensor noise to a still view."""
+        when the robot moved and adds fresh sensor noise to a still view; while the robot
+        moves it shows the simulator's quick preview render."""
         d = self.driver
         if not hasattr(d, "render"):
             latest = getattr(d, "latest_frame", None)
@@ -49,6 +50,8 @@ class BoardLive:
                 raise RobotError("no camera image yet")
             return frame.left, frame.stamp, frame.source
         q = d.actual()
+        if d.moving() and hasattr(d, "render_preview"):  # quick frames while it moves
+            return d.render_preview(q), time.monotonic(), "sim board preview (moving)"
         key = q.tobytes()
         with self._frame_lock:
             if self._cache is None or self._cache[0] != key:

@@ -162,8 +162,10 @@ class BoardSession(BoardLive, BoardCalibration):
         k = c.sample == index
         return c.uv[k], c.board[k]
 
-    def _rows(self, cs) -> dict:
-        """Per-sample arrays: errors of both calibrations (m, rad, px), outliers."""
+    def _rows(self, cs, rows: np.ndarray | None = None) -> dict:
+        """Per-sample arrays of set ``cs`` (its rows ``rows`` of the whole set, default
+        all): the errors of both calibrations (m, rad, px)."""
+        rows = np.arange(len(cs)) if rows is None else np.asarray(rows, int)
         n = len(cs)
         q = cs.joint_matrix(self.previous.joint_names)
         rot = cs.rotations()
@@ -176,7 +178,7 @@ class BoardSession(BoardLive, BoardCalibration):
             out["t_upd"][ok], out["r_upd"][ok] = pose_errors(self.updated, q[ok],
                                                              cs.measured[ok], rot[ok])
         for i in np.flatnonzero(ok):
-            uv, bp = self._sample_corners(int(i))
+            uv, bp = self._sample_corners(int(rows[i]))
             if len(uv):
                 for m, key in ((self.previous, "c_prev"), (self.updated, "c_upd")):
                     d = project_board(self.camera, m, q[i], bp) - uv
@@ -211,7 +213,7 @@ class BoardSession(BoardLive, BoardCalibration):
     def sample(self, index: int) -> dict:
         cs = self.read()
         self._check_index(cs, index)
-        e = self._rows(cs.subset(np.array([index])))
+        e = self._rows(cs.subset(np.array([index])), np.array([index]))
         q = cs.joint_matrix(self.previous.joint_names)[index]
         uv, _ = self._sample_corners(index)
         return {"index": index, "n": len(cs), "valid": bool(cs.valid[index]),
@@ -292,15 +294,15 @@ class BoardSession(BoardLive, BoardCalibration):
 
     def coverage(self) -> dict:
         """The live page's coverage display (:mod:`viscal.ui.boardcoverage`)."""
-        from viscal.ui.boardcoverage import coverage
+        from viscal.ui.boardcoverage import MOUNT, coverage
 
         if not self.data or not os.path.exists(self.data):
             return coverage(self.previous, np.empty((0, len(self.previous.joint_names))),
-                            np.empty((0, 3)), self.groups)
+                            np.empty((0, 3)), MOUNT)
         cs = self.read()
         v = np.flatnonzero(cs.valid)
         return coverage(self.previous, cs.joint_matrix(self.previous.joint_names)[v],
-                        cs.rotations()[v] if len(v) else np.empty((0, 3)), self.groups)
+                        cs.rotations()[v] if len(v) else np.empty((0, 3)), MOUNT)
 
     def state(self) -> dict:
         d = self.driver

@@ -3,6 +3,7 @@
 const board = (() => {
   const mm = (m) => (m === null || m === undefined) ? "n/a" : (m * 1000).toFixed(2);
   const px = (p) => (p === null || p === undefined) ? "n/a" : p.toFixed(2);
+  const deg3 = (r) => (r === null || r === undefined) ? "n/a" : (r * 180 / Math.PI).toFixed(3);
   const esc = (s) => String(s).replace(/[&<>"]/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" }[c]));
   async function copy(id) {
     const el = document.getElementById(id);
@@ -21,7 +22,7 @@ const board = (() => {
         <tr><th>parent → child</th><td id="tf-frames">${esc(t.parent)} → ${esc(t.child)}</td></tr>
         <tr><th>xyz (m)</th><td id="tf-xyz">${f(t.xyz)}</td></tr>
         <tr><th>quaternion (x y z w)</th><td id="tf-quat">${f(t.quaternion)}</td></tr>
-        <tr><th>σ translation / rotation</th><td id="tf-sigma">${mm(t.sigma_translation)} mm / ${viscal.deg(t.sigma_rotation)}°</td></tr>
+        <tr><th>σ translation / rotation</th><td id="tf-sigma">${mm(t.sigma_translation)} mm / ${deg3(t.sigma_rotation)}°</td></tr>
         <tr><th>change from previous</th><td>${t.change ? mm(t.change.translation) + " mm, " + viscal.deg(t.change.rotation) + "°" : "n/a"}</td></tr>
         <tr><th>history</th><td id="tf-history">calibration ${c.history.id} of ${esc(c.history.robot)}</td></tr>
       </table>
@@ -34,5 +35,5 @@ const board = (() => {
       <textarea id="tf-urdf" rows="4" cols="70" readonly>${esc(c.urdf_text)}</textarea>
       <p class="status" id="tf-files">written: ${Object.values(c.files).map(esc).join(", ")}</p>`;
   }
-  return { mm, px, esc, copy, tf };
+  return { mm, px, deg3, esc, copy, tf };
 })();
