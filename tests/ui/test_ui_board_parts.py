@@ -92,3 +92,31 @@ def test_outlier_flagged_with_its_reason(tmp_path, robot):
     assert 5 in [i for i, _ in out["rejected"]]
     rows = s.summary()["samples"]
     assert rows[5]["outlier"] and all(r["outlier"] is None for r in rows if r["index"] != 5)
+
+
+def test_cli_serve_board_robot(tmp_path):
+    """``viscal serve --robot sim:panda-board`` serves the board pages (a real process)."""
+    import json
+    import os
+    import subprocess
+    import sys
+    import urllib.request
+
+    from pathlib import Path
+
+    src = str(Path(__file__).resolve().parents[2] / "src")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([src, os.environ.get("PYTHONPATH", "")])}
+    p = subprocess.Popen([sys.executable, "-m", "viscal.cli", "serve", "--robot", "sim:panda-board",
+                          "--data", str(tmp_path / "v.csv"), "--db", str(tmp_path / "h.sqlite"),
+                          "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=env)
+    try:
+        line = p.stdout.readline()
+        assert line.startswith("viscal serve: http://127.0.0.1:"), (line, p.stderr.read())
+        base = line.split()[2].rsplit("/live", 1)[0]
+        state = json.load(urllib.request.urlopen(base + "/api/state", timeout=30))
+        assert state["kind"] == "board" and state["setup"] == "eye-in-hand"
+        assert "board live" in urllib.request.urlopen(base + "/live", timeout=30).read().decode()
+    finally:
+        p.terminate()
+        p.wait(timeout=30)
