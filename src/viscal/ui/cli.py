@@ -33,9 +33,9 @@ def run_serve(args) -> int:
         nominal if hasattr(nominal, "joint_names") else load_robot(name))
     updated = load_model(args.updated) if args.updated else None
     if hasattr(driver, "board"):  # a board robot: the board pages (viscal.ui.boardsession)
-        from viscal.ui.boardsession import BoardSession as Session  # noqa: F811
-        session = Session(driver, previous, data=args.data, updated=updated,
-                          history_db=args.db)
+        from viscal.ui.boardsession import BoardSession
+        session = BoardSession(driver, previous, data=args.data, updated=updated,
+                               history_db=args.db)
     else:
         session = Session(driver, previous, data=args.data, updated=updated, configs=args.configs,
                           live_scale=args.live_scale, target=args.target)
