@@ -120,3 +120,23 @@ def test_cli_serve_board_robot(tmp_path):
     finally:
         p.terminate()
         p.wait(timeout=30)
+
+
+def test_corners_of_a_row_never_written_are_dropped(tmp_path, robot):
+    """A crash after the corners but before the set's row: the next sample takes the
+    index and the set reads with its sidecar."""
+    from viscal.corners import CornerWriter, read_corners, set_corners
+    from viscal.dataset import read_set
+    from viscal.ui.boardsession import BoardSession
+
+    s = BoardSession(robot, robot.nominal, data=str(tmp_path / "b.csv"))
+    robot.command(robot.views[0])
+    robot.wait_settled()
+    s.log_sample()
+    with CornerWriter(tmp_path / "b.corners.csv", robot.camera, resume=True) as cw:
+        cw.append(1, [0, 1, 2, 3], np.ones((4, 2)), np.zeros((4, 3)))  # the orphan
+    assert s.log_sample()["index"] == 1
+    cs = read_set(s.data)
+    c = set_corners(cs)
+    assert len(cs) == 2 and sorted(set(c.sample.tolist())) == [0, 1]
+    assert not np.any(read_corners(tmp_path / "b.corners.csv").uv == 1.0)

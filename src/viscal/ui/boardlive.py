@@ -7,7 +7,8 @@ written). Recording, under the session's robot lock: the image file first
 (``<set stem>.images/NNNN.png``, atomically), then the corners into the sidecar
 (:class:`viscal.corners.CornerWriter`, fsynced), then the set's row
 (:class:`viscal.setwriter.SetWriter`, fsynced) -- so a set row never lacks its corners
-or image, and both writers resume the files (a restarted server continues the set).
+or image, and both writers resume the files (a restarted server continues the set);
+corners left by a row that was never written are dropped before the next sample.
 Units: m, rad, px.
 """
 
@@ -23,6 +24,22 @@ from viscal.errors import RobotError
 from viscal.ui.common import ConflictError, _num, _vec
 
 MOVED = 1e-4  # rad: a joint change beyond this between frames means the robot moves
+
+
+def _trim_sidecar(path: Path, n: int) -> None:
+    """Drop the sidecar's rows of samples ``>= n`` (atomically): corners written for a set
+    row whose own write then failed (a crash between the two), so the next sample can
+    take that index."""
+    from viscal.corners import read_corners, write_corners
+
+    if not path.exists():
+        return
+    c = read_corners(path)
+    if len(c) and c.sample.max() >= n:
+        keep = c.sample < n
+        rows = [(int(s), c.ids[keep & (c.sample == s)], c.uv[keep & (c.sample == s)],
+                 c.board[keep & (c.sample == s)]) for s in np.unique(c.sample[keep])]
+        write_corners(path, c.camera, rows)
 
 
 class NoBoard(ConflictError):
@@ -133,14 +150,16 @@ class BoardLive:
                     "board": self.board_name, "corners": default_name(path),
                     "images": self.images_dir.name}
             with SetWriter(path, self.previous.joint_names, meta, quality_names=QUALITY,
-                           resume=True, default_session=utc_session_label()) as w, \
-                    CornerWriter(folder / default_name(path), self.camera, resume=True) as cw:
+                           resume=True, default_session=utc_session_label()) as w:
                 index = len(w)
+                _trim_sidecar(folder / default_name(path), index)
+                cw = CornerWriter(folder / default_name(path), self.camera, resume=True)
                 self.images_dir.mkdir(exist_ok=True)
                 ok, png = cv2.imencode(".png", img)
                 atomic_write_bytes(self.images_dir / f"{index:04d}.png", png.tobytes())
                 y, qual, reason = _row(pose)
-                cw.append(index, pose.ids, pose.image_points, pose.object_points)
+                with cw:
+                    cw.append(index, pose.ids, pose.image_points, pose.object_points)
                 w.append(q, y, valid=True, reason="", stamp=stamp,
                          source=f"taken live; {source}; image {self.images_dir.name}/"
                                 f"{index:04d}.png", quality=qual)
