@@ -248,7 +248,7 @@ class BoardSession(BoardLive, BoardCalibration):
                 upd = project_board(self.camera, self.updated, q, bp)
             f = lambda v: "-" if v is None else f"{v:.2f}"  # noqa: E731
             text = (f"sample {index}: corner RMS previous {f(s['c_prev'])} px, new "
-                    f"{f(s['c_upd'])} px" + ("" if s["valid"] else f"  REMOVED: {s['reason']}"))
+                    f"{f(s['c_upd'])} px" + ("" if s["valid"] else f"  ({s['reason']})"))
             img = boarddraw.split_corners(self._stored_image(index),
                                           (self.camera.width, self.camera.height), uv, prev,
                                           upd, text, scale=0.75 * self.display_scale)
