@@ -46,7 +46,7 @@ ROTATION_WEIGHT = 0.1  # m per rad: how a rotation residual counts against a pos
 # OpenCV's solvers use every pair of views (their time grows with the square of the views:
 # ~0.2 s per method at 160 views); beyond this many views they see this many, evenly spread
 # over the set, and every view is used for the residuals that rank them
-MAX_SOLVE_VIEWS = 20
+MAX_SOLVE_VIEWS = 12
 
 
 @dataclass

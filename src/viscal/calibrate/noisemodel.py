@@ -108,7 +108,7 @@ def estimate(r: np.ndarray, cov: np.ndarray | None, n_params: int,
         z0 = np.log(np.maximum([float(np.mean(r[:, p] ** 2)) for p in parts], lows ** 2))
     zlow = np.log(lows ** 2)
     best = minimize(lambda z: nll(np.maximum(z, zlow)), z0, method="Nelder-Mead",
-                    options={"xatol": 1e-3, "fatol": 1e-6, "maxiter": 400})
+                    options={"xatol": 1e-2, "fatol": 1e-4, "maxiter": 200})
     s = np.sqrt(np.exp(np.maximum(best.x, zlow)))
     return Floor(np.repeat(s, 3))
 
