@@ -83,7 +83,7 @@ def test_eager_jacobians_change_neither_residuals_nor_counts(both_rig):
     truth = model.with_values(p)
     y = truth.predict(q, target=t).points + np.random.default_rng(4).normal(0, 0.002, (len(q), 3))
     sel = select(model, "daily")
-    from viscal.calibrate.engine import _sigmas
+    from viscal.calibrate.fitparts import prior_sigma_vector as _sigmas
     from viscal.calibrate.sessions import plan as session_plan
 
     plan = session_plan(model, sel, None, (), len(q))

@@ -33,7 +33,7 @@ class SimBoardRobot(RobotDriver):
 
     def __init__(self, robot: str = "panda-board", seed: int = 0, *, max_speed: float = 1.0,
                  encoder_noise: float = 1e-5, n_views: int = 40, **_ignored):
-        from viscal.demo_board import BOARD, SETUPS, panda_urdf
+        from viscal.sim.panda import BOARD, SETUPS, panda_urdf
         from viscal.robots.urdf import model_from_urdf
         from viscal.sim.board import BoardRenderer
         from viscal.sim.handeye import DEG, scenario

@@ -26,7 +26,7 @@ ID = re.compile(r"[0-9]{1,12}")
 
 def routes(db: str | None, page) -> list[Route]:
     """The routes; ``page``: the handler that serves ``/history`` (the server's pages)."""
-    from viscal.history.cli import _finite
+    from viscal.history.recorder import finite as _finite
 
     def store():
         from viscal.history.store import open_store
