@@ -39,7 +39,8 @@ def test_modes_select_the_papers_parameters(robot):
         ("arm.shoulder_pitch.a", "arm.shoulder_roll.a", -1.0),
         ("arm.elbow_pitch.a", "arm.elbow_roll.a", -1.0),
         ("arm.wrist_roll.d", "arm.elbow_roll.d", 1.0)}
-    assert len(select(robot, "complete")) == robot.n_params
+    # complete: every parameter but the time offset, which the engine adds (calibrate.timing)
+    assert len(select(robot, "complete")) == robot.n_params - 1
     custom = select(robot, "custom", free=["offsets", "camera", "fixture.*"], fixed=["neck.*"])
     assert "eye_mount.rx" in custom.free and "fixture.z" in custom.free
     assert not any(n.startswith("neck.") for n in custom.free)

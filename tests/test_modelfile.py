@@ -9,7 +9,7 @@ from viscal.robots import load_model, load_robot, save_model
 
 
 @settings(max_examples=25, deadline=None)
-@given(st.lists(st.floats(-0.3, 0.3, allow_subnormal=False), min_size=61, max_size=61))
+@given(st.lists(st.floats(-0.3, 0.3, allow_subnormal=False), min_size=62, max_size=62))
 def test_round_trip_is_exact(tmp_path_factory, deltas):
     m = load_robot("robonaut-a")
     m2 = m.with_values(m.values + np.array(deltas))

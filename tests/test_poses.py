@@ -132,7 +132,7 @@ def test_from_poses_writes_a_setup_model_with_mount_groups(tmp_path, setup):
     for i in m.infos:
         groups.setdefault(i.group, set()).add(i.element)
     assert groups == {"camera": {"camera_joint"}, "target": {"target_joint"},
-                      "geometry": {"fixture"}, "vision": {"vision"}}
+                      "geometry": {"fixture"}, "vision": {"vision"}, "time": {"time"}}
     assert m.meta["setup"] == setup and m.pose_only
     from viscal.calibrate.priors import default_sigmas
     s = dict(zip(m.names, default_sigmas(m)))

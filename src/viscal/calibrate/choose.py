@@ -33,8 +33,9 @@ import numpy as np
 from viscal.calibrate.selection import Selection
 from viscal.errors import CalibrationError
 
-LADDER = (("offsets+mounts", {"offsets", "camera", "target"}),
-          ("+vision", {"offsets", "camera", "target", "vision"}),
+# the time offset (group time) is a nuisance like the mounts: in every rung
+LADDER = (("offsets+mounts", {"offsets", "camera", "target", "time"}),
+          ("+vision", {"offsets", "camera", "target", "vision", "time"}),
           ("complete", None))
 
 

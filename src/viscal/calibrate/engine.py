@@ -69,7 +69,7 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
               covariances: np.ndarray | None = None,
               targets: np.ndarray | None = None,
               start: RobotModel | np.ndarray | None = None,
-              closed_form=None) -> CalibrationResult:
+              closed_form=None, velocities: np.ndarray | None = None) -> CalibrationResult:
     """Calibrate ``model`` (its values are the priors' means and the starting point) on
     configurations ``q`` (N, J) rad and measured target positions ``measured`` (N, 3) m --
     and, for a target whose full pose is measured (a model with an oriented fixture), its
@@ -95,28 +95,35 @@ def calibrate(model: RobotModel, q: np.ndarray, measured: np.ndarray, mode: str 
     ``closed_form``: the closed-form hand-eye answer of these samples
     (:func:`viscal.calibrate.closedform.estimate`) when the caller has it already (the
     gates compute it before judging the data); else it is computed here for pose
-    measurements. The result keeps it (``closed_form``) for the cross-check."""
+    measurements. The result keeps it (``closed_form``) for the cross-check.
+
+    ``velocities`` (N, J) rad/s: the joint velocities at each sample's stamp (samples in
+    motion); they make the camera-to-joints time offset ``time.offset`` observable
+    (:mod:`viscal.calibrate.timing`)."""
     with one_blas_thread():  # small matrices: one thread is faster and leaves a core free
         return _calibrate(model, q, measured, mode, selection, options, sample_ids,
                           rotations, sessions, per_session, covariances, targets,
-                          _start_vector(model, start), closed_form)
+                          _start_vector(model, start), closed_form, velocities)
 
 
 def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotations, sessions,
                per_session, covariances=None, targets=None, user_start=None,
-               closed_form=None) -> CalibrationResult:
-    from viscal.calibrate import choose, sessions as sess
+               closed_form=None, velocities=None) -> CalibrationResult:
+    from viscal.calibrate import choose, sessions as sess, timing
 
     t0 = time.perf_counter()
     opts = options or Options()
     q, measured, rot = _check_inputs(model, q, measured, rotations)
     target = _target_indices(model, targets, len(q))
     sel = selection or select(model, mode)
+    dq = None if velocities is None else np.asarray(velocities, dtype=float).reshape(q.shape)
+    sel = timing.with_offset(model, sel, mode, dq)
     primary = slice(None) if target is None else target == 0
     if rot is not None and np.any(primary):
         model, sel = _orient_target(model, sel, q[primary], rot[primary])
     plan = sess.plan(model, sel, sessions, per_session, len(q))
-    data = Data(q, measured, rot, opts.rotation_weight or 0.1, plan.index, target=target)
+    data = Data(q, measured, rot, opts.rotation_weight or 0.1, plan.index, target=target,
+                dq=dq if timing.moving(dq) else None)
     if covariances is not None:
         data.white, data.s0 = _whitening(covariances, len(q), data.width)
         data.cov = np.asarray(covariances, dtype=float)[:, :data.width, :data.width]
@@ -224,7 +231,7 @@ def fit(model: RobotModel, data: Data, sel: Selection, opts: Options, plan, mode
     full parameter vector to start from (default: the prior); ``generic``: (names,
     Jacobians) at the prior's generic points of a layout that contains this one's;
     ``noise``: the measurement noise to assume first (default ``opts.noise_guess``)."""
-    from viscal.calibrate import crossval
+    from viscal.calibrate import crossval, timing
 
     prior = model.values.copy()
     sigma = _sigmas(model, opts)
@@ -234,6 +241,8 @@ def fit(model: RobotModel, data: Data, sel: Selection, opts: Options, plan, mode
     kept, dependent = identifiable(model, data, full, full.names, full.prior, priority,
                                    opts.seed, generic)
     held = {d.name: d.reason() for d in dependent}
+    if timing.NAME in held and data.dq is None:  # say why: no sample was taken in motion
+        held[timing.NAME] = timing.reason(data.dq)
     cur = full.restrict(kept)
     n_eq = data.width * len(data.q)
     if n_eq <= len(cur):
@@ -487,9 +496,12 @@ def calibrate_set(model: RobotModel, cs, mode: str = "full", selection: Selectio
     tl = getattr(cs, "targets", None)
     check_set_targets(model, cs, idx)  # a name the model lacks: the file, line and field
     measured = cs.measured[idx] if image is None else image[0][idx]
+    from viscal.calibrate.timing import set_velocities
+    dq = set_velocities(cs, model.joint_names)
     return calibrate(model, q, measured, mode, selection, options, sample_ids=idx,
                      rotations=None if rot is None else rot[idx],
                      sessions=None if labels is None else np.asarray(labels)[idx],
                      per_session=per_session, covariances=cov,
                      targets=None if tl is None else np.asarray(tl, dtype=object)[idx],
-                     start=start, closed_form=closed_form)
+                     start=start, closed_form=closed_form,
+                     velocities=None if dq is None else dq[idx])

@@ -23,6 +23,7 @@ kind                          angles         lengths     what it covers
 ``vision``                    0.02 (2 %, dimensionless: the camera's measurement strain --
                                                          focal lengths, principal point, board
                                                          scale a fraction of a percent off)
+``time``                      50 ms          (the camera-to-joints time offset, group ``time``)
 ``vision`` (stereo rig)       per error,     a factory stereo calibration's uncertainty
                               ``StereoRig.   with margin: scales 0.5 %, principal point
                               prior_sigmas`` 2 px, disparity offset 0.5 px, right-camera
@@ -44,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from viscal.errors import CalibrationError
-from viscal.kinematics.elements import ANGLE, COMPLIANCE, LENGTH, RATIO, URDFJoint
+from viscal.kinematics.elements import ANGLE, COMPLIANCE, LENGTH, RATIO, TIME, URDFJoint
 from viscal.kinematics.model import RobotModel
 
 DEG = math.pi / 180.0
@@ -55,6 +56,7 @@ DEFAULTS: dict[str, dict[str, float]] = {
     "mount": {ANGLE: 10.0 * DEG, LENGTH: 0.10},
     "compliance": {COMPLIANCE: 0.02},
     "vision": {RATIO: 0.02, ANGLE: 0.005},
+    "time": {TIME: 0.05},  # camera-to-joints offset: 50 ms (pipelines differ by 10-100 ms)
 }
 
 
@@ -65,7 +67,7 @@ def prior_kind(model: RobotModel, name: str) -> str:
         return "offset"
     if info.group in ("camera", "target"):
         return "mount"
-    if info.group in ("compliance", "vision"):
+    if info.group in ("compliance", "vision", "time"):
         return info.group
     if info.chain is not None:
         el = next(e for e in model.chains[info.chain].elements if e.name == info.element)

@@ -58,6 +58,7 @@ class Data:
     cov: np.ndarray | None = None
     weights: str = "covariance"
     floor: object | None = None
+    dq: np.ndarray | None = None  # (N, J) rad/s joint velocities (samples in motion), or None
 
     def __post_init__(self):
         if self.session is None:
@@ -72,7 +73,8 @@ class Data:
                     self.w_rot, self.session[idx],
                     None if self.white is None else self.white[idx], self.s0,
                     None if self.target is None else self.target[idx],
-                    None if self.cov is None else self.cov[idx], self.weights, self.floor)
+                    None if self.cov is None else self.cov[idx], self.weights, self.floor,
+                    None if self.dq is None else self.dq[idx])
 
     def targets(self, idx: np.ndarray) -> np.ndarray | None:
         """The target indices of samples ``idx`` (None: every sample the primary's)."""
@@ -258,7 +260,7 @@ def sample_residuals(model: RobotModel, p: np.ndarray, d: Data, idx: np.ndarray,
     pose = d.rot is not None
     w = 1.0 if d.white is not None else d.w_rot
     pred = model.predict(d.q[idx], p, jacobian=jacobian, wrt=moving, orientation=pose,
-                         target=d.targets(idx))
+                         target=d.targets(idx), dq=None if d.dq is None else d.dq[idx])
     r = pred.points - d.measured[idx]
     if pose:
         r = np.concatenate([r, w * rotvec(pred.rotations @ np.swapaxes(d.rot[idx], 1, 2))],
@@ -285,7 +287,8 @@ def all_residuals(model: RobotModel, layout: Layout, x: np.ndarray, data: Data):
         if not len(idx):
             continue
         pred = model.predict(data.q[idx], layout.params(x, s), orientation=rot is not None,
-                             target=data.targets(idx))
+                             target=data.targets(idx),
+                             dq=None if data.dq is None else data.dq[idx])
         pos[idx] = pred.points - data.measured[idx]
         if rot is not None:
             rot[idx] = rotvec(pred.rotations @ np.swapaxes(data.rot[idx], 1, 2))

@@ -32,7 +32,7 @@ from viscal.kinematics.elements import Tie, URDFJoint
 from viscal.kinematics.model import RobotModel
 
 MODES = ("daily", "full", "complete", "custom")
-GROUPS = ("offsets", "geometry", "base", "camera", "target", "compliance", "vision")
+GROUPS = ("offsets", "geometry", "base", "camera", "target", "compliance", "vision", "time")
 # When parameters are confounded, the one earlier in this order is kept (estimated): the
 # target's and the camera's mounting are unknown nuisances with a large prior uncertainty,
 # joint offsets are small encoder errors, so a joint offset that acts exactly like a
@@ -41,16 +41,19 @@ GROUPS = ("offsets", "geometry", "base", "camera", "target", "compliance", "visi
 # the measurements is also every length scaled, and a camera a fraction of a percent off in
 # focal length is likelier than every link made too long by the same fraction.
 PRIORITY = {"target": 0, "camera": 1, "offsets": 2, "vision": 2.5, "geometry": 3,
-            "compliance": 3.5, "base": 4}
+            "compliance": 3.5, "base": 4, "time": 4.5}
 
 
 @dataclass
 class Selection:
-    """Free (leader) parameter names and ties for one model."""
+    """Free (leader) parameter names and ties for one model; ``fixed``: the names the
+    user held (``--fixed``), which the engine does not add back (the time offset,
+    :mod:`viscal.calibrate.timing`)."""
 
     model: RobotModel
     free: list[str]
     ties: list[Tie] = field(default_factory=list)
+    fixed: tuple[str, ...] = ()
 
     def __post_init__(self):
         idx = self.model.index
@@ -201,6 +204,8 @@ def select(model: RobotModel, mode: str, free: list[str] | None = None,
         for i, v in zip(model.infos, model.values):
             if i.group == "offsets":
                 names.append(i.name)
+            elif i.group == "time":
+                continue  # added by the engine for samples in motion (calibrate.timing)
             elif i.element in urdf or (urdf and i.chain is None):
                 # URDF chains: every origin correction and the target offset (the DH rule of
                 # designed zeros and right angles has no meaning for origin corrections)
@@ -211,13 +216,16 @@ def select(model: RobotModel, mode: str, free: list[str] | None = None,
                 names.append(i.name)
         tie_list = list(model.ties)
     elif mode == "complete":
-        names = list(model.names)
+        # every parameter but the time offset, which the engine adds (with a reason when
+        # the samples cannot see it: viscal.calibrate.timing)
+        names = [i.name for i in model.infos if i.group != "time"]
         tie_list = []
     else:
         if not free:
             raise CalibrationError("custom mode needs the parameters to free (--free GROUP,PATTERN,...)")
         names = expand_patterns(model, free, freeing=True)
         tie_list = check_ties([parse_tie(t, model) for t in (ties or [])])
+    drop: set[str] = set()
     if fixed:
         drop = set(expand_patterns(model, fixed))
         names = [n for n in names if n not in drop]
@@ -227,7 +235,7 @@ def select(model: RobotModel, mode: str, free: list[str] | None = None,
     leaders = [n for n in names if n not in followers]
     if not leaders:
         raise CalibrationError(f"mode {mode!r} leaves no parameter of model {model.name!r} free")
-    return Selection(model, leaders, tie_list)
+    return Selection(model, leaders, tie_list, fixed=tuple(n for n in model.names if n in drop))
 
 
 def read_selection_file(path: str) -> dict[str, list[str]]:

@@ -30,10 +30,13 @@ ANGLE, LENGTH = "angle", "length"
 COMPLIANCE = "compliance"
 # dimensionless (a strain of the measured points, see Strain)
 RATIO = "ratio"
-SI_UNIT = {ANGLE: "rad", LENGTH: "m", COMPLIANCE: "rad/(N m)", RATIO: "1"}
+# the camera-to-joints time offset (s, see viscal.kinematics.timing)
+TIME = "time"
+SI_UNIT = {ANGLE: "rad", LENGTH: "m", COMPLIANCE: "rad/(N m)", RATIO: "1", TIME: "s"}
 # paper-style displays: (factor from SI, unit)
 DISPLAY = {ANGLE: (180.0 / np.pi, "deg"), LENGTH: (100.0, "cm"),
-           COMPLIANCE: (180.0 / np.pi, "deg/(N m)"), RATIO: (100.0, "%")}
+           COMPLIANCE: (180.0 / np.pi, "deg/(N m)"), RATIO: (100.0, "%"),
+           TIME: (1000.0, "ms")}
 
 
 @dataclass

@@ -22,6 +22,10 @@ Joint compliance (URDF joints with a ``compliance`` value and a model with ``gra
 see :mod:`viscal.kinematics.gravity`): parameter ``<joint>.compliance`` (group
 ``compliance``, rad per N m) and the chains see ``q + compliance * tau(q)`` instead of
 ``q``, ``tau`` the gravity torque at the nominal geometry (cached per configuration set).
+
+The camera-to-joints time offset (parameter ``time.offset``, group ``time``, s; see
+:mod:`viscal.kinematics.timing`): a prediction given joint velocities ``dq`` (N, J)
+rad/s sees ``q + dq * offset``; without them the offset has no effect.
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ from viscal.kinematics.elements import (COMPLIANCE, ChainSpec, DHJoint, Fixture,
                                        left_jacobians, pose_matrices)
 from viscal.kinematics.gravity import Gravity
 from viscal.kinematics.plans import JacobianPlan, Memo, jacobian_plan
+from viscal.kinematics.timing import TimeOffset
 
 
 @dataclass
@@ -103,6 +108,7 @@ class RobotModel:
     strain: Strain | None = None  # the camera's measurement strain (group vision), if modelled
     more_targets: list[Target] = field(default_factory=list)  # further arms, each with a target
     rig: StereoRig | None = None  # the stereo head's rig errors in the loop (group vision)
+    time: TimeOffset = field(default_factory=TimeOffset)  # camera-to-joints offset (group time)
 
     def __post_init__(self):
         self._compile()
@@ -188,6 +194,12 @@ class RobotModel:
                    const=const)
                 for kind, axis, fname, _, const in fx.op_specs()])
         self._target_ops = self._all_target_ops[0]
+        # every model has the camera-to-joints time offset, after the targets (the camera's
+        # strain or rig, when modelled, stays last)
+        self._time_index = len(names)
+        names.append(f"{self.time.name}.offset")
+        values.append(float(self.time.offset))
+        infos.append(ParamInfo(names[-1], "time", "time", None, self.time.name, "offset"))
         self._strain_index = None
         if self.strain is not None:
             self._strain_index = len(names)
@@ -349,6 +361,8 @@ class RobotModel:
             new.name = name
         elements = {(c, e.name): e for c, spec in new.chains.items() for e in spec.elements}
         holders = {f.name: f for f in new.fixtures}
+        new.time = dataclasses.replace(self.time)
+        holders[new.time.name] = new.time
         if new.strain is not None:
             holders[new.strain.name] = new.strain
         if self.rig is not None:
@@ -446,7 +460,8 @@ class RobotModel:
 
     def predict(self, q: np.ndarray, params: np.ndarray | None = None,
                 jacobian: bool = False, wrt: np.ndarray | None = None,
-                orientation: bool = False, target: np.ndarray | int | None = None) -> Prediction:
+                orientation: bool = False, target: np.ndarray | int | None = None,
+                dq: np.ndarray | None = None) -> Prediction:
         """Fixture centres in the eye frame for configurations ``q`` (N, J) rad, and with
         ``jacobian`` their derivatives with respect to every parameter and joint -- or,
         when ``wrt`` lists parameter indices, with respect to those only (in that order;
@@ -462,24 +477,32 @@ class RobotModel:
         on the parameters) and ``d_joints`` is with respect to the deflected angles.
 
         ``target`` (N,) (or one int): each sample's target index into :attr:`fixtures`
-        (default 0, the primary)."""
+        (default 0, the primary).
+
+        ``dq`` (N, J) rad/s: the joint velocities at the samples' stamps; the chains then
+        see ``q + dq * time.offset`` and the ``time.offset`` column is the joint Jacobian
+        times ``dq`` (:mod:`viscal.kinematics.timing`). Without ``dq`` that column is 0."""
         p = self.values if params is None else np.asarray(params, dtype=float)
         q = self.check_joints(q)
         t = self._targets_of(target, len(q))
         wrt = None if wrt is None else np.asarray(wrt, dtype=int)
-        hit = self._memo.recall(q, p, t, jacobian, wrt, orientation)
+        if dq is not None:
+            dq = np.asarray(dq, dtype=float).reshape(q.shape)
+        q_in = q if dq is None else np.hstack([q, dq])  # the memo's key: velocities count
+        hit = self._memo.recall(q_in, p, t, jacobian, wrt, orientation)
         if hit is not None:
             return hit
-        q_in = q
+        if dq is not None:
+            q = q + dq * p[self._time_index]
         q, tau = self._deflected(q, p)
         if len(self._all_target_ops) == 1 or (t == t[:1]).all():
             groups = [(slice(None), int(t[0]) if len(t) else 0)]
         else:
             groups = [(np.flatnonzero(t == k), int(k)) for k in np.unique(t)]
-        pred = self._predict(q, tau, p, groups, jacobian, wrt, orientation)
+        pred = self._predict(q, tau, p, groups, jacobian, wrt, orientation, dq)
         return self._memo.remember(q_in, p, t, jacobian, wrt, orientation, pred)
 
-    def _predict(self, q, tau, p, groups, jacobian, wrt, orientation) -> Prediction:
+    def _predict(self, q, tau, p, groups, jacobian, wrt, orientation, dq=None) -> Prediction:
         """:meth:`predict` at the deflected angles ``q`` (torques ``tau``) for ``groups``,
         (rows, target index) pairs that partition the samples by target: each arm
         chain runs on its own rows, the shared head chain and the rig once on all."""
@@ -511,7 +534,11 @@ class RobotModel:
         y, p_base, rot_t = self._eye_point(arm_pos, head)
         jp = np.zeros((n, 3, ncol))
         jr = np.zeros((n, 3, ncol)) if orientation else None
-        jq = np.zeros((n, 3, len(self.joint_names))) if wrt is None else None
+        c_time = spec.col_of.get(self._time_index)
+        joints = wrt is None or c_time is not None
+        jq = np.zeros((n, 3, len(self.joint_names))) if joints else None
+        # the rotation's joint Jacobian, for the time column of an oriented target
+        jw = np.zeros((n, 3, len(self.joint_names))) if joints and orientation else None
         parts = [(rows, fr, pl, 1.0) for (rows, _), fr, pl in zip(groups, arms, arm_plans)]
         parts.append((slice(None), head, head_plan, -1.0))
         for rows, frames, pl, sign in parts:
@@ -531,22 +558,28 @@ class RobotModel:
             if jq is not None:
                 for k, joint, scale in pl.joints:
                     jq[rows, :, joint] += scale * j_ops[:, :, k]
+                    if jw is not None:
+                        jw[rows, :, joint] += scale * w_ops[:, :, k]
             for k, joint, c, scale in pl.compliance:
                 lever = scale * (tau if whole else tau[rows])[:, joint, None]
                 jp[rows, :, c] += lever * j_ops[:, :, k]
                 if orientation:
                     jr[rows, :, c] += lever * w_ops[:, :, k]
         if jq is not None and self._poses:
-            self._pose_joint_columns(jq, q, p_base, rot_t, groups)
+            self._pose_joint_columns(jq, q, p_base, rot_t, groups, jw)
         col_of = spec.col_of
         if self._strain_index is not None:
             y, jp, jq = self._strained(p, y, jp, jq, col_of)
         if self._rig_index is not None:
             y, jp, jq = self._rigged(p, y, jp, jq, col_of)
+        if c_time is not None and dq is not None:  # d y / d offset = (d y / d q) dq
+            jp[:, :, c_time] = np.einsum("nij,nj->ni", jq, dq)
+            if jw is not None:
+                jr[:, :, c_time] = np.einsum("nij,nj->ni", jw, dq)
         return Prediction(points=y, d_params=jp, d_joints=jq,
                           rotations=rot_t @ arm_rot if orientation else None, d_rot_params=jr)
 
-    def _pose_joint_columns(self, jq, q, p_base, rot_t, groups) -> None:
+    def _pose_joint_columns(self, jq, q, p_base, rot_t, groups, jw=None) -> None:
         """The point's derivatives (eye frame) with respect to the flange-pose columns of
         each chain that starts at one: ``e_k`` for the position (base frame), ``omega_k x
         (p - t)`` for rotation-vector component k, ``omega_k`` the k-th column of the
@@ -564,6 +597,8 @@ class RobotModel:
             d_rot = np.cross(np.swapaxes(omega, 1, 2), lever[:, None, :])  # (n, 3 k, 3 xyz)
             jq[rows, :, cols[0]:cols[0] + 3] += sign * r_t
             jq[rows, :, cols[3]:cols[3] + 3] += sign * (r_t @ np.swapaxes(d_rot, 1, 2))
+            if jw is not None:  # the eye-frame rotation vector per unit flange rotation
+                jw[rows, :, cols[3]:cols[3] + 3] += sign * (r_t @ omega)
 
     def _jacobian_plan(self, wrt) -> JacobianPlan:
         """What a Jacobian with respect to ``wrt`` needs from each chain
@@ -572,7 +607,8 @@ class RobotModel:
         hit = self._plans.get(key)
         if hit is None:
             hit = jacobian_plan([*self._all_target_ops, self._ops[self.head]],
-                                self._compliance, self.n_params, wrt)
+                                self._compliance, self.n_params, wrt,
+                                joints=wrt is not None and self._time_index in wrt)
             kept = list(self._plans.items())[-3:]  # a new dict: a reader never sees one change
             self._plans = {**dict(kept), key: hit}
         return hit

@@ -48,17 +48,18 @@ class JacobianPlan:
 
 
 def jacobian_plan(chains: list[list[Op]], compliance: list[tuple[int, int]], n_params: int,
-                  wrt: np.ndarray | None) -> JacobianPlan:
+                  wrt: np.ndarray | None, joints: bool = False) -> JacobianPlan:
     """The plan of a Jacobian with respect to parameters ``wrt`` (indices; None: all
     ``n_params`` and every joint) of the operation lists ``chains``; ``compliance`` lists
-    the (parameter index, joint index) of each joint compliance."""
+    the (parameter index, joint index) of each joint compliance; ``joints``: the joint
+    columns too (the time offset's column is the joint Jacobian times the velocities)."""
     cols = np.arange(n_params) if wrt is None else np.asarray(wrt, dtype=int)
     col_of = {int(c): k for k, c in enumerate(cols)}
     comp_of = {j: col_of[k] for k, j in compliance if k in col_of}  # joint -> column
     plans = []
     for all_ops in chains:
         keep = [k for k, op in enumerate(all_ops) if op.param in col_of
-                or op.joint in comp_of or (wrt is None and op.joint is not None)]
+                or op.joint in comp_of or ((wrt is None or joints) and op.joint is not None)]
         ops = [all_ops[k] for k in keep]
         to_col = np.zeros((len(ops), len(cols)))
         for k, op in enumerate(ops):

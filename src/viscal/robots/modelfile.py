@@ -21,6 +21,7 @@ from viscal.kinematics.elements import (ChainSpec, DHJoint, Fixture, FixedTransf
                                         StereoRig, Strain, Tie, URDFJoint)
 from viscal.kinematics.gravity import STANDARD_GRAVITY, Body, Gravity
 from viscal.kinematics.model import RobotModel, Target
+from viscal.kinematics.timing import TimeOffset
 
 SCHEMA = 1
 
@@ -99,6 +100,8 @@ def model_to_dict(model: RobotModel, folder: str | Path | None = None) -> dict[s
         out["camera"] = model.camera
     if model.strain is not None:
         out["vision"] = {k: float(getattr(model.strain, k)) for k in Strain.FIELDS}
+    if model.time.offset != 0.0:  # a calibrated camera-to-joints offset (s)
+        out["time"] = {"offset": float(model.time.offset)}
     if model.rig is not None:
         out["rig"] = {k: float(getattr(model.rig, k))
                       for k in ("fx", "fy", "cx", "cy", "baseline", *StereoRig.FIELDS)}
@@ -235,7 +238,7 @@ _CORRECTIONS = ("dx", "dy", "dz", "drx", "dry", "drz")
 
 _TOP = {"viscal-model", "name", "description", "units", "arm", "head", "fixture", "more_targets",
         "base_transforms", "camera_transforms", "chains", "ties", "camera", "meta",
-        "priors", "gravity", "vision", "rig"}
+        "priors", "gravity", "vision", "rig", "time"}
 _DH = {"dh", "convention", "theta", "d", "a", "alpha", "beta", "joint", "type", "limits"}
 _FIXED = {"fixed", "x", "y", "z", "rx", "ry", "rz"}
 _URDF = {"urdf", "type", "xyz", "rpy", "axis", "joint", "limits", "offset", "group",
@@ -497,13 +500,15 @@ def _model_of(doc: _Located) -> RobotModel:
     gravity = _gravity(doc) if "gravity" in doc.data else None
     strain = _strain(doc) if "vision" in doc.data else None
     rig = _rig(doc) if "rig" in doc.data else None
+    time_offset = _time(doc) if "time" in doc.data else TimeOffset()
     try:
         model = RobotModel(name=name, chains=chains, fixture=fixture,
                            arm=arm, head=head,
                            description=doc.get((), "description", str, ""), ties=ties,
                            base_names=base_names, camera_names=camera_names,
                            camera=camera, meta=doc.get((), "meta", dict, {}), priors=priors,
-                           gravity=gravity, strain=strain, more_targets=more, rig=rig)
+                           gravity=gravity, strain=strain, more_targets=more, rig=rig,
+                           time=time_offset)
     except ModelError as exc:
         raise ModelError(exc.detail, path=path) from None
     from viscal.calibrate.priors import apply_overrides, default_sigmas
@@ -540,6 +545,18 @@ def _strain(doc: _Located) -> Strain:
             raise doc.error(w + (k,), f"strain {v} is not a small dimensionless correction "
                                       "(|s| < 0.2)")
     return Strain(**vals)
+
+
+def _time(doc: _Located) -> TimeOffset:
+    """The ``time`` section: the camera-to-joints time offset (s, |offset| < 1 s)."""
+    w = ("time",)
+    doc.get((), "time", dict)
+    doc.only(w, {"offset"})
+    v = doc.get(w, "offset", float)
+    if not abs(v) < 1.0:
+        raise doc.error(w + ("offset",), f"time offset {v} s is not a small correction "
+                                         "(|offset| < 1 s)")
+    return TimeOffset(offset=v)
 
 
 def _rig(doc: _Located) -> StereoRig:

@@ -21,6 +21,10 @@ real Robonaut Unit A (or B, or any model file).
   and 0.1 px of white disparity noise.
 * It can be put under external control (a scripted "teleoperation" trajectory) for
   passive collection, and can be told to stop answering after some frames (tests).
+* Its camera's clock is not its encoders': a frame exposed at time ``t`` (the scene is
+  rendered there, while the arm moves) is stamped ``t - time_offset + jitter`` (s;
+  ``jitter`` Gaussian with standard deviation ``stamp_jitter``), so the calibration's
+  ``time.offset`` has a ground truth: ``time_offset`` (:mod:`viscal.kinematics.timing`).
 
 Everything is seeded and reproducible.
 """
@@ -158,10 +162,13 @@ class SimRobot(RobotDriver):
                  noise: StereoNoise | None = None, stereo: bool = False,
                  surroundings: bool = True, time_scale: float = 0.0,
                  fail_after_frames: int | None = None, ideal_head: bool = False,
-                 rig_error: RigError | None = None, head: str | HeadPreset = "factory"):
+                 rig_error: RigError | None = None, head: str | HeadPreset = "factory",
+                 time_offset: float = 0.0, stamp_jitter: float = 0.0):
         """``head``: the stereo head preset (``factory``, ``era``, ``ideal``;
         ``ideal_head=True`` is ``head="ideal"``); ``camera`` (nominal left camera),
-        ``baseline`` (m), ``noise`` (matcher) and ``rig_error`` override its parts."""
+        ``baseline`` (m), ``noise`` (matcher) and ``rig_error`` override its parts.
+        ``time_offset`` (s): a frame's exposure time minus its stamp; ``stamp_jitter`` (s):
+        the standard deviation of the stamps' jitter."""
         self.nominal = load_robot(robot) if isinstance(robot, str) else robot
         self.seed = seed
         self.as_built = as_built(self.nominal, seed)
@@ -207,6 +214,9 @@ class SimRobot(RobotDriver):
         self._motion = Motion(q_home, q_home, 0.0, 0.0)
         self._teleop: list[Motion] | None = None
         self.target = 0  # which arm's fixture a frame's truth is (several arms)
+        self.time_offset = float(time_offset)
+        self.stamp_jitter = float(stamp_jitter)
+        self._jitter_rng = np.random.default_rng([seed, day, 0x71E])
 
     @property
     def depth_noise(self) -> DepthNoiseModel:
@@ -320,8 +330,11 @@ class SimRobot(RobotDriver):
             depth, truth = render_depth(scene, self.camera, self._rng, self.noise,
                                         head=self.head)
             frame = Frame(self._t, depth, source=f"sim frame {self.frames}")
+        frame.stamp = self._t - self.time_offset + (
+            self._jitter_rng.normal(0.0, self.stamp_jitter) if self.stamp_jitter > 0 else 0.0)
         frame.truth = {"fixture_center": scene.fixture_center.copy(),
-                       "fixture_pixels": truth.fixture_pixels}
+                       "fixture_pixels": truth.fixture_pixels, "exposure": self._t,
+                       "joints": self.actual()}
         self.render_time += time.perf_counter() - t0
         return frame
 
