@@ -123,7 +123,7 @@ def _calibrate(model, q, measured, mode, selection, options, sample_ids, rotatio
         model, sel = _orient_target(model, sel, q[primary], rot[primary])
     plan = sess.plan(model, sel, sessions, per_session, len(q))
     data = Data(q, measured, rot, opts.rotation_weight or 0.1, plan.index, target=target,
-                dq=dq if timing.moving(dq) else None)
+                dq=dq)
     if covariances is not None:
         data.white, data.s0 = _whitening(covariances, len(q), data.width)
         data.cov = np.asarray(covariances, dtype=float)[:, :data.width, :data.width]
@@ -241,7 +241,7 @@ def fit(model: RobotModel, data: Data, sel: Selection, opts: Options, plan, mode
     kept, dependent = identifiable(model, data, full, full.names, full.prior, priority,
                                    opts.seed, generic)
     held = {d.name: d.reason() for d in dependent}
-    if timing.NAME in held and data.dq is None:  # say why: no sample was taken in motion
+    if timing.NAME in held and not timing.moving(data.dq):  # say why: none taken in motion
         held[timing.NAME] = timing.reason(data.dq)
     cur = full.restrict(kept)
     n_eq = data.width * len(data.q)

@@ -42,12 +42,19 @@ def _live_options(args) -> dict:
 def _head_options(args) -> dict:
     """``--head`` (sim: robots only): the simulated stereo head preset."""
     head = getattr(args, "head", None)
+    out = {}
+    for key in ("sim_time_offset", "sim_stamp_jitter"):  # observe: the camera's clock
+        if getattr(args, key, None) is not None:
+            if not str(args.robot).startswith("sim:"):
+                raise RobotError(f"--{key.replace('_', '-')} is the simulator's; "
+                                 f"{args.robot!r} is not a sim: robot")
+            out[key[4:]] = float(getattr(args, key))
     if head is None:
-        return {}
+        return out
     if not str(args.robot).startswith("sim:"):
         raise RobotError(f"--head chooses the simulator's stereo head; {args.robot!r} is not a "
                          "sim: robot")
-    return {"head": head}
+    return {**out, "head": head}
 
 
 def _seed_model(args, driver):
@@ -171,6 +178,8 @@ def _observe(args, driver, np, observe) -> int:
             sys.stderr.write(text + "\n")
             sys.stderr.flush()
     try:
+        if args.in_motion:
+            return _observe_moving(args, driver, model, terminal)
         st = observe(driver, model, args.output, _finder(driver, model, args), args.duration,
                      resume=args.resume, meta={"backend": args.robot}, on_poll=show,
                      session=args.session, target=args.target)
@@ -181,6 +190,20 @@ def _observe(args, driver, np, observe) -> int:
     if terminal and not args.quiet:
         sys.stderr.write("\n")  # end the status line
     print(f"{st.done} samples ({st.valid} valid) in {args.output}, session {st.session}")
+    return 0
+
+
+def _observe_moving(args, driver, model, terminal) -> int:
+    """``observe --in-motion``: frames taken while the robot moves, paired by stamp."""
+    from viscal.capture.motion import observe_moving
+
+    st = observe_moving(driver, model, args.output, _finder(driver, model, args),
+                        args.duration, period=args.period, max_speed=args.max_speed,
+                        max_gap=args.max_gap, resume=args.resume,
+                        meta={"backend": args.robot}, session=args.session, target=args.target)
+    refused = ", ".join(f"{k} {v}" for k, v in sorted(st.refused.items())) or "none"
+    print(f"{st.done} samples ({st.valid} valid) in {args.output}, session {st.session}; "
+          f"{st.frames} frames, refused: {refused}; skipped as near: {st.skipped_near}")
     return 0
 
 
@@ -356,6 +379,21 @@ def register(sub) -> None:
     _session_arg(o)
     o.add_argument("--quiet", action="store_true")
     o.add_argument("--sim-fail-after", type=int, help=argparse.SUPPRESS)
+    o.add_argument("--in-motion", action="store_true",
+                   help="take samples while the robot moves: each frame paired with the joint "
+                        "states interpolated at its stamp, with the joint velocities (dq_*)")
+    o.add_argument("--period", type=float, default=0.25,
+                   help="--in-motion: seconds between frames (default 0.25)")
+    o.add_argument("--max-speed", type=float,
+                   help="--in-motion: refuse frames whose fixture moves faster than this in "
+                        "the camera frame, m/s (motion blur)")
+    o.add_argument("--max-gap", type=float, default=0.1,
+                   help="--in-motion: refuse frames in a gap of the joint stream longer than "
+                        "this, s (default 0.1)")
+    o.add_argument("--sim-time-offset", type=float,
+                   help="simulator: frames are exposed this many seconds after their stamp")
+    o.add_argument("--sim-stamp-jitter", type=float,
+                   help="simulator: standard deviation of the frame stamps' jitter, s")
     _record_arg(o)
     o.set_defaults(func=run_observe)
 
