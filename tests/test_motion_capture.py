@@ -2,7 +2,6 @@
 on the simulator (frames stamped with an offset)."""
 
 import numpy as np
-import pytest
 from hypothesis import given, settings, strategies as st
 
 from viscal.capture.pairing import pair

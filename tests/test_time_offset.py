@@ -1,13 +1,12 @@
 """The camera-to-joints time offset: its prediction and Jacobian, its estimation from
 samples in motion, and its being held and named on still data."""
 
-import math
 
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from viscal.calibrate.engine import calibrate, calibrate_set
+from viscal.calibrate.engine import calibrate
 from viscal.calibrate.selection import select
 from viscal.calibrate.timing import set_velocities
 from viscal.dataset import CalibrationSet

@@ -207,6 +207,21 @@ def _observe_moving(args, driver, model, terminal) -> int:
     return 0
 
 
+def _motion_args(p) -> None:
+    """``--in-motion`` and its options (observe, ingest)."""
+    p.add_argument("--in-motion", action="store_true",
+                   help="take samples while the robot moves: each frame paired with the joint "
+                        "states interpolated at its stamp, with the joint velocities (dq_*)")
+    p.add_argument("--period", type=float, default=0.25,
+                   help="--in-motion: seconds between frames (default 0.25)")
+    p.add_argument("--max-speed", type=float,
+                   help="--in-motion: refuse frames whose fixture moves faster than this in "
+                        "the camera frame, m/s (motion blur)")
+    p.add_argument("--max-gap", type=float, default=0.1,
+                   help="--in-motion: refuse frames in a gap of the joint stream longer than "
+                        "this, s (default 0.1)")
+
+
 def run_remeasure(args) -> int:
     from viscal.capture.active import remeasure
 
@@ -291,7 +306,15 @@ def run_ingest(args) -> int:
                      camera=load_camera(args.camera) if args.camera else None,
                      baseline=args.baseline, still_speed=args.still_speed, settle=args.settle,
                      seed_error=args.seed_error, resume=args.resume, session=args.session,
-                     rename=_rename(args.ros2_config), noise=_depth_noise(args.ros2_config))
+                     rename=_rename(args.ros2_config), noise=_depth_noise(args.ros2_config),
+                     in_motion=args.in_motion, period=args.period, max_speed=args.max_speed,
+                     max_gap=args.max_gap)
+    if args.in_motion:
+        refused = ", ".join(f"{k} {v}" for k, v in sorted(rep.refused.items())) or "none"
+        print(f"{rep.joint_messages} joint messages -> {rep.samples} samples ({rep.valid} "
+              f"valid) in motion in {args.output}, session {rep.session}; refused frames: "
+              f"{refused}")
+        return 0
     print(f"{rep.joint_messages} joint messages, {rep.still_periods} still periods -> "
           f"{rep.samples} samples ({rep.valid} valid) in {args.output}, session {rep.session}")
     for s in rep.skipped:
@@ -379,17 +402,7 @@ def register(sub) -> None:
     _session_arg(o)
     o.add_argument("--quiet", action="store_true")
     o.add_argument("--sim-fail-after", type=int, help=argparse.SUPPRESS)
-    o.add_argument("--in-motion", action="store_true",
-                   help="take samples while the robot moves: each frame paired with the joint "
-                        "states interpolated at its stamp, with the joint velocities (dq_*)")
-    o.add_argument("--period", type=float, default=0.25,
-                   help="--in-motion: seconds between frames (default 0.25)")
-    o.add_argument("--max-speed", type=float,
-                   help="--in-motion: refuse frames whose fixture moves faster than this in "
-                        "the camera frame, m/s (motion blur)")
-    o.add_argument("--max-gap", type=float, default=0.1,
-                   help="--in-motion: refuse frames in a gap of the joint stream longer than "
-                        "this, s (default 0.1)")
+    _motion_args(o)
     o.add_argument("--sim-time-offset", type=float,
                    help="simulator: frames are exposed this many seconds after their stamp")
     o.add_argument("--sim-stamp-jitter", type=float,
@@ -454,6 +467,7 @@ def register(sub) -> None:
                    help="map the robot's joint names to the model's with this ROBOT.yaml's "
                         "joints (e.g. for a bag written by collect --record-bag)")
     b.add_argument("--resume", action="store_true")
+    _motion_args(b)
     _session_arg(b)
     b.add_argument("-o", "--output", required=True, help="calibration set (CSV)")
     from viscal.capture.boardcli import add_board_ingest_args, register_ingest_images

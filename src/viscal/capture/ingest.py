@@ -15,6 +15,9 @@ stamped after the settling time (and before the period ends) is measured with th
 BallFinder, seeded by the model's prediction at the period's median joint angles, and
 logged as one sample (invalid ones with the reason). Time stamps are the messages' header
 stamps (the bag's receive time where a header stamp is zero).
+
+In motion (``in_motion``, :mod:`viscal.capture.ingest_motion`): every frame instead, each
+paired with the joint states interpolated at its header stamp, with the joint velocities.
 """
 
 from __future__ import annotations
@@ -112,6 +115,7 @@ class IngestReport:
     valid: int
     skipped: list[str]
     session: str | None = None  # the label written with this run's samples
+    refused: dict | None = None  # in motion: frames refused, by reason
 
 
 def joint_speed(stamps: np.ndarray, q: np.ndarray, lag: float) -> np.ndarray:
@@ -148,13 +152,19 @@ def ingest_bag(path: str, model: RobotModel, out: str, *, joint_topic: str | Non
                camera: PinholeCamera | None = None, baseline: float | None = None,
                still_speed: float = 0.01, settle: float = 0.5, seed_error: float = 0.25,
                resume: bool = False, session: str | None = None,
-               rename: dict[str, str] | None = None, noise=None) -> IngestReport:
+               rename: dict[str, str] | None = None, noise=None, in_motion: bool = False,
+               period: float = 0.25, max_speed: float | None = None,
+               max_gap: float = 0.1) -> IngestReport:
     """Read the bag at ``path`` and write the calibration set ``out`` (see the module doc).
     ``noise``: the depth camera's :class:`~viscal.vision.ballfinder.DepthNoiseModel` for the
     BallFinder (default: its own; ``ingest --ros2-config`` takes the ROBOT.yaml's).
 
     ``rename``: the robot's joint name -> the model's (e.g. a ROBOT.yaml's ``joints``
     mapping, for a bag recorded by ``collect --record-bag``); names not in it are kept.
+
+    ``in_motion``: a sample from every frame (at most one per ``period`` s), paired by its
+    header stamp, refusing frames outside the joint stream or in a gap of it longer than
+    ``max_gap`` s, and (``max_speed``, m/s) frames motion blur would spoil.
 
     Samples get the session label ``session``; by default the ingestion's start time in
     UTC, or on ``resume`` the label of the file's last sample."""
@@ -166,7 +176,8 @@ def ingest_bag(path: str, model: RobotModel, out: str, *, joint_topic: str | Non
     try:
         return _ingest(reader, path, model, out, joint_topic, depth_topic, cloud_topic,
                        stereo_topics, info_topic, camera, baseline, still_speed, settle,
-                       seed_error, resume, session, start, rename or {}, noise)
+                       seed_error, resume, session, start, rename or {}, noise,
+                       (in_motion, period, max_speed, max_gap))
     finally:
         reader.close()
 
@@ -201,9 +212,21 @@ def read_joint_states(reader, connections, names: list[str], path: str,
     return st, q
 
 
+def _depth(kind, msg, stamp, frames, conns, camera, baseline, path):
+    """The depth map (H, W) m of one frame message (a stereo pair: with the right image
+    nearest in stamp)."""
+    if kind == "depth":
+        return depth_from_image(msg, path)
+    if kind == "cloud":
+        return depth_from_cloud(msg, camera, path)
+    from viscal.vision.depth import stereo_depth
+    right = min(frames[conns[1].topic], key=lambda sm: abs(sm[0] - stamp))[1]
+    return stereo_depth(_mono(msg, path), _mono(right, path), StereoRig(camera, baseline))
+
+
 def _ingest(reader, path, model, out, joint_topic, depth_topic, cloud_topic, stereo_topics,
             info_topic, camera, baseline, still_speed, settle, seed_error, resume, session,
-            start, rename, noise=None):
+            start, rename, noise=None, motion=(False, 0.25, None, 0.1)):
     by_type: dict[str, list] = {}
     for c in reader.connections:
         by_type.setdefault(c.msgtype, []).append(c)
@@ -249,6 +272,17 @@ def _ingest(reader, path, model, out, joint_topic, depth_topic, cloud_topic, ste
 
     finder = BallFinder(camera, model.fixture.radius, seed_error=seed_error,
                         **({} if noise is None else {"noise": noise}))
+    if motion[0]:
+        from viscal.capture.ingest_motion import ingest_moving
+
+        def depth_of(stamp, msg):
+            return _depth(kind, msg, stamp, frames, conns, camera, baseline, path)
+        n, n_ok, refused = ingest_moving(path, model, out, stamps_a, q, frames[conns[0].topic],
+                                         depth_of, finder, period=motion[1],
+                                         max_speed=motion[2], max_gap=motion[3],
+                                         resume=resume, session=session, start=start,
+                                         topic=conns[0].topic)
+        return IngestReport(len(stamps_a), 0, n, n_ok, [], session or start, refused)
     periods = still_periods(stamps_a, q, still_speed, settle)
     writer = SetWriter(out, names, {"robot": model.name, "capture": "bag",
                                     "bag": Path(path).name}, quality_names=QUALITY,
@@ -268,15 +302,7 @@ def _ingest(reader, path, model, out, joint_topic, depth_topic, cloud_topic, ste
                               source=f"bag {Path(path).name} still {t0:.3f}-{t1:.3f}")
                 continue
             stamp, msg = cand[0]
-            if kind == "depth":
-                depth = depth_from_image(msg, path)
-            elif kind == "cloud":
-                depth = depth_from_cloud(msg, camera, path)
-            else:
-                from viscal.vision.depth import stereo_depth
-                right = min(frames[conns[1].topic], key=lambda sm: abs(sm[0] - stamp))[1]
-                depth = stereo_depth(_mono(msg, path), _mono(right, path),
-                                     StereoRig(camera, baseline))
+            depth = _depth(kind, msg, stamp, frames, conns, camera, baseline, path)
             qk = np.median(q[idx], axis=0)
             res = finder.find(depth, model.predict(qk[None]).points[0])
             writer.append(qk, res.center if res.valid else None, valid=bool(res.valid),

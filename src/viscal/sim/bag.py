@@ -2,7 +2,9 @@
 logging would: ``/joint_states`` (sensor_msgs/JointState) at ``joint_rate`` Hz, the head
 camera's depth (``/camera/depth/image``, 32FC1 m, or organised ``/camera/depth/points``,
 PointCloud2) at ``frame_rate`` Hz, and ``/camera/depth/camera_info``. The robot is moved
-by its teleoperation script, so the bag has still periods and motion between them."""
+by its teleoperation script, so the bag has still periods and motion between them. A frame's
+header stamp is the camera's own (``SimRobot.time_offset`` / ``stamp_jitter``: the
+exposure minus the offset, plus jitter), its receive time the robot's clock."""
 
 from __future__ import annotations
 
@@ -61,12 +63,13 @@ def record_bag(robot: SimRobot, waypoints: np.ndarray, path: str | Path, *, ros1
             writer.write(cj, int(t * 1e9), ser(js, cj.msgtype))
             if robot.now() >= next_frame:
                 next_frame += 1.0 / frame_rate
-                depth = robot.grab_frame().depth
+                frame = robot.grab_frame()
+                depth, stamp = frame.depth, frame.stamp + 1.0
                 if cloud:
-                    msg = _cloud(T, header(t), cam, depth)
+                    msg = _cloud(T, header(stamp), cam, depth)
                 else:
                     msg = T["sensor_msgs/msg/Image"](
-                        header=header(t), height=cam.height, width=cam.width, encoding="32FC1",
+                        header=header(stamp), height=cam.height, width=cam.width, encoding="32FC1",
                         is_bigendian=0, step=cam.width * 4,
                         data=np.nan_to_num(depth, nan=0.0).astype("<f4").view(np.uint8).ravel())
                 writer.write(cd, int(t * 1e9), ser(msg, cd.msgtype))
