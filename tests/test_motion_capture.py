@@ -2,6 +2,7 @@
 on the simulator (frames stamped with an offset)."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings, strategies as st
 
 from viscal.capture.pairing import pair
@@ -50,3 +51,33 @@ def test_observe_in_motion_writes_velocities_and_sees_the_offset(tmp_path):
     assert dq is not None and np.abs(dq).max() > 0.05  # taken in motion
     # the stamps are the frames' (40 ms before exposure), the joints interpolated there
     assert np.all(np.isfinite(cs.stamp))
+
+
+def test_bag_in_motion_pairs_frames_by_their_header_stamps(tmp_path):
+    """A bag recorded from the simulator with a 40 ms camera offset: ``ingest --in-motion``
+    pairs each frame with the joints interpolated at its header stamp -- the joints the
+    robot had at that stamp (not at the exposure), with the velocity there."""
+    pytest.importorskip("rosbags")
+    from viscal.capture.ingest import ingest_bag
+    from viscal.sim.bag import record_bag
+    from viscal.sim.robot import SimRobot
+    from viscal.sim.truth import sample_configurations
+
+    d = SimRobot("robonaut-a", seed=3, day=1, head="era", time_offset=0.04)
+    model = d.as_built
+    record_bag(d, sample_configurations(model, 3, np.random.default_rng(5)), tmp_path / "bag",
+               frame_rate=3.0, dwell=0.5)
+    out = tmp_path / "m.csv"
+    rep = ingest_bag(str(tmp_path / "bag"), model, str(out), in_motion=True, period=0.25,
+                     seed_error=0.1)
+    cs = read_set(out, model.joint_names)
+    assert rep.samples == len(cs) >= 3 and isinstance(rep.refused, dict)
+    dq = set_velocities(cs, model.joint_names)
+    assert np.abs(dq).max() > 0.05
+    saved = d._t
+    try:
+        for s, q in zip(cs.stamp, cs.joints):
+            d._t = s - 1.0  # the bag's stamps start at 1 s
+            assert np.max(np.abs(q - d.actual())) < 3e-3
+    finally:
+        d._t = saved

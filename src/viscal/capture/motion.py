@@ -2,7 +2,9 @@
 log a sample from camera frames taken *while it moves*, each paired with the joint states
 interpolated at the frame's stamp (:mod:`viscal.capture.pairing`).
 
-The joints are polled every ``poll`` s into a stream of the last few seconds; a frame is
+The joints are polled every ``poll`` s into a stream of the last few seconds (a live
+backend with a ``joint_stream()``, the ROS 2 driver, gives every message it received
+instead, with its header stamp); a frame is
 grabbed every ``period`` s. Once the stream covers a frame's stamp plus the pairing
 window, the frame gets its joint angles and velocities there, or is refused (outside the
 stream, a gap in it, accelerating joints; counted by reason). A paired frame is skipped
@@ -98,16 +100,20 @@ def observe_moving(driver: RobotDriver, model: RobotModel, path: str, finder: Ba
             if ready:
                 pending = [f for f in pending if f.stamp + half_window > r.stamp]
                 _log(ready, stream, model, finder, writer, state, t_index, vcols,
-                     min_separation, max_speed, half_window, max_gap, max_accel)
+                     min_separation, max_speed, half_window, max_gap, max_accel, driver)
             if on_poll is not None:
                 on_poll(state)
     return state
 
 
 def _log(frames, stream, model, finder, writer, state, t_index, vcols, min_separation,
-         max_speed, half_window, max_gap, max_accel) -> None:
+         max_speed, half_window, max_gap, max_accel, driver=None) -> None:
     stamps = np.array([s for s, _ in stream])
     qs = np.array([q for _, q in stream])
+    whole = getattr(driver, "joint_stream", None)  # a live backend: every message it got
+    if whole is not None:
+        stamps, raw = whole()
+        qs = np.array([_model_order(driver, model, r) for r in raw]).reshape(len(raw), -1)
     pr = pair(stamps, qs, [f.stamp for f in frames], half_window=half_window,
               max_gap=max_gap, max_accel=max_accel)
     for key, n in pr.counts().items():

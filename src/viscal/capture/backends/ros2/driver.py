@@ -151,6 +151,16 @@ class Ros2Robot(RobotDriver):
                 if np.isfinite(self._q).all():
                     self._history.append((now, self._stamp, self._q.copy()))
 
+    def joint_stream(self) -> tuple[np.ndarray, np.ndarray]:
+        """(header stamps (M,) s, positions (M, J) rad) of the recent complete joint
+        readings, oldest first: every message, not one per poll, for pairing frames taken
+        in motion by their stamps (``observe --in-motion``, viscal.capture.pairing)."""
+        self._pump_joints()
+        hist = list(self._history)
+        if not hist:
+            return np.zeros(0), np.zeros((0, len(self.joint_names)))
+        return np.array([h[1] for h in hist]), np.array([h[2] for h in hist])
+
     def joint_age(self) -> float:
         """Seconds since the oldest joint's newest state arrived (inf if never)."""
         return float(time.monotonic() - self._rx.min())
