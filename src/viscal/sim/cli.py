@@ -136,7 +136,9 @@ def run_sim_ros2(args) -> int:
 
     if not args.max_speed > 0 or not math.isfinite(args.max_speed):
         raise CalibrationError(f"--max-speed must be a positive speed in rad/s, got {args.max_speed}")
-    robot = SimRobot(args.robot, seed=args.seed, day=args.day, max_speed=args.max_speed)
+    robot = SimRobot(args.robot, seed=args.seed, day=args.day, max_speed=args.max_speed,
+                     head=args.head, time_offset=args.time_offset,
+                     stamp_jitter=args.stamp_jitter)
     spec = os.path.abspath(args.robot) if os.path.exists(args.robot) else args.robot
     cfg = sim_config(robot, spec, args.config_out)
     write_robot_config(args.config_out, cfg)
@@ -149,7 +151,7 @@ def run_sim_ros2(args) -> int:
         print(f"viscal sim ros2: teleoperation script of {script:.0f} s", file=sys.stderr)
     node = SimNode(robot, cfg, joint_rate=args.joint_rate, fps=args.fps,
                    freeze_joints_after=args.freeze_joints_after,
-                   freeze_camera_after=args.freeze_camera_after)
+                   freeze_camera_after=args.freeze_camera_after, in_motion=args.in_motion)
     try:
         st = node.run(args.duration)
     except KeyboardInterrupt:
@@ -176,6 +178,14 @@ def register_sim(sub) -> None:
     r.add_argument("--max-speed", type=float, default=0.6, help="speed limit, rad/s")
     r.add_argument("--fps", type=float, default=10.0, help="most depth frames per second")
     r.add_argument("--joint-rate", type=float, default=50.0, help="joint states per second")
+    r.add_argument("--head", choices=("factory", "era", "ideal"), default="factory",
+                   help="the simulated stereo head (era: 320x240, fast enough to render in motion)")
+    r.add_argument("--in-motion", action="store_true",
+                   help="render and publish frames while the arm moves too")
+    r.add_argument("--time-offset", type=float, default=0.0,
+                   help="frames are exposed this many seconds after their header stamp")
+    r.add_argument("--stamp-jitter", type=float, default=0.0,
+                   help="standard deviation of the frame stamps' jitter, s")
     r.add_argument("--duration", type=float, help="stop after this many seconds (default: never)")
     r.add_argument("--freeze-joints-after", type=int, help=argparse.SUPPRESS)
     r.add_argument("--freeze-camera-after", type=int, help=argparse.SUPPRESS)  # frames

@@ -13,7 +13,10 @@ passive observation; commands are then refused, as a robot under another's contr
 Rendering a 640x480 frame takes most of a second of CPU here, so the simulated camera
 renders only while the arm is still (a real camera publishes always); the frames are of
 the true kinematics at their stamp. Rendering runs in its own thread so joint states keep
-flowing. Stamps are the system clock (ROS time).
+flowing. Stamps are the system clock (ROS time). With ``in_motion`` the camera renders
+while the arm moves too (use the 320x240 ``era`` head to keep up), and a frame's stamp is
+its exposure minus the robot's ``time_offset`` plus its ``stamp_jitter``
+(:class:`~viscal.sim.robot.SimRobot`): the offset ``observe --in-motion`` estimates.
 """
 
 from __future__ import annotations
@@ -92,8 +95,10 @@ class SimNode:
 
     def __init__(self, robot: SimRobot, cfg: RobotConfig, *, joint_rate: float = 50.0,
                  fps: float = 10.0, freeze_joints_after: int | None = None,
-                 freeze_camera_after: int | None = None, log=sys.stderr):
+                 freeze_camera_after: int | None = None, log=sys.stderr,
+                 in_motion: bool = False):
         self.robot, self.cfg = robot, cfg
+        self.in_motion = bool(in_motion)
         self.joint_rate, self.fps = float(joint_rate), float(fps)
         self.freeze_joints_after = freeze_joints_after
         self.freeze_camera_after = freeze_camera_after  # frames, then the camera is silent
@@ -157,9 +162,11 @@ class SimNode:
                 continue
             with self._lock:
                 self._clock()
-                still = not self.robot.moving()
+                still = self.in_motion or not self.robot.moving()
                 scene = self.robot.scene() if still else None
-                stamp = dds.wall_stamp()
+                r = self.robot
+                stamp = dds.wall_stamp() - r.time_offset + (
+                    r._jitter_rng.normal(0.0, r.stamp_jitter) if r.stamp_jitter > 0 else 0.0)
             frozen = (self.freeze_camera_after is not None
                       and self.stats.frames >= self.freeze_camera_after)
             if scene is None or frozen or dds.matched(self._img) == 0:
