@@ -117,3 +117,45 @@ def test_calibrated_offset_round_trips_through_the_model_file(robot, tmp_path):
     assert load_model(tmp_path / "m.yaml").value(NAME) == 0.0375
     save_model(robot, tmp_path / "z.yaml")
     assert "time:" not in (tmp_path / "z.yaml").read_text()
+
+
+def _motion_set(robot, tmp_path, drop=None):
+    from viscal.dataset import write_set
+    truth = drift_offsets(as_built(robot, 1), 1, 1)
+    q, dq, y = _moving(truth, 100, 0.040, 0.002, 9)
+    quality = {f"dq_{j}": dq[:, k] for k, j in enumerate(robot.joint_names) if j != drop}
+    cs = CalibrationSet.from_arrays(robot.joint_names, q, y, quality=quality,
+                                    meta={"robot": robot.name})
+    path = tmp_path / "moving.csv"
+    write_set(path, cs)
+    init = tmp_path / "init.yaml"
+    save_model(as_built(robot, 1), init)
+    return path, init
+
+
+def test_cli_estimates_the_offset_and_holds_it_with_fixed_time(robot, tmp_path):
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+    viscal = shutil.which("viscal", path=str(Path(sys.executable).parent)) or "viscal"
+    path, init = _motion_set(robot, tmp_path)
+    base = [viscal, "calibrate", str(path), "--robot", "robonaut-a", "--initial", str(init),
+            "--mode", "daily", "--no-record", "--json"]
+    import json
+    free = subprocess.run(base, capture_output=True, text=True, timeout=300)
+    assert free.returncode == 0, free.stderr
+    doc = json.loads(free.stdout)
+    est = {p["name"]: p for p in doc["parameters"]}["time.offset"]
+    assert est["status"] == "free" and abs(est["value"] - 0.040) < 0.003
+    held = subprocess.run(base + ["--fixed", "time"], capture_output=True, text=True, timeout=300)
+    assert held.returncode == 0, held.stderr
+    assert {p["name"]: p for p in json.loads(held.stdout)["parameters"]}["time.offset"]["status"] \
+        != "free"
+    # a set with some dq_* columns but not all: exit 2, one line naming the column
+    bad, _ = _motion_set(robot, tmp_path / "b" if (tmp_path / "b").mkdir() is None else tmp_path,
+                         drop=robot.joint_names[2])
+    r = subprocess.run(base[:2] + [str(bad)] + base[3:], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert f"dq_{robot.joint_names[2]}" in r.stderr
