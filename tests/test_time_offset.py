@@ -159,3 +159,48 @@ def test_cli_estimates_the_offset_and_holds_it_with_fixed_time(robot, tmp_path):
                        timeout=300)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert f"dq_{robot.joint_names[2]}" in r.stderr
+
+
+@pytest.mark.parametrize("setup", ["eye-in-hand", "eye-to-hand"])
+def test_time_column_of_poses_and_rotations_matches_finite_differences(setup):
+    """A pose-only model with a board (oriented target) and a strain: the offset's point
+    and rotation columns (the flange-pose joint Jacobians times dq) against differences."""
+    from viscal.calibrate.problem import rotvec
+    from viscal.robots.poses import model_from_poses
+    m = model_from_poses(setup)
+    rng = np.random.default_rng(3)
+    p = m.values + rng.normal(0, 0.05, m.n_params)
+    k = m.index[NAME]
+    p[k] = 0.02
+    q = np.column_stack([rng.normal(0, 0.3, (6, 3)) + [0.4, 0, 0.5], rng.normal(0, 0.5, (6, 3))])
+    dq = rng.normal(0, 0.5, q.shape)
+    pred = m.predict(q, p, jacobian=True, wrt=np.array([0, k]), orientation=True, dq=dq)
+    h = 1e-6
+    p2 = p.copy()
+    p2[k] += h
+    hi = m.predict(q, p2, orientation=True, dq=dq)
+    lo = m.predict(q, p, orientation=True, dq=dq)
+    assert np.allclose(pred.d_params[:, :, 1], (hi.points - lo.points) / h, atol=1e-5)
+    d_rot = rotvec(hi.rotations @ np.swapaxes(lo.rotations, 1, 2)) / h
+    assert np.allclose(pred.d_rot_params[:, :, 1], d_rot, atol=1e-5)
+
+
+def test_time_column_of_an_oriented_target_on_a_dh_arm():
+    from viscal.calibrate.problem import rotvec
+    m = load_robot("robonaut-a")
+    m.fixture.rx = m.fixture.ry = m.fixture.rz = 0.0  # a board on the hand: oriented
+    m._compile()
+    rng = np.random.default_rng(4)
+    q = sample_configurations(m, 5, rng)
+    dq = rng.normal(0, 0.4, q.shape)
+    p = m.values.copy()
+    k = m.index[NAME]
+    p[k] = -0.03
+    pred = m.predict(q, p, jacobian=True, orientation=True, dq=dq)
+    h = 1e-6
+    p2 = p.copy()
+    p2[k] += h
+    hi, lo = m.predict(q, p2, orientation=True, dq=dq), m.predict(q, p, orientation=True, dq=dq)
+    d_rot = rotvec(hi.rotations @ np.swapaxes(lo.rotations, 1, 2)) / h
+    assert np.allclose(pred.d_rot_params[:, :, k], d_rot, atol=1e-5)
+    assert np.abs(d_rot).max() > 0.05
