@@ -177,9 +177,9 @@ def _sigmas(model: RobotModel, opts: Options) -> np.ndarray:
 def _hold_sigma(model: RobotModel, name: str, opts: Options) -> float:
     """Without priors: the sigma beyond which a parameter is held at its initial value."""
     kind = model.infos[model.index[name]].kind
-    if kind == COMPLIANCE:
+    if kind in (COMPLIANCE, "time"):
         from viscal.calibrate.priors import DEFAULTS
-        return DEFAULTS["compliance"][COMPLIANCE]
+        return DEFAULTS[kind][kind]
     return opts.prior_sigma_angle if kind == ANGLE else opts.prior_sigma_length
 
 

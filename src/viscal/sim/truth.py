@@ -63,6 +63,8 @@ def as_built(nominal: RobotModel, seed: int, unmodelled_length: float = 0.001,
         calibrated = {n for n in table2.names if n.startswith(("arm.", "neck."))}
         for i, n in enumerate(nominal.names):
             mirror = n.startswith("left_arm.") and n[5:] in calibrated
+            if nominal.infos[i].group == "time":
+                continue  # the camera's clock is the SimRobot's (time_offset), not a build error
             if n in calibrated and not n.endswith((".alpha", ".beta")):
                 values[i] = table2.values[table2.index[n]]
             elif mirror and not n.endswith((".alpha", ".beta")):
@@ -76,7 +78,7 @@ def as_built(nominal: RobotModel, seed: int, unmodelled_length: float = 0.001,
                 values[i] += rng.normal(0.0, unmodelled_angle if kind == ANGLE else unmodelled_length)
     else:
         for i, info in enumerate(nominal.infos):
-            if info.kind != COMPLIANCE:
+            if info.kind != COMPLIANCE and info.group != "time":
                 values[i] += rng.normal(0.0, 2 * DEG if info.kind == ANGLE else 0.01)
     return nominal.with_values(values, name=f"{nominal.name} (simulated truth, seed {seed})")
 
