@@ -81,3 +81,19 @@ def test_bag_in_motion_pairs_frames_by_their_header_stamps(tmp_path):
             assert np.max(np.abs(q - d.actual())) < 3e-3
     finally:
         d._t = saved
+
+
+def test_simulated_camera_stamps_frames_with_its_offset_and_jitter():
+    from viscal.sim.robot import SimRobot
+
+    d = SimRobot("robonaut-a", seed=1, head="era", time_offset=0.04, stamp_jitter=0.002)
+    d.sleep(1.0)
+    stamps = []
+    for _ in range(6):
+        f = d.grab_frame()
+        assert f.truth["exposure"] == d.now()
+        stamps.append(f.stamp - (d.now() - 0.04))
+        d.sleep(0.1)
+    assert 0 < np.std(stamps) < 0.006 and abs(np.mean(stamps)) < 0.004
+    plain = SimRobot("robonaut-a", seed=1, head="era")
+    assert plain.grab_frame().stamp == plain.now()  # no offset: stamped at exposure
