@@ -14,8 +14,11 @@ Modes:
 * ``complete`` -- every parameter: DH, base transforms, camera mounting, fixture offset;
   identifiability analysis then keeps those the data can determine;
 * ``custom``   -- names the user frees: group names (``offsets``, ``geometry``, ``base``,
-  ``camera``, ``target``, ``compliance``, ``vision``) and glob patterns over names (``arm.*.theta``), minus ``fixed``
+  ``camera``, ``target``, ``compliance``, ``vision``, ``time``) and glob patterns over names (``arm.*.theta``), minus ``fixed``
   patterns, with the user's ties.
+
+The camera-to-joints time offset (group ``time``) is in none of the mode selections: the
+engine adds it where the samples can see it (:mod:`viscal.calibrate.timing`).
 """
 
 from __future__ import annotations
