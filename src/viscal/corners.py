@@ -159,6 +159,20 @@ class CornerWriter:
     def __len__(self) -> int:
         return self._n
 
+    def keep_first(self, n: int) -> None:
+        """Drop the rows of samples ``n`` and later (written before their set rows by a run
+        that stopped in between), so a resumed run writes each sample's corners once."""
+        if self._n <= n:
+            return
+        self._file.close()
+        lines = Path(self.path).read_text(encoding="utf-8").splitlines(keepends=True)
+        head = [k for k, t in enumerate(lines) if t.startswith("sample,")]
+        start = head[0] + 1 if head else len(lines)
+        keep = lines[:start] + [t for t in lines[start:] if int(t.split(",", 1)[0]) < n]
+        atomic_write_bytes(self.path, "".join(keep).encode("utf-8"), DataError)
+        self._n = n
+        self._file = open(self.path, "a", encoding="utf-8", newline="")
+
     def append(self, sample: int, ids, uv, board) -> None:
         """The corners of set row ``sample``: ids (K,), pixels ``uv`` (K, 2) px, board-frame
         points ``board`` (K, 3) m. Written and fsynced before it returns."""
