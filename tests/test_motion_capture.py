@@ -31,6 +31,7 @@ def test_pairing_refuses_outside_gaps_and_corners():
     assert np.isnan(pr.q[2]).all() and np.isfinite(pr.q[1]).all()
 
 
+@pytest.mark.slow
 def test_observe_in_motion_writes_velocities_and_sees_the_offset(tmp_path):
     from viscal.capture.motion import observe_moving
     from viscal.sim.robot import SimRobot
@@ -53,6 +54,7 @@ def test_observe_in_motion_writes_velocities_and_sees_the_offset(tmp_path):
     assert np.all(np.isfinite(cs.stamp))
 
 
+@pytest.mark.slow
 def test_bag_in_motion_pairs_frames_by_their_header_stamps(tmp_path):
     """A bag recorded from the simulator with a 40 ms camera offset: ``ingest --in-motion``
     pairs each frame with the joints interpolated at its header stamp -- the joints the

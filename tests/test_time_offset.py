@@ -133,6 +133,7 @@ def _motion_set(robot, tmp_path, drop=None):
     return path, init
 
 
+@pytest.mark.slow
 def test_cli_estimates_the_offset_and_holds_it_with_fixed_time(robot, tmp_path):
     import shutil
     import subprocess
