@@ -91,8 +91,8 @@ def observe_moving(driver: RobotDriver, model: RobotModel, path: str, finder: Ba
                 stream.popleft()
             if driver.now() >= next_frame:
                 next_frame += period
-                try:
-                    pending.append(driver.grab_frame())
+                try:  # a live backend: the next frame, whatever its stamp (paired below)
+                    pending.append(getattr(driver, "grab_next_frame", driver.grab_frame)())
                     state.frames += 1
                 except FrameTimeout:
                     state.refused["no_frame"] = state.refused.get("no_frame", 0) + 1

@@ -164,11 +164,13 @@ class SimNode:
                 continue
             with self._lock:
                 self._clock()
-                still = self.in_motion or not self.robot.moving()
-                scene = self.robot.scene() if still else None
                 r = self.robot
+                # stamped at the instant the scene is taken (building it takes ms: a stamp
+                # taken after it was 4.4 ms late, and calibration measured exactly that)
                 stamp = dds.wall_stamp() - r.time_offset + (
                     r._jitter_rng.normal(0.0, r.stamp_jitter) if r.stamp_jitter > 0 else 0.0)
+                still = self.in_motion or not self.robot.moving()
+                scene = self.robot.scene() if still else None
             frozen = (self.freeze_camera_after is not None
                       and self.stats.frames >= self.freeze_camera_after)
             if scene is None or frozen or dds.matched(self._img) == 0:
@@ -194,6 +196,7 @@ class SimNode:
             while not self._stop.is_set() and (end is None or time.monotonic() < end):
                 with self._lock:
                     self._clock()
+                    t_wall = dds.wall_stamp()  # the joints' stamp: the clock's instant
                     for c, rd in self._cmd:
                         for msg in dds.take(rd, m.JointTrajectory, 16):
                             self._follow(msg)
@@ -202,7 +205,7 @@ class SimNode:
                               and self.stats.commands >= self.freeze_joints_after)
                     if now >= next_js and not frozen:
                         q = self.robot.read_joints().positions
-                        self._js.write(m.JointState(m.Header(m.Time.from_seconds(dds.wall_stamp()), ""),
+                        self._js.write(m.JointState(m.Header(m.Time.from_seconds(t_wall), ""),
                                                     names, [float(v) for v in q], [], []))
                         self.stats.joint_states += 1
                     if now >= next_info:

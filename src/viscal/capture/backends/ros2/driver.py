@@ -306,6 +306,17 @@ class Ros2Robot(RobotDriver):
         RobotError (the robot is gone)."""
         self._pump_joints()
         after = self._stamp
+        return self._wait_frame(lambda stamp, rx_ns, t_call_ns:
+                                (stamp >= after) if stamp > 0 else (rx_ns >= t_call_ns))
+
+    def grab_next_frame(self) -> Frame:
+        """The next depth frame received after the call, whatever its stamp: frames taken
+        in motion are paired with the joint stream by their stamps (``observe
+        --in-motion``), and a camera whose stamps lag the joints' must not time out.
+        Timeouts as :meth:`grab_frame`."""
+        return self._wait_frame(lambda stamp, rx_ns, t_call_ns: rx_ns >= t_call_ns)
+
+    def _wait_frame(self, accept) -> Frame:
         t_call = time.monotonic()
         t_call_ns = time.time_ns()
         limit = self.cfg.timeouts["frame"]
@@ -313,7 +324,7 @@ class Ros2Robot(RobotDriver):
             if self._pump_depth():
                 rx_ns, msg = self._last_depth
                 stamp = msg.header.stamp.seconds()
-                if (stamp >= after) if stamp > 0 else (rx_ns >= t_call_ns):
+                if accept(stamp, rx_ns, t_call_ns):
                     frame = self._frame(msg)
                     if self.recorder is not None:
                         self._record(msg, rx_ns, frame.stamp)
