@@ -564,3 +564,29 @@ def test_ctrl_c_mid_move_holds_the_robot_and_keeps_every_sample(tmp_path, dds_en
     kept = rows(out)
     assert len(kept) >= n and f"the {len(kept)} samples" in err, err
     assert [int(x["source"].split(";")[0].split()[1]) for x in kept] == list(range(len(kept)))
+
+
+@pytest.mark.slow  # the second tier (.ci/run, `python3 dev.py test -m slow`)
+def test_observe_in_motion_over_dds_estimates_the_cameras_offset(tmp_path, dds_env, procs):
+    """`viscal sim ros2 --in-motion --time-offset 0.04` stamps its frames 40 ms before their
+    exposure; `observe --in-motion` pairs each with the joint states at its header stamp
+    and a daily calibration finds the 40 ms (issue 22; measured 40.06 +- 0.31 ms)."""
+    from viscal.robots import save_model
+    from viscal.sim.robot import SimRobot
+    yaml_path = tmp_path / "R.yaml"
+    procs.sim(tmp_path, yaml_path, "--teleop", "--in-motion", "--time-offset", 0.04,
+              "--stamp-jitter", 0.002, "--seed", 3, "--day", 1)
+    init = tmp_path / "asbuilt.yaml"
+    save_model(SimRobot("robonaut-a", seed=3, day=1).as_built, init)
+    r = viscal("observe", "--robot", f"ros2:{yaml_path}", "--initial", init, "--in-motion",
+               "--duration", 45, "--seed-error", 0.1, "-o", tmp_path / "m.csv")
+    assert r.returncode == 0, r.stderr + r.stdout
+    assert "refused:" in r.stdout
+    a = rows(tmp_path / "m.csv")
+    assert sum(x["valid"] == "1" for x in a) >= 12, [x["reason"] for x in a]
+    assert any(abs(float(x["dq_arm.elbow_pitch"])) > 0.05 for x in a)
+    r = viscal("calibrate", tmp_path / "m.csv", "--robot", "robonaut-a", "--initial", init,
+               "--mode", "daily", "--json", "--no-record")
+    assert r.returncode == 0, r.stderr
+    est = {p["name"]: p for p in json.loads(r.stdout)["parameters"]}["time.offset"]
+    assert est["status"] == "free" and abs(est["value"] - 0.040) < 0.003, est
