@@ -78,7 +78,10 @@ def pair(stamps, positions, frame_stamps, *, half_window: float = HALF_WINDOW,
     gaps = np.diff(t)
     a = np.clip(np.searchsorted(t, lo, side="right") - 1, 0, len(gaps) - 1)
     b = np.clip(np.searchsorted(t, hi, side="left"), 1, len(t) - 1)
-    worst = np.array([gaps[x:max(y, x + 1)].max() for x, y in zip(a, b)]) if k else np.zeros(0)
+    b = np.maximum(b, a + 1)
+    span = np.arange(int((b - a).max()) if k else 0)  # the gaps of each window, as a matrix
+    idx = np.minimum(a[:, None] + span[None, :], len(gaps) - 1)
+    worst = np.where(span[None, :] < (b - a)[:, None], gaps[idx], -np.inf).max(axis=1, initial=-np.inf)
     ok = ~outside & (worst <= max_gap)
     if ok.any():
         sk = s[ok]
