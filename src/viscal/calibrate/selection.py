@@ -14,8 +14,11 @@ Modes:
 * ``complete`` -- every parameter: DH, base transforms, camera mounting, fixture offset;
   identifiability analysis then keeps those the data can determine;
 * ``custom``   -- names the user frees: group names (``offsets``, ``geometry``, ``base``,
-  ``camera``, ``target``, ``compliance``, ``vision``) and glob patterns over names (``arm.*.theta``), minus ``fixed``
+  ``camera``, ``target``, ``compliance``, ``vision``, ``time``) and glob patterns over names (``arm.*.theta``), minus ``fixed``
   patterns, with the user's ties.
+
+The camera-to-joints time offset (group ``time``) is in none of the mode selections: the
+engine adds it where the samples can see it (:mod:`viscal.calibrate.timing`).
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from viscal.kinematics.model import RobotModel
 from viscal.robots.checks import tie_problem  # noqa: F401  (a model file's ties, as data)
 
 MODES = ("daily", "full", "complete", "custom")
-GROUPS = ("offsets", "geometry", "base", "camera", "target", "compliance", "vision")
+GROUPS = ("offsets", "geometry", "base", "camera", "target", "compliance", "vision", "time")
 # When parameters are confounded, the one earlier in this order is kept (estimated): the
 # target's and the camera's mounting are unknown nuisances with a large prior uncertainty,
 # joint offsets are small encoder errors, so a joint offset that acts exactly like a
@@ -42,16 +45,19 @@ GROUPS = ("offsets", "geometry", "base", "camera", "target", "compliance", "visi
 # the measurements is also every length scaled, and a camera a fraction of a percent off in
 # focal length is likelier than every link made too long by the same fraction.
 PRIORITY = {"target": 0, "camera": 1, "offsets": 2, "vision": 2.5, "geometry": 3,
-            "compliance": 3.5, "base": 4}
+            "compliance": 3.5, "base": 4, "time": 4.5}
 
 
 @dataclass
 class Selection:
-    """Free (leader) parameter names and ties for one model."""
+    """Free (leader) parameter names and ties for one model; ``fixed``: the names the
+    user held (``--fixed``), which the engine does not add back (the time offset,
+    :mod:`viscal.calibrate.timing`)."""
 
     model: RobotModel
     free: list[str]
     ties: list[Tie] = field(default_factory=list)
+    fixed: tuple[str, ...] = ()
 
     def __post_init__(self):
         idx = self.model.index
@@ -183,6 +189,8 @@ def select(model: RobotModel, mode: str, free: list[str] | None = None,
         for i, v in zip(model.infos, model.values):
             if i.group == "offsets":
                 names.append(i.name)
+            elif i.group == "time":
+                continue  # added by the engine for samples in motion (calibrate.timing)
             elif i.element in urdf or (urdf and i.chain is None):
                 # URDF chains: every origin correction and the target offset (the DH rule of
                 # designed zeros and right angles has no meaning for origin corrections)
@@ -193,13 +201,16 @@ def select(model: RobotModel, mode: str, free: list[str] | None = None,
                 names.append(i.name)
         tie_list = list(model.ties)
     elif mode == "complete":
-        names = list(model.names)
+        # every parameter but the time offset, which the engine adds (with a reason when
+        # the samples cannot see it: viscal.calibrate.timing)
+        names = [i.name for i in model.infos if i.group != "time"]
         tie_list = []
     else:
         if not free:
             raise CalibrationError("custom mode needs the parameters to free (--free GROUP,PATTERN,...)")
         names = expand_patterns(model, free, freeing=True)
         tie_list = check_ties([parse_tie(t, model) for t in (ties or [])])
+    drop: set[str] = set()
     if fixed:
         drop = set(expand_patterns(model, fixed))
         names = [n for n in names if n not in drop]
@@ -209,7 +220,7 @@ def select(model: RobotModel, mode: str, free: list[str] | None = None,
     leaders = [n for n in names if n not in followers]
     if not leaders:
         raise CalibrationError(f"mode {mode!r} leaves no parameter of model {model.name!r} free")
-    return Selection(model, leaders, tie_list)
+    return Selection(model, leaders, tie_list, fixed=tuple(n for n in model.names if n in drop))
 
 
 def read_selection_file(path: str) -> dict[str, list[str]]:

@@ -172,6 +172,16 @@ class Ros2Robot(RobotDriver):
                 if np.isfinite(self._q).all():
                     self._history.append((now, self._stamp, self._q.copy()))
 
+    def joint_stream(self) -> tuple[np.ndarray, np.ndarray]:
+        """(header stamps (M,) s, positions (M, J) rad) of the recent complete joint
+        readings, oldest first: every message, not one per poll, for pairing frames taken
+        in motion by their stamps (``observe --in-motion``, viscal.capture.pairing)."""
+        self._pump_joints()
+        hist = list(self._history)
+        if not hist:
+            return np.zeros(0), np.zeros((0, len(self.joint_names)))
+        return np.array([h[1] for h in hist]), np.array([h[2] for h in hist])
+
     def joint_age(self) -> float:
         """Seconds since the oldest joint's newest state arrived (inf if never)."""
         return float(time.monotonic() - self._rx.min())
@@ -299,6 +309,17 @@ class Ros2Robot(RobotDriver):
         RobotError (the robot is gone)."""
         self._pump_joints()
         after = self._stamp
+        return self._wait_frame(lambda stamp, rx_ns, t_call_ns:
+                                (stamp >= after) if stamp > 0 else (rx_ns >= t_call_ns))
+
+    def grab_next_frame(self) -> Frame:
+        """The next depth frame received after the call, whatever its stamp: frames taken
+        in motion are paired with the joint stream by their stamps (``observe
+        --in-motion``), and a camera whose stamps lag the joints' must not time out.
+        Timeouts as :meth:`grab_frame`."""
+        return self._wait_frame(lambda stamp, rx_ns, t_call_ns: rx_ns >= t_call_ns)
+
+    def _wait_frame(self, accept) -> Frame:
         t_call = time.monotonic()
         t_call_ns = time.time_ns()
         limit = self.cfg.timeouts["frame"]
@@ -306,7 +327,7 @@ class Ros2Robot(RobotDriver):
             if self._pump_depth():
                 rx_ns, msg = self._last_depth
                 stamp = msg.header.stamp.seconds()
-                if (stamp >= after) if stamp > 0 else (rx_ns >= t_call_ns):
+                if accept(stamp, rx_ns, t_call_ns):
                     frame = self._frame(msg)
                     if self.recorder is not None:
                         self._record(msg, rx_ns, frame.stamp)

@@ -13,7 +13,10 @@ passive observation; commands are then refused, as a robot under another's contr
 Rendering a 640x480 frame takes most of a second of CPU here, so the simulated camera
 renders only while the arm is still (a real camera publishes always); the frames are of
 the true kinematics at their stamp. Rendering runs in its own thread so joint states keep
-flowing. Stamps are the system clock (ROS time).
+flowing. Stamps are the system clock (ROS time). With ``in_motion`` the camera renders
+while the arm moves too (use the 320x240 ``era`` head to keep up), and a frame's stamp is
+its exposure minus the robot's ``time_offset`` plus its ``stamp_jitter``
+(:class:`~viscal.sim.robot.SimRobot`): the offset ``observe --in-motion`` estimates.
 """
 
 from __future__ import annotations
@@ -94,8 +97,10 @@ class SimNode:
 
     def __init__(self, robot: SimRobot, cfg: RobotConfig, *, joint_rate: float = 50.0,
                  fps: float = 10.0, freeze_joints_after: int | None = None,
-                 freeze_camera_after: int | None = None, log=sys.stderr):
+                 freeze_camera_after: int | None = None, log=sys.stderr,
+                 in_motion: bool = False):
         self.robot, self.cfg = robot, cfg
+        self.in_motion = bool(in_motion)
         self.joint_rate, self.fps = float(joint_rate), float(fps)
         self.freeze_joints_after = freeze_joints_after
         self.freeze_camera_after = freeze_camera_after  # frames, then the camera is silent
@@ -159,9 +164,13 @@ class SimNode:
                 continue
             with self._lock:
                 self._clock()
-                still = not self.robot.moving()
+                r = self.robot
+                # stamped at the instant the scene is taken (building it takes ms: a stamp
+                # taken after it was 4.4 ms late, and calibration measured exactly that)
+                stamp = dds.wall_stamp() - r.time_offset + (
+                    r._jitter_rng.normal(0.0, r.stamp_jitter) if r.stamp_jitter > 0 else 0.0)
+                still = self.in_motion or not self.robot.moving()
                 scene = self.robot.scene() if still else None
-                stamp = dds.wall_stamp()
             frozen = (self.freeze_camera_after is not None
                       and self.stats.frames >= self.freeze_camera_after)
             if scene is None or frozen or dds.matched(self._img) == 0:
@@ -187,6 +196,7 @@ class SimNode:
             while not self._stop.is_set() and (end is None or time.monotonic() < end):
                 with self._lock:
                     self._clock()
+                    t_wall = dds.wall_stamp()  # the joints' stamp: the clock's instant
                     for c, rd in self._cmd:
                         for msg in dds.take(rd, m.JointTrajectory, 16):
                             self._follow(msg)
@@ -195,7 +205,7 @@ class SimNode:
                               and self.stats.commands >= self.freeze_joints_after)
                     if now >= next_js and not frozen:
                         q = self.robot.read_joints().positions
-                        self._js.write(m.JointState(m.Header(m.Time.from_seconds(dds.wall_stamp()), ""),
+                        self._js.write(m.JointState(m.Header(m.Time.from_seconds(t_wall), ""),
                                                     names, [float(v) for v in q], [], []))
                         self.stats.joint_states += 1
                     if now >= next_info:
