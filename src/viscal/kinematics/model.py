@@ -37,27 +37,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from viscal.errors import ModelError
-from viscal.kinematics.chain import AXES, Op, forward, point_jacobian
-from viscal.kinematics.elements import (COMPLIANCE, ChainSpec, DHJoint, Fixture, FixedTransform,
-                                       FlangePose, StereoRig, Strain, Tie, URDFJoint,
-                                       left_jacobians, pose_matrices)
+from viscal.kinematics.chain import Op, forward, point_jacobian
+from viscal.kinematics.compile import ParamInfo, compile_model  # noqa: F401 (re-export)
+from viscal.kinematics.elements import (ChainSpec, Fixture, FixedTransform, FlangePose,
+                                       StereoRig, Strain, Tie, left_jacobians, pose_matrices)
 from viscal.kinematics.gravity import Gravity
 from viscal.kinematics.plans import JacobianPlan, Memo, jacobian_plan
 from viscal.kinematics.timing import TimeOffset
-
-
-@dataclass
-class ParamInfo:
-    """What a parameter is: its name, unit kind (ANGLE, LENGTH or COMPLIANCE), group
-    (offsets, geometry, base, camera, target, compliance), and the element and field it
-    belongs to."""
-
-    name: str
-    kind: str
-    group: str
-    chain: str | None
-    element: str
-    field: str
 
 
 @dataclass
@@ -123,137 +109,7 @@ class RobotModel:
 
     # ----- structure -------------------------------------------------------------------
     def _compile(self) -> None:
-        for role, cname in (("arm", self.arm), ("head", self.head),
-                            *(("arm", t.chain) for t in self.more_targets)):
-            if cname not in self.chains:
-                raise ModelError(f"model {self.name!r}: {role} chain {cname!r} is not defined")
-        fixtures = [self.fixture, *(t.fixture for t in self.more_targets)]
-        arms = [self.arm, *(t.chain for t in self.more_targets)]
-        if len({f.name for f in fixtures}) < len(fixtures) or self.head in arms:
-            raise ModelError(f"model {self.name!r}: every target needs its own name and arm "
-                             "chain, apart from the head")
-        names, values, infos = [], [], []
-        joints: list[str] = []
-        limits: list[tuple[float, float]] = []
-        compliance: list[tuple[int, int]] = []  # (parameter index, joint index)
-        self._ops: dict[str, list[Op]] = {}
-        self._poses: dict[str, list[int]] = {}  # chain -> its flange pose's 6 joint indices
-        self._chain_order = list(dict.fromkeys([*arms, self.head]))
-        for cname in self._chain_order:
-            ops: list[Op] = []
-            for k_el, el in enumerate(self.chains[cname].elements):
-                if isinstance(el, FlangePose):
-                    if k_el != 0:
-                        raise ModelError(f"model {self.name!r}: flange pose {el.name!r} must be "
-                                         f"the first element of chain {cname!r}")
-                    for jn, lim in zip(el.joints, FlangePose.LIMITS):
-                        if jn in joints:
-                            raise ModelError(f"model {self.name!r}: joint {jn!r} appears twice")
-                        joints.append(jn)
-                        limits.append(lim)
-                    self._poses[cname] = list(range(len(joints) - 6, len(joints)))
-                    continue
-                is_dh = isinstance(el, DHJoint)
-                prefix = f"{cname}.{el.name}" if is_dh else el.name
-                jidx = None
-                if getattr(el, "joint", None) is not None:
-                    if el.joint in joints:
-                        raise ModelError(f"model {self.name!r}: joint {el.joint!r} appears twice")
-                    jidx = len(joints)
-                    joints.append(el.joint)
-                    limits.append(tuple(el.limits))
-                field_index = {}
-                for fname, val, kind in el.fields():
-                    pname = f"{prefix}.{fname}"
-                    if pname in names:
-                        raise ModelError(f"model {self.name!r}: parameter {pname!r} is defined twice")
-                    field_index[fname] = len(names)
-                    if kind == COMPLIANCE:
-                        compliance.append((len(names), jidx))
-                    names.append(pname)
-                    values.append(float(val))
-                    infos.append(ParamInfo(pname, kind, self._group(el, fname), cname, el.name, fname))
-                for kind, axis, fname, carries, const in el.op_specs():
-                    ops.append(Op(kind=kind, axis=AXES[axis],
-                                  param=field_index[fname] if fname is not None else None,
-                                  const=const, joint=jidx if carries else None))
-            self._ops[cname] = ops
-        self._all_target_ops: list[list[Op]] = []
-        for cname, fx in zip(arms, fixtures):
-            first = len(names)
-            for fname, val, kind in fx.fields():
-                pname = f"{fx.name}.{fname}"
-                if pname in names:
-                    raise ModelError(f"model {self.name!r}: parameter {pname!r} is defined twice")
-                names.append(pname)
-                values.append(float(val))
-                infos.append(ParamInfo(pname, kind, fx.group, None, fx.name, fname))
-            lookup = {f: first + k for k, (f, _, _) in enumerate(fx.fields())}
-            self._all_target_ops.append(self._ops[cname] + [
-                Op(kind=kind, axis=AXES[axis], param=lookup[fname] if fname is not None else None,
-                   const=const)
-                for kind, axis, fname, _, const in fx.op_specs()])
-        self._target_ops = self._all_target_ops[0]
-        # every model has the camera-to-joints time offset, after the targets (the camera's
-        # strain or rig, when modelled, stays last)
-        self._time_index = len(names)
-        names.append(f"{self.time.name}.offset")
-        values.append(float(self.time.offset))
-        infos.append(ParamInfo(names[-1], "time", "time", None, self.time.name, "offset"))
-        self._strain_index = None
-        if self.strain is not None:
-            self._strain_index = len(names)
-            for fname, val, kind in self.strain.fields():
-                pname = f"{self.strain.name}.{fname}"
-                names.append(pname)
-                values.append(float(val))
-                infos.append(ParamInfo(pname, kind, "vision", None, self.strain.name, fname))
-        self._rig_index = None
-        if self.rig is not None:
-            if self.strain is not None:
-                raise ModelError(f"model {self.name!r}: a measurement strain and a stereo rig "
-                                 "both model the camera's errors; keep one")
-            self._rig_index = len(names)
-            for fname, val, kind in self.rig.fields():
-                pname = f"{self.rig.name}.{fname}"
-                names.append(pname)
-                values.append(float(val))
-                infos.append(ParamInfo(pname, kind, "vision", None, self.rig.name, fname))
-        self.names: list[str] = names
-        self.values: np.ndarray = np.array(values)
-        self.infos: list[ParamInfo] = infos
-        self.index: dict[str, int] = {n: i for i, n in enumerate(names)}
-        self.joint_names: list[str] = joints
-        self.joint_limits: np.ndarray = np.array(limits, dtype=float).reshape(-1, 2)
-        self._compliance = compliance
-        self._tau_cache: tuple[np.ndarray, np.ndarray] | None = None
-        self._memo = Memo()  # recent predictions (viscal.kinematics.plans)
-        self._plans: dict = {}  # Jacobian plans per parameter selection (_jacobian_plan)
-        if self._compliance and self.gravity is None:
-            raise ModelError(f"model {self.name!r}: joint compliance needs gravity data "
-                             "(masses and centres of mass)")
-        if self.gravity is not None:
-            self.gravity.check([self.chains[c] for c in self._chain_order])
-        for t in self.ties:
-            for n in (t.follower, t.leader):
-                if n not in self.index:
-                    raise ModelError(f"model {self.name!r}: tie names unknown parameter {n!r}")
-
-    def _group(self, el, fname: str) -> str:
-        """The parameter group of field ``fname`` of element ``el``."""
-        if isinstance(el, DHJoint):
-            offset_field = "theta" if el.kind == "revolute" else "d"
-            return "offsets" if (fname == offset_field and el.joint is not None) or \
-                (fname == "theta" and el.joint is None) else "geometry"
-        if isinstance(el, URDFJoint):
-            if fname == "compliance":
-                return "compliance"
-            return "offsets" if fname == "offset" else (el.group or "geometry")
-        if el.name in self.base_names:
-            return "base"
-        if el.name in self.camera_names:
-            return "camera"
-        return "geometry"
+        compile_model(self)  # the parameter table, joints and operations (kinematics.compile)
 
     @property
     def n_params(self) -> int:
