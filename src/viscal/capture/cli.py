@@ -40,41 +40,18 @@ def _live_options(args) -> dict:
 
 
 def _head_options(args) -> dict:
-    """``--head`` (sim: robots only): the simulated stereo head preset."""
-    head = getattr(args, "head", None)
-    out = {}
-    for key in ("sim_time_offset", "sim_stamp_jitter"):  # observe: the camera's clock
-        if getattr(args, key, None) is not None:
-            if not str(args.robot).startswith("sim:"):
-                raise RobotError(f"--{key.replace('_', '-')} is the simulator's; "
-                                 f"{args.robot!r} is not a sim: robot")
-            out[key[4:]] = float(getattr(args, key))
-    if head is None:
-        return out
-    if not str(args.robot).startswith("sim:"):
-        raise RobotError(f"--head chooses the simulator's stereo head; {args.robot!r} is not a "
-                         "sim: robot")
-    return {**out, "head": head}
+    from viscal.capture.backends.options import head_options
+    return head_options(args)
 
 
 def _seed_model(args, driver):
-    from viscal.robots import load_model, load_robot
-
-    if args.initial:
-        return load_model(args.initial)
-    # a live backend names its model (ros2: the YAML's robot); the simulator's spec is one
-    name = args.model or getattr(driver, "model_name", None) or args.robot.partition(":")[2]
-    model = load_robot(name)
-    if model.joint_names != [n for n in model.joint_names if n in driver.joint_names]:
-        raise RobotError(f"model {name!r} has joints the robot does not report")
-    return model
+    from viscal.capture.backends.options import seed_model
+    return seed_model(args, driver)
 
 
 def _finder(driver, model, args):
-    from viscal.vision.ballfinder import BallFinder, driver_noise, driver_params
-
-    return BallFinder(driver.camera, model.fixture.radius, seed_error=args.seed_error,
-                      noise=driver_noise(driver), **driver_params(driver))
+    from viscal.capture.backends.options import ball_finder
+    return ball_finder(driver, model, args)
 
 
 def _interrupted(path: str, n: int, why: str) -> int:

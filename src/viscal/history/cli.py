@@ -199,7 +199,10 @@ def _pairs(items, what: str, with_time: bool):
 
 
 def run_watch(args) -> int:
-    from viscal.capture.cli import _finder, _head_options, _seed_model, open_robot
+    from viscal.capture.backends import open_robot
+    from viscal.capture.backends.options import (ball_finder as _finder,
+                                                 head_options as _head_options,
+                                                 seed_model as _seed_model)
     from viscal.errors import RobotError
     from viscal.history.watch import sim_changes, watch
 
