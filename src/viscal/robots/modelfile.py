@@ -23,6 +23,7 @@ from viscal.kinematics.gravity import STANDARD_GRAVITY, Body, Gravity
 from viscal.kinematics.model import RobotModel, Target
 from viscal.robots.checks import check_patterns, check_sigma, tie_problem
 from viscal.kinematics.timing import TimeOffset
+from viscal.robots.modelsections import rig_section, strain_section, time_section
 
 SCHEMA = 1
 
@@ -498,9 +499,9 @@ def _model_of(doc: _Located) -> RobotModel:
     camera = doc.get((), "camera", dict, None)
     priors = _priors(doc)
     gravity = _gravity(doc) if "gravity" in doc.data else None
-    strain = _strain(doc) if "vision" in doc.data else None
-    rig = _rig(doc) if "rig" in doc.data else None
-    time_offset = _time(doc) if "time" in doc.data else TimeOffset()
+    strain = strain_section(doc) if "vision" in doc.data else None
+    rig = rig_section(doc) if "rig" in doc.data else None
+    time_offset = time_section(doc) if "time" in doc.data else TimeOffset()
     try:
         model = RobotModel(name=name, chains=chains, fixture=fixture,
                            arm=arm, head=head,
@@ -528,50 +529,6 @@ def _priors(doc: _Located) -> dict:
         except CalibrationError as exc:
             raise doc.error(("priors", key), exc.detail) from None
     return out
-
-
-def _strain(doc: _Located) -> Strain:
-    """The ``vision`` section: the camera's measurement strain (dimensionless, |s| < 0.2)."""
-    w = ("vision",)
-    doc.get((), "vision", dict)
-    doc.only(w, set(Strain.FIELDS))
-    vals = {k: doc.get(w, k, float) for k in Strain.FIELDS}
-    for k, v in vals.items():
-        if not abs(v) < 0.2:
-            raise doc.error(w + (k,), f"strain {v} is not a small dimensionless correction "
-                                      "(|s| < 0.2)")
-    return Strain(**vals)
-
-
-def _time(doc: _Located) -> TimeOffset:
-    """The ``time`` section: the camera-to-joints time offset (s, |offset| < 1 s)."""
-    w = ("time",)
-    doc.get((), "time", dict)
-    doc.only(w, {"offset"})
-    v = doc.get(w, "offset", float)
-    if not abs(v) < 1.0:
-        raise doc.error(w + ("offset",), f"time offset {v} s is not a small correction "
-                                         "(|offset| < 1 s)")
-    return TimeOffset(offset=v)
-
-
-def _rig(doc: _Located) -> StereoRig:
-    """The ``rig`` section: the stereo head's nominal calibration (fx, fy, cx, cy px,
-    baseline m) and its errors (small: |scale| < 0.2, |angle| < 0.2 rad)."""
-    w = ("rig",)
-    doc.get((), "rig", dict)
-    doc.only(w, {"fx", "fy", "cx", "cy", "baseline", *StereoRig.FIELDS})
-    nominal = {k: doc.get(w, k, float) for k in ("fx", "fy", "cx", "cy", "baseline")}
-    for k in ("fx", "fy", "baseline"):
-        if not nominal[k] > 0:
-            raise doc.error(w + (k,), f"{k} {nominal[k]} must be positive")
-    if nominal["baseline"] > 2.0:
-        raise doc.error(w + ("baseline",), f"baseline {nominal['baseline']} m: metres, not mm?")
-    errs = {k: doc.get(w, k, float, 0.0) for k in StereoRig.FIELDS}
-    for k, v in errs.items():
-        if not abs(v) < 0.2:
-            raise doc.error(w + (k,), f"rig error {v} is not a small correction (|{k}| < 0.2)")
-    return StereoRig(**nominal, **errs)
 
 
 def _fixture(doc: _Located, fw: tuple = ("fixture",)) -> Fixture:

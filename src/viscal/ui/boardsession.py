@@ -29,7 +29,7 @@ from viscal.errors import DataError
 from viscal.kinematics.model import RobotModel
 from viscal.ui.boardcal import BoardCalibration
 from viscal.ui.boardlive import BoardLive
-from viscal.ui.common import ConflictError, Job, _num, _vec
+from viscal.ui.common import ConflictError, Job, SetFile, _num, _vec
 
 PAGES = {"live": "board-live.html", "summary": "board-summary.html",
          "review": "board-review.html", "history": "history.html"}
@@ -51,7 +51,7 @@ def pose_errors(model: RobotModel, q: np.ndarray, pos: np.ndarray, rotvec: np.nd
 
 
 @dataclass
-class BoardSession(BoardLive, BoardCalibration):
+class BoardSession(SetFile, BoardLive, BoardCalibration):
     """A board robot (``driver.camera``; ``driver.board`` or ``board``), two calibrations
     and a set file (see the module doc)."""
 
@@ -122,15 +122,6 @@ class BoardSession(BoardLive, BoardCalibration):
         raise ConflictError("a board robot has one target")
 
     # ----- the set ------------------------------------------------------------------------
-    def _need_data(self) -> str:
-        if not self.data:
-            raise ConflictError("no calibration set: start the server with --data SET.csv")
-        return self.data
-
-    def _changed(self) -> None:
-        self.set_version += 1
-        self._set_cache = None
-
     def _check_index(self, cs, index: int) -> None:
         if not 0 <= index < len(cs):
             raise DataError(f"sample {index} does not exist (the set has {len(cs)})",

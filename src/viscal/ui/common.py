@@ -43,6 +43,21 @@ class _Locked:
         return call
 
 
+class SetFile:
+    """What both sessions (sphere and board) keep of their calibration set: the file
+    (``data``, refused when the server has none) and a version that every change bumps
+    (the pages' caches follow it)."""
+
+    def _need_data(self) -> str:
+        if not self.data:
+            raise ConflictError("no calibration set: start the server with --data SET.csv")
+        return self.data
+
+    def _changed(self) -> None:
+        self.set_version += 1
+        self._set_cache = None
+
+
 @dataclass
 class Job:
     kind: str = ""

@@ -34,7 +34,7 @@ from viscal.setwriter import SetWriter
 from viscal.errors import DataError, RobotError, ViscalError
 from viscal.kinematics.model import RobotModel
 from viscal.ui import targets
-from viscal.ui.common import ConflictError, Job, _Locked, _backup, _num, _vec  # noqa: F401
+from viscal.ui.common import ConflictError, Job, SetFile, _Locked, _backup, _num, _vec  # noqa: F401
 from viscal.ui.render import Overlay, depth_to_bgr, encode_jpeg, preview_camera, split_view
 from viscal.vision.ballfinder import BallResult
 
@@ -53,7 +53,7 @@ class Detection:
 
 
 @dataclass
-class Session(targets.MeasuredTarget):
+class Session(SetFile, targets.MeasuredTarget):
     """A robot, two calibrations (previous = blue, updated = green) and a set file."""
 
     driver: RobotDriver
@@ -296,15 +296,6 @@ class Session(targets.MeasuredTarget):
                 "measured": _vec(res.center)}
 
     # ----- the calibration set ---------------------------------------------------------
-    def _need_data(self) -> str:
-        if not self.data:
-            raise ConflictError("no calibration set: start the server with --data SET.csv")
-        return self.data
-
-    def _changed(self) -> None:
-        self.set_version += 1
-        self._set_cache = None
-
     def read(self):
         path = self._need_data()
         if not os.path.exists(path):
